@@ -1,0 +1,43 @@
+# One core library, linked by the Python module, hevsim and every ctest program.
+add_library(hevcore STATIC
+  src/table.cpp
+  src/json_reader.cpp
+  src/cycle.cpp
+  src/kernel.cpp
+  src/data.cpp
+  src/components/engine.cpp
+  src/components/machine.cpp
+  src/components/battery.cpp
+  src/components/gearbox.cpp
+  src/components/vehicle.cpp
+  src/powertrains/conventional.cpp
+)
+target_include_directories(hevcore PUBLIC include)
+target_compile_options(hevcore PRIVATE ${HEV_WARNINGS})
+target_compile_definitions(hevcore PRIVATE HEV_SOURCE_DATA_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(hevcore
+  PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX
+  PRIVATE nlohmann_json::nlohmann_json SUNDIALS::cvode_shared SUNDIALS::nvecserial_shared)
+
+add_executable(hevsim src/hevsim/main.cpp)
+target_compile_options(hevsim PRIVATE ${HEV_WARNINGS})
+target_compile_definitions(hevsim PRIVATE HEV_VERSION="${PROJECT_VERSION}")
+target_link_libraries(hevsim PRIVATE hevcore nlohmann_json::nlohmann_json)
+
+if(HEV_BUILD_PYTHON)
+  find_package(Python 3.10 REQUIRED COMPONENTS Interpreter Development.Module)
+  find_package(pybind11 CONFIG REQUIRED)
+  pybind11_add_module(_core MODULE src/bindings.cpp)
+  target_compile_options(_core PRIVATE ${HEV_WARNINGS})
+  target_compile_definitions(_core PRIVATE HEV_VERSION="${PROJECT_VERSION}")
+  target_link_libraries(_core PRIVATE hevcore)
+  install(TARGETS _core DESTINATION hevcpp)
+  # The CLI and the shipped data travel inside the package; the `hevsim` console script runs it.
+  install(TARGETS hevsim DESTINATION hevcpp/bin)
+  install(DIRECTORY ${PROJECT_SOURCE_DIR}/maps/ DESTINATION hevcpp/data/maps FILES_MATCHING PATTERN "*.json")
+  install(DIRECTORY ${PROJECT_SOURCE_DIR}/cycles/ DESTINATION hevcpp/data/cycles FILES_MATCHING PATTERN "*.csv")
+endif()
+
+if(HEV_BUILD_TESTS)
+  add_subdirectory(tests)
+endif()

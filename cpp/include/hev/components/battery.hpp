@@ -1,0 +1,90 @@
+#pragma once
+// Li-ion battery pack [2.2.3, 3.1.3], SPEC §2.3: n_s cells in series, n_p strings in parallel.
+//
+// Equivalent circuit (Fig. 3.3), v_ct the voltage over the R_ct ∥ C_dl pair:
+//   V = V_oc − R_ohm·i − v_ct,   C_dl·dv_ct/dt = i − v_ct/R_ct,   P = V·i
+//   i = (V_oc − v_ct − sqrt((V_oc − v_ct)² − 4·R_ohm·P)) / (2·R_ohm)   (negative discriminant: infeasible)
+//   SOC(t) = (Q_0 − ∫i dt)/Q                                            Eq. 3.4
+//   c_p·M·dθ/dt = R_ohm·i² + R_ct·i_ct² − fan·H·(θ − θ_air)              Eq. 3.5/3.6
+// Over a step the current is held constant; v_ct and θ use exact exponential updates.
+// Power limits derate linearly in a band near the SOC bounds and below θ_max (Fig. 3.5).
+#include <filesystem>
+#include <string>
+
+#include "hev/table.hpp"
+
+namespace hev {
+
+struct Cell {
+    /// Reads an `hevcpp-cell` file (docs/file-formats.md); throws InputError.
+    static Cell load(const std::filesystem::path& path);
+
+    std::string name;
+    double capacity_c = 0;          ///< [C]
+    double nominal_voltage = 0;     ///< [V]
+    double mass_kg = 0;
+    double specific_heat = 0;       ///< [J/(kg·K)]
+    double max_discharge_power = 0; ///< [W] per cell
+    double max_charge_power = 0;    ///< [W] per cell
+    Table2D ocv, r_ohm, r_ct, c_dl; ///< over temperature [K] × SOC [-]
+};
+
+struct PackLayout {
+    int series = 1, parallel = 1;
+    double soc_min = 0.2, soc_max = 0.8;
+    double soc_derating_band = 0.05;        ///< power falls linearly to 0 over this SOC band at each bound
+    double temperature_max_k = 328.0;       ///< θ_max: no power above it
+    double temperature_derating_k = 10.0;   ///< power falls linearly to 0 over this band below θ_max
+    double fan_on_temperature_k = 308.15;
+    double fan_conductance_w_per_k = 0;     ///< H_batt with the fan on
+    double passive_conductance_w_per_k = 0; ///< natural convection with the fan off
+};
+
+class Battery {
+public:
+    struct State {
+        double soc = 0.6;
+        double v_ct = 0.0;        ///< voltage over the RC pair [V]
+        double temperature = 298.15;
+    };
+    struct Step {
+        double current = 0;       ///< [A], positive discharging
+        double voltage = 0;       ///< terminal [V]
+        double ocv = 0;           ///< [V]
+        double chemical_power = 0;///< V_oc·i [W]
+        double heat = 0;          ///< R_ohm·i² + R_ct·i_ct² [W]
+        bool feasible = true;     ///< false: power beyond the circuit's limit, clipped to it
+    };
+
+    Battery(Cell cell, PackLayout layout);
+
+    const Cell& cell() const { return cell_; }
+    const PackLayout& layout() const { return layout_; }
+    double capacity_c() const { return cell_.capacity_c * layout_.parallel; }
+    double nominal_energy_j() const { return capacity_c() * cell_.nominal_voltage * layout_.series; }
+    double mass_kg() const { return cell_.mass_kg * layout_.series * layout_.parallel; }
+    int cells() const { return layout_.series * layout_.parallel; }
+
+    double ocv(double soc, double theta) const { return cell_.ocv(theta, soc) * layout_.series; }
+    double r_ohm(double soc, double theta) const { return cell_.r_ohm(theta, soc) * series_over_parallel_; }
+    double r_ct(double soc, double theta) const { return cell_.r_ct(theta, soc) * series_over_parallel_; }
+    double c_dl(double soc, double theta) const { return cell_.c_dl(theta, soc) / series_over_parallel_; }
+
+    /// Derating multiplier in [0, 1] for discharge (`discharge` true) or charge.
+    double derating(const State& s, bool discharge) const;
+    /// Largest discharge power [W] now: rating, derating and the circuit's own limit.
+    double max_discharge_power(const State& s) const;
+    /// Largest charge power magnitude [W] now.
+    double max_charge_power(const State& s) const;
+    /// Current for terminal power P at the state (quadratic solve); `feasible` false if beyond the limit.
+    Step solve(const State& s, double power) const;
+    /// Advances the state by dt at constant terminal power P (clipped to the circuit limit).
+    Step advance(State& s, double power, double dt, double ambient_k) const;
+
+private:
+    Cell cell_;
+    PackLayout layout_;
+    double series_over_parallel_ = 1;
+};
+
+}  // namespace hev

@@ -1,0 +1,111 @@
+#pragma once
+// Gridded tables with linear interpolation (1-D, 2-D, 3-D).
+//
+// Axes are strictly increasing and finite; values are finite. An axis with a constant step
+// is located in O(1) by arithmetic, any other by binary search. The out-of-range policy is
+// chosen per lookup: `clamp` holds the edge value, `linear` extrapolates the edge cell.
+// Callers that treat outside points as infeasible test `contains` first.
+//
+// Hot loops locate an axis once (AxisPos) and reuse the position for every table that shares
+// the axis: a fuel and a NOx map on the same grid cost one search.
+#include <span>
+#include <string>
+#include <vector>
+
+namespace hev {
+
+enum class OutOfRange { clamp, linear };
+
+/// Position on an axis: value = (1 − w)·v[i] + w·v[i + 1].
+struct AxisPos {
+    int i = 0;
+    double w = 0.0;
+};
+
+class Axis {
+public:
+    Axis() = default;
+    /// Throws InputError naming `what` when the axis is too short, not finite or not increasing.
+    Axis(std::vector<double> points, const std::string& what = "axis");
+
+    AxisPos locate(double x, OutOfRange policy) const noexcept;
+    bool contains(double x) const noexcept { return x >= x_.front() && x <= x_.back(); }
+    double front() const noexcept { return x_.front(); }
+    double back() const noexcept { return x_.back(); }
+    int size() const noexcept { return static_cast<int>(x_.size()); }
+    double operator[](int i) const noexcept { return x_[static_cast<std::size_t>(i)]; }
+    const std::vector<double>& points() const noexcept { return x_; }
+    bool uniform() const noexcept { return uniform_; }
+
+private:
+    std::vector<double> x_;
+    bool uniform_ = false;
+    double inv_step_ = 0.0;
+};
+
+class Table1D {
+public:
+    Table1D() = default;
+    Table1D(Axis x, std::vector<double> values, const std::string& what = "table");
+    double operator()(double x, OutOfRange policy = OutOfRange::clamp) const noexcept {
+        return at(x_.locate(x, policy));
+    }
+    double at(AxisPos p) const noexcept {
+        const double* v = v_.data() + p.i;
+        return v[0] + p.w * (v[1] - v[0]);
+    }
+    const Axis& axis() const noexcept { return x_; }
+    const std::vector<double>& values() const noexcept { return v_; }
+
+private:
+    Axis x_;
+    std::vector<double> v_;
+};
+
+/// values[i·ny + j] at (x[i], y[j]).
+class Table2D {
+public:
+    Table2D() = default;
+    Table2D(Axis x, Axis y, std::vector<double> values, const std::string& what = "table");
+    double operator()(double x, double y, OutOfRange policy = OutOfRange::clamp) const noexcept {
+        return at(x_.locate(x, policy), y_.locate(y, policy));
+    }
+    double at(AxisPos px, AxisPos py) const noexcept {
+        const double* r0 = v_.data() + static_cast<std::ptrdiff_t>(px.i) * ny_ + py.i;
+        const double* r1 = r0 + ny_;
+        const double a = r0[0] + py.w * (r0[1] - r0[0]);
+        const double b = r1[0] + py.w * (r1[1] - r1[0]);
+        return a + px.w * (b - a);
+    }
+    bool contains(double x, double y) const noexcept { return x_.contains(x) && y_.contains(y); }
+    const Axis& x() const noexcept { return x_; }
+    const Axis& y() const noexcept { return y_; }
+    double value(int i, int j) const noexcept { return v_[static_cast<std::size_t>(i * ny_ + j)]; }
+    const std::vector<double>& values() const noexcept { return v_; }
+
+private:
+    Axis x_, y_;
+    int ny_ = 0;
+    std::vector<double> v_;
+};
+
+/// values[(i·ny + j)·nz + k] at (x[i], y[j], z[k]).
+class Table3D {
+public:
+    Table3D() = default;
+    Table3D(Axis x, Axis y, Axis z, std::vector<double> values, const std::string& what = "table");
+    double operator()(double x, double y, double z, OutOfRange policy = OutOfRange::clamp) const noexcept {
+        return at(x_.locate(x, policy), y_.locate(y, policy), z_.locate(z, policy));
+    }
+    double at(AxisPos px, AxisPos py, AxisPos pz) const noexcept;
+    const Axis& x() const noexcept { return x_; }
+    const Axis& y() const noexcept { return y_; }
+    const Axis& z() const noexcept { return z_; }
+
+private:
+    Axis x_, y_, z_;
+    int ny_ = 0, nz_ = 0;
+    std::vector<double> v_;
+};
+
+}  // namespace hev

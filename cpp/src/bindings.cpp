@@ -1,0 +1,188 @@
+// hevcpp._core — the Python face of the C++ core. Physics stays in C++; python/hevcpp adds
+// presets, plots and conveniences. InputError arrives as hevcpp.InputError (a ValueError).
+#include <pybind11/numpy.h>
+#include <chrono>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+#include <pybind11/stl/filesystem.h>
+
+#include "hev/components/engine.hpp"
+#include "hev/cycle.hpp"
+#include "hev/data.hpp"
+#include "hev/errors.hpp"
+#include "hev/kernel.hpp"
+#include "hev/powertrains/conventional.hpp"
+
+namespace py = pybind11;
+using namespace hev;
+
+namespace {
+
+template <class T>
+py::array_t<T> view(const std::vector<T>& v, py::handle owner) {
+    return py::array_t<T>({static_cast<py::ssize_t>(v.size())}, {static_cast<py::ssize_t>(sizeof(T))}, v.data(),
+                          owner);
+}
+
+py::array_t<double> matrix(const Table2D& t) {
+    py::array_t<double> out({t.x().size(), t.y().size()});
+    auto m = out.mutable_unchecked<2>();
+    for (int i = 0; i < t.x().size(); ++i)
+        for (int j = 0; j < t.y().size(); ++j) m(i, j) = t.value(i, j);
+    return out;
+}
+
+py::array_t<double> array(const std::vector<double>& v) { return py::array_t<double>(v.size(), v.data()); }
+
+}  // namespace
+
+PYBIND11_MODULE(_core, m) {
+    m.doc() = R"doc(Compiled core of hevcpp: components, cycles, powertrains and the fast kernel.)doc";
+    m.attr("__version__") = HEV_VERSION;
+    static py::exception<InputError> input_error(m, "InputError", PyExc_ValueError);
+    input_error.doc() = "Bad input data; the message reads FILE: FIELD: RULE.";
+
+    m.def("set_data_root", &data::set_root, py::arg("root"), "Folder holding the shipped maps/ and cycles/.");
+    m.def("data_root", &data::root);
+    m.def("vehicle_presets", &data::vehicle_presets);
+    m.def("cycle_presets", &data::cycle_presets);
+    m.def("vehicle_path", &data::vehicle_path, py::arg("name_or_path"));
+    m.def("cycle_path", &data::cycle_path, py::arg("name_or_path"));
+
+    py::enum_<FuelType>(m, "FuelType").value("diesel", FuelType::diesel).value("gasoline", FuelType::gasoline);
+    py::enum_<EngineMode>(m, "EngineMode")
+        .value("off", EngineMode::off)
+        .value("idle", EngineMode::idle)
+        .value("drive", EngineMode::drive)
+        .value("slip", EngineMode::slip);
+
+    py::class_<Engine>(m, "Engine", "Internal combustion engine maps (SI units inside).")
+        .def_static("load", &Engine::load, py::arg("path"))
+        .def_readonly("name", &Engine::name)
+        .def_readonly("fuel_type", &Engine::fuel_type)
+        .def_readonly("lhv_j_per_kg", &Engine::lhv_j_per_kg)
+        .def_readonly("displacement_m3", &Engine::displacement_m3)
+        .def_readonly("idle_speed", &Engine::idle_speed)
+        .def_readonly("inertia", &Engine::inertia)
+        .def_property_readonly("speed_axis", [](const Engine& e) { return array(e.fuel.x().points()); })
+        .def_property_readonly("torque_axis", [](const Engine& e) { return array(e.fuel.y().points()); })
+        .def_property_readonly("fuel_map_kg_s", [](const Engine& e) { return matrix(e.fuel); })
+        .def_property_readonly("nox_map_kg_s", [](const Engine& e) { return matrix(e.nox); })
+        .def_property_readonly("full_load_torque", [](const Engine& e) { return array(e.full_load.values()); })
+        .def_property_readonly("motoring_torque", [](const Engine& e) { return array(e.motoring.values()); })
+        .def("fuel_rate", &Engine::fuel_rate, py::arg("speed"), py::arg("torque"), py::arg("temperature"))
+        .def("nox_rate", &Engine::nox_rate, py::arg("speed"), py::arg("torque"), py::arg("temperature"))
+        .def("max_torque", &Engine::max_torque, py::arg("speed"))
+        .def("bsfc_g_per_kwh", &Engine::bsfc_g_per_kwh, py::arg("speed"), py::arg("torque"))
+        .def("best_efficiency", &Engine::best_efficiency, py::arg("speed"));
+
+    py::class_<Cycle>(m, "Cycle", "A driving cycle sampled at a uniform step (speeds in m/s).")
+        .def_static("load", &Cycle::load, py::arg("path"))
+        .def_static(
+            "from_speeds",
+            [](std::string name, double dt, std::vector<double> speed, std::vector<double> grade) {
+                return Cycle::from_speeds(std::move(name), dt, std::move(speed), std::move(grade));
+            },
+            py::arg("name"), py::arg("dt"), py::arg("speed_m_s"), py::arg("grade_rad") = std::vector<double>{})
+        .def_readonly("name", &Cycle::name)
+        .def_readonly("dt", &Cycle::dt)
+        .def_property_readonly("speed_m_s", [](py::object self) { return view(self.cast<const Cycle&>().speed, self); })
+        .def_property_readonly("grade_rad", [](py::object self) { return view(self.cast<const Cycle&>().grade, self); })
+        .def_property_readonly("samples", &Cycle::samples)
+        .def_property_readonly("steps", &Cycle::steps)
+        .def_property_readonly("duration_s", &Cycle::duration)
+        .def_property_readonly("distance_m", &Cycle::distance);
+
+    py::class_<ConventionalCar>(m, "ConventionalCar", "Conventional car: engine, gearbox, final drive, body.")
+        .def_static("load", &ConventionalCar::load, py::arg("path"))
+        .def_readonly("name", &ConventionalCar::name)
+        .def_readonly("engine", &ConventionalCar::engine)
+        .def_readonly("stop_start", &ConventionalCar::stop_start)
+        .def_readonly("auxiliary_power_w", &ConventionalCar::auxiliary_power)
+        .def_property_readonly("mass_kg", [](const ConventionalCar& c) { return c.body.mass_kg; })
+        .def_property_readonly("equivalent_mass_kg", [](const ConventionalCar& c) { return c.body.equivalent_mass(); })
+        .def_property_readonly("gear_ratios", [](const ConventionalCar& c) { return c.gearbox.ratios; })
+        .def_readonly("final_drive_ratio", &ConventionalCar::final_drive_ratio)
+        .def_property_readonly("wheel_radius_m", [](const ConventionalCar& c) { return c.wheel.dynamic_radius; });
+
+    py::class_<SimOptions>(m, "SimOptions")
+        .def(py::init([](bool hot_start, double ambient_k) { return SimOptions{hot_start, ambient_k}; }),
+             py::arg("hot_start") = false, py::arg("ambient_k") = 298.15)
+        .def_readwrite("hot_start", &SimOptions::hot_start)
+        .def_readwrite("ambient_k", &SimOptions::ambient_k);
+
+    py::class_<EnergyAudit>(m, "EnergyAudit", "Energy balance of one run [J]; see docs/models.md.")
+#define HEV_FIELD(f) .def_readonly(#f, &EnergyAudit::f)
+        HEV_FIELD(fuel_chemical) HEV_FIELD(battery_chemical) HEV_FIELD(not_supplied) HEV_FIELD(engine_losses)
+        HEV_FIELD(auxiliaries) HEV_FIELD(speed_changes) HEV_FIELD(clutch_slip) HEV_FIELD(gearbox_losses)
+        HEV_FIELD(final_drive_losses) HEV_FIELD(friction_brakes) HEV_FIELD(rolling) HEV_FIELD(aero)
+        HEV_FIELD(potential) HEV_FIELD(kinetic) HEV_FIELD(rotational)
+#undef HEV_FIELD
+        .def_property_readonly("sources", &EnergyAudit::sources)
+        .def_property_readonly("sinks", &EnergyAudit::sinks)
+        .def_property_readonly("residual", &EnergyAudit::residual)
+        .def_property_readonly("closure_rel", &EnergyAudit::closure_rel);
+
+    py::class_<Totals>(m, "Totals", "Totals of one run, SI and per km.")
+#define HEV_FIELD(f) .def_readonly(#f, &Totals::f)
+        HEV_FIELD(fuel_kg) HEV_FIELD(nox_kg) HEV_FIELD(distance_m) HEV_FIELD(duration_s) HEV_FIELD(required_energy_j)
+        HEV_FIELD(not_supplied_j) HEV_FIELD(final_soc) HEV_FIELD(final_engine_temperature_k)
+        HEV_FIELD(final_gearbox_temperature_k) HEV_FIELD(fuel_g) HEV_FIELD(fuel_l) HEV_FIELD(fuel_l_per_100km)
+        HEV_FIELD(nox_mg) HEV_FIELD(nox_mg_per_km) HEV_FIELD(co2_wtw_g_per_km) HEV_FIELD(distance_km)
+        HEV_FIELD(energy_not_supplied_pct)
+#undef HEV_FIELD
+        ;
+
+    py::class_<History>(m, "History", "Per-step time history; every field is a numpy view owned by this object.")
+#define HEV_FIELD(f) \
+    .def_property_readonly(#f, [](py::object self) { return view(self.cast<const History&>().f, self); })
+        HEV_FIELD(time_s) HEV_FIELD(speed_m_s) HEV_FIELD(wheel_power_w) HEV_FIELD(brake_power_w)
+        HEV_FIELD(engine_speed_rad_s) HEV_FIELD(engine_torque_nm) HEV_FIELD(fuel_rate_kg_s) HEV_FIELD(nox_rate_kg_s)
+        HEV_FIELD(engine_temperature_k) HEV_FIELD(gearbox_temperature_k) HEV_FIELD(gearbox_efficiency)
+        HEV_FIELD(gear) HEV_FIELD(engine_mode)
+#undef HEV_FIELD
+        ;
+
+    py::class_<Result>(m, "Result")
+        .def_readonly("totals", &Result::totals)
+        .def_readonly("audit", &Result::audit);
+
+    py::class_<ConventionalProblem>(m, "ConventionalProblem",
+                                    "Per-cycle demand of a conventional car, built once, and its fast kernel.")
+        .def(py::init<ConventionalCar, Cycle, SimOptions>(), py::arg("car"), py::arg("cycle"),
+             py::arg("options") = SimOptions{})
+        .def("evaluate", &ConventionalProblem::evaluate, py::call_guard<py::gil_scoped_release>(),
+             "Totals and energy audit, no history (the fast path).")
+        .def(
+            "simulate",
+            [](const ConventionalProblem& p) {
+                History h;
+                Result r;
+                {
+                    py::gil_scoped_release release;
+                    r = p.simulate(h);
+                }
+                return py::make_tuple(r, std::move(h));
+            },
+            "Result and History.")
+        .def(
+            "time_evaluations",
+            [](const ConventionalProblem& p, int repeats) {
+                // Median-friendly timing of single evaluations, measured without Python in the loop.
+                std::vector<double> ns(static_cast<std::size_t>(repeats));
+                py::gil_scoped_release release;
+                volatile double sink = 0;
+                for (auto& t : ns) {
+                    const auto a = std::chrono::steady_clock::now();
+                    sink = sink + p.evaluate().totals.fuel_kg;
+                    const auto b = std::chrono::steady_clock::now();
+                    t = std::chrono::duration<double, std::nano>(b - a).count();
+                }
+                return ns;
+            },
+            py::arg("repeats"), "Wall time of `repeats` single evaluations [ns each].")
+        .def_property_readonly("steps", &ConventionalProblem::steps)
+        .def_property_readonly("car", &ConventionalProblem::car)
+        .def_property_readonly("cycle", &ConventionalProblem::cycle)
+        .def_property_readonly("gears", &ConventionalProblem::gears);
+}

@@ -1,0 +1,114 @@
+#include "hev/components/battery.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "../json_reader.hpp"
+#include "hev/errors.hpp"
+#include "hev/units.hpp"
+
+namespace hev {
+
+Cell Cell::load(const std::filesystem::path& path) {
+    auto r = io::JsonReader::open(path);
+    r.expect_format("hevcpp-cell", 1);
+    Cell c;
+    c.name = r.has("name") ? r.text("name") : path.stem().string();
+    c.capacity_c = units::ah_to_coulomb(r.positive("capacity_ah"));
+    c.nominal_voltage = r.positive("nominal_voltage_v");
+    c.mass_kg = r.positive("mass_kg");
+    c.specific_heat = r.positive("specific_heat_j_per_kg_k");
+    c.max_discharge_power = r.positive("max_discharge_power_w");
+    c.max_charge_power = r.positive("max_charge_power_w");
+    const Axis soc = r.axis("soc");
+    if (soc.front() < 0 || soc.back() > 1) r.fail("soc", "must lie within [0, 1]");
+    const Axis temp = r.axis("temperature_k");
+    const auto nt = static_cast<std::size_t>(temp.size()), ns = static_cast<std::size_t>(soc.size());
+    auto table = [&](const std::string& key) {
+        auto v = r.matrix(key, nt, ns);
+        r.check_each(key, v, [](double x) { return x > 0; }, "must be > 0 (flattened index)");
+        return Table2D(temp, soc, std::move(v), r.file() + ": " + key);
+    };
+    c.ocv = table("ocv_v");
+    c.r_ohm = table("r_ohm_ohm");
+    c.r_ct = table("r_ct_ohm");
+    c.c_dl = table("c_dl_f");
+    r.finish();
+    return c;
+}
+
+Battery::Battery(Cell cell, PackLayout layout) : cell_(std::move(cell)), layout_(layout) {
+    const auto& l = layout_;
+    if (l.series < 1 || l.parallel < 1) throw InputError("battery", "series/parallel", "must be >= 1");
+    if (!(l.soc_min >= 0 && l.soc_min < l.soc_max && l.soc_max <= 1))
+        throw InputError("battery", "soc_min/soc_max", "need 0 <= soc_min < soc_max <= 1");
+    if (!(l.soc_derating_band >= 0 && 2 * l.soc_derating_band < l.soc_max - l.soc_min))
+        throw InputError("battery", "soc_derating_band", "must be >= 0 and fit twice inside the SOC window");
+    if (!(l.temperature_derating_k >= 0)) throw InputError("battery", "temperature_derating_k", "must be >= 0");
+    series_over_parallel_ = static_cast<double>(l.series) / l.parallel;
+}
+
+double Battery::derating(const State& s, bool discharge) const {
+    const auto& l = layout_;
+    auto ramp = [](double distance, double band) {
+        if (distance <= 0) return 0.0;
+        return band > 0 ? std::min(1.0, distance / band) : 1.0;
+    };
+    const double soc_factor = discharge ? ramp(s.soc - l.soc_min, l.soc_derating_band)
+                                        : ramp(l.soc_max - s.soc, l.soc_derating_band);
+    const double temp_factor = ramp(l.temperature_max_k - s.temperature, l.temperature_derating_k);
+    return soc_factor * temp_factor;
+}
+
+double Battery::max_discharge_power(const State& s) const {
+    const double e = ocv(s.soc, s.temperature) - s.v_ct;
+    const double circuit = e * e / (4.0 * r_ohm(s.soc, s.temperature));
+    return std::min(circuit, cell_.max_discharge_power * cells() * derating(s, true));
+}
+
+double Battery::max_charge_power(const State& s) const {
+    return cell_.max_charge_power * cells() * derating(s, false);
+}
+
+Battery::Step Battery::solve(const State& s, double power) const {
+    Step out;
+    out.ocv = ocv(s.soc, s.temperature);
+    const double r = r_ohm(s.soc, s.temperature);
+    const double e = out.ocv - s.v_ct;
+    double disc = e * e - 4.0 * r * power;
+    if (disc < 0) {  // beyond the pack's power limit: deliver the limit e²/(4R)
+        out.feasible = false;
+        disc = 0;
+    }
+    // Numerically stable root of R·i² − e·i + P = 0 (the small one).
+    out.current = 2.0 * (out.feasible ? power : e * e / (4.0 * r)) / (e + std::sqrt(disc));
+    out.voltage = e - r * out.current;
+    out.chemical_power = out.ocv * out.current;
+    return out;
+}
+
+Battery::Step Battery::advance(State& s, double power, double dt, double ambient_k) const {
+    Step out = solve(s, power);
+    const double rct = r_ct(s.soc, s.temperature);
+    const double tau = rct * c_dl(s.soc, s.temperature);
+    const double r = r_ohm(s.soc, s.temperature);
+    // Exact RC response to a constant current over the step.
+    const double v_inf = out.current * rct;
+    const double v_end = v_inf + (s.v_ct - v_inf) * std::exp(-dt / tau);
+    const double i_ct = 0.5 * (s.v_ct + v_end) / rct;
+    out.heat = r * out.current * out.current + rct * i_ct * i_ct;
+    s.v_ct = v_end;
+    s.soc -= out.current * dt / capacity_c();
+    const auto& l = layout_;
+    const double h = s.temperature > l.fan_on_temperature_k ? l.fan_conductance_w_per_k : l.passive_conductance_w_per_k;
+    const double heat_capacity = mass_kg() * cell_.specific_heat;
+    if (h > 0) {
+        const double eq = ambient_k + out.heat / h;
+        s.temperature = eq + (s.temperature - eq) * std::exp(-h * dt / heat_capacity);
+    } else {
+        s.temperature += out.heat * dt / heat_capacity;
+    }
+    return out;
+}
+
+}  // namespace hev

@@ -1,0 +1,31 @@
+#include "hev/components/vehicle.hpp"
+
+#include <cmath>
+
+#include "../json_reader.hpp"
+#include "hev/units.hpp"
+
+namespace hev {
+
+Wheel Wheel::load(const std::filesystem::path& path) {
+    auto r = io::JsonReader::open(path);
+    r.expect_format("hevcpp-wheel", 1);
+    Wheel w;
+    w.tyre = r.text("tyre");
+    w.dynamic_radius = r.positive("dynamic_radius_m");
+    w.inertia = r.non_negative("inertia_kg_m2");
+    r.finish();
+    return w;
+}
+
+RoadLoad Body::road_load(double v, double a, double alpha) const {
+    RoadLoad f;
+    const double weight = mass_kg * units::g;
+    f.rolling = v > 0 ? rolling_resistance * weight * std::cos(alpha) : 0.0;
+    f.aero = 0.5 * air_density * cw_a_m2 * v * v;
+    f.grade = weight * std::sin(alpha);
+    f.inertia = equivalent_mass() * a;
+    return f;
+}
+
+}  // namespace hev

@@ -1,0 +1,360 @@
+#include "hev/powertrains/conventional.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "../json_reader.hpp"
+#include "hev/errors.hpp"
+#include "hev/units.hpp"
+
+namespace hev {
+
+namespace {
+
+template <class Component>
+Component load_component(const io::JsonReader& r, const std::string& key) {
+    const auto p = r.path(key);
+    if (!std::filesystem::exists(p)) r.fail(key, "refers to a file that does not exist: " + p.string());
+    return Component::load(p);
+}
+
+/// A function of temperature tabulated on a uniform 0.05 K grid (the kernel's lookups are O(1)).
+template <class F>
+Table1D tabulate(double from, double to, F f) {
+    const int n = static_cast<int>(std::ceil((to - from) / 0.05)) + 1;
+    std::vector<double> x(static_cast<std::size_t>(n)), y(static_cast<std::size_t>(n));
+    for (int i = 0; i < n; ++i) {
+        x[static_cast<std::size_t>(i)] = from + (to - from) * i / (n - 1);
+        y[static_cast<std::size_t>(i)] = f(x[static_cast<std::size_t>(i)]);
+    }
+    return Table1D(Axis(std::move(x)), std::move(y));
+}
+
+double co2_per_litre(FuelType f) { return f == FuelType::diesel ? 2640.0 : 2340.0; }  // SPEC §7 [g/l]
+
+}  // namespace
+
+ConventionalCar ConventionalCar::load(const std::filesystem::path& path) {
+    auto r = io::JsonReader::open(path);
+    r.expect_format("hevcpp-vehicle", 1);
+    ConventionalCar c;
+    c.name = r.has("name") ? r.text("name") : path.stem().string();
+    r.choice("architecture", {"conventional"});
+    c.body.mass_kg = r.positive("mass_kg");
+    c.body.cw_a_m2 = r.positive("cw_a_m2");
+    c.body.rolling_resistance = r.non_negative("rolling_resistance");
+    c.body.air_density = r.positive("air_density_kg_per_m3");
+    c.engine = load_component<Engine>(r, "engine");
+    c.gearbox = load_component<Gearbox>(r, "gearbox");
+    c.wheel = load_component<Wheel>(r, "wheel");
+    c.wheel_count = r.integer("wheel_count", 1);
+    c.final_drive_ratio = r.positive("final_drive_ratio");
+    c.final_drive_efficiency = r.fraction("final_drive_efficiency");
+    c.auxiliary_power = r.non_negative("auxiliary_power_w");
+    c.stop_start = r.boolean("stop_start");
+    const auto s = r.object("shift_schedule");
+    c.shift.min_engine_speed = units::rpm_to_rad_s(s.positive("min_engine_speed_rpm"));
+    c.shift.max_load_fraction = s.fraction("max_load_fraction");
+    s.finish();
+    const auto l = r.object("launch");
+    c.clutch_engage_speed = units::rpm_to_rad_s(l.positive("clutch_engage_speed_rpm"));
+    if (c.clutch_engage_speed < c.engine.idle_speed)
+        l.fail("clutch_engage_speed_rpm", "must be at or above the engine's idle speed");
+    l.finish();
+    c.fuel_cutoff_min_speed = units::rpm_to_rad_s(r.non_negative("fuel_cutoff_min_speed_rpm"));
+    r.finish();
+    // Gearbox output and final drive always turn with the wheels: lumped into M_eq.
+    const double radius = c.wheel.dynamic_radius;
+    c.body.wheel_inertia_mass =
+        (c.wheel_count * c.wheel.inertia + c.gearbox.output_inertia * c.final_drive_ratio * c.final_drive_ratio) /
+        (radius * radius);
+    return c;
+}
+
+ConventionalProblem::ConventionalProblem(ConventionalCar car, Cycle cycle, SimOptions options)
+    : car_(std::move(car)), cycle_(std::move(cycle)), options_(options) {
+    if (cycle_.steps() < 1) throw InputError(cycle_.name, "speed", "a cycle needs at least one step");
+    build();
+}
+
+std::vector<int> ConventionalProblem::gears() const {
+    std::vector<int> g(steps_.size());
+    std::transform(steps_.begin(), steps_.end(), g.begin(), [](const Step& s) { return s.gear; });
+    return g;
+}
+
+void ConventionalProblem::build() {
+    const auto& e = car_.engine;
+    const auto& gb = car_.gearbox;
+    const double dt = cycle_.dt;
+    const double radius = car_.wheel.dynamic_radius;
+    const double eps_fd = car_.final_drive_efficiency;
+    const int n = cycle_.steps();
+    steps_.assign(static_cast<std::size_t>(n), Step{});
+
+    const auto& wu = e.warmup;
+    friction_factor_ = tabulate(std::min(150.0, options_.ambient_k), wu.warm_temperature_k,
+                                [&](double th) { return e.cold_friction_factor(th); });
+    gearbox_weight_ = tabulate(150.0, 500.0, [&](double th) { return gb.temperature_weight(th); });
+    engine_decay_ = e.temperature_decay(dt);
+
+    auto w_in_at = [&](int g, double v) { return v / radius * car_.overall_ratio(g); };
+    auto engine_load_ok = [&](int g, double v, double p_wheel) {
+        const double w = w_in_at(g, v);
+        const double p = std::max(p_wheel, 0.0) / (eps_fd * 0.95) + car_.auxiliary_power;
+        return p / w <= car_.shift.max_load_fraction * e.max_torque(w);
+    };
+    auto schedule = [&](double v, double p_wheel) {
+        for (int g = gb.gears() - 1; g >= 0; --g) {
+            const double w = w_in_at(g, v);
+            if (w <= e.max_speed() && w >= car_.shift.min_engine_speed && engine_load_ok(g, v, p_wheel)) return g;
+        }
+        if (w_in_at(0, v) < car_.shift.min_engine_speed) return 0;  // launch speeds
+        int best = 0;  // too much load for the schedule: the gear with most power
+        double best_p = -1;
+        for (int g = 0; g < gb.gears(); ++g) {
+            const double w = w_in_at(g, v);
+            if (w < e.idle_speed || w > e.max_speed()) continue;
+            const double p = e.max_torque(w) * w;
+            if (p > best_p) best_p = p, best = g;
+        }
+        return best;
+    };
+
+    fixed_audit_ = {};
+    required_energy_ = auxiliary_energy_ = 0;
+    double rot_prev_end = 0, rot_start = 0;
+    for (int k = 0; k < n; ++k) {
+        Step& s = steps_[static_cast<std::size_t>(k)];
+        const double v0 = cycle_.speed[static_cast<std::size_t>(k)];
+        const double v1 = cycle_.speed[static_cast<std::size_t>(k) + 1];
+        s.v = cycle_.step_speed(k);
+        const RoadLoad f = car_.body.road_load(s.v, cycle_.step_acceleration(k), cycle_.step_grade(k));
+        s.p_wheel = f.total() * s.v;
+        fixed_audit_.rolling += f.rolling * s.v * dt;
+        fixed_audit_.aero += f.aero * s.v * dt;
+        fixed_audit_.potential += f.grade * s.v * dt;
+        required_energy_ += std::max(s.p_wheel, 0.0) * dt;
+
+        // Mode, gear and the shaft speeds at both ends of the step.
+        double we0 = 0, we1 = 0, wi0 = 0, wi1 = 0;
+        const bool standstill = v0 == 0.0 && v1 == 0.0;
+        int g = -1;
+        if (standstill) {
+            s.mode = car_.stop_start ? EngineMode::off : EngineMode::idle;
+        } else {
+            const int prescribed = cycle_.gear.empty() ? 0 : cycle_.gear[static_cast<std::size_t>(k)];
+            g = prescribed > 0 ? std::min(prescribed, gb.gears()) - 1 : schedule(s.v, s.p_wheel);
+            wi0 = w_in_at(g, v0);
+            wi1 = w_in_at(g, v1);
+            if (std::max(wi0, wi1) > e.max_speed()) {
+                // Faster than the engine can turn even in this gear: the car cannot follow;
+                // the clutch opens and the traction demand counts as not supplied.
+                s.mode = EngineMode::idle;
+            } else if (s.p_wheel < 0) {
+                s.mode = std::min(wi0, wi1) >= e.idle_speed ? EngineMode::drive : EngineMode::idle;
+            } else {
+                s.mode = std::min(wi0, wi1) >= car_.clutch_engage_speed ? EngineMode::drive : EngineMode::slip;
+            }
+        }
+        switch (s.mode) {
+            case EngineMode::off: wi0 = wi1 = 0; break;
+            case EngineMode::idle: we0 = we1 = wi0 = wi1 = e.idle_speed; g = -1; break;
+            case EngineMode::drive: we0 = wi0, we1 = wi1; break;
+            case EngineMode::slip:
+                we0 = std::max(wi0, car_.clutch_engage_speed);
+                we1 = std::max(wi1, car_.clutch_engage_speed);
+                break;
+        }
+        s.gear = g + 1;
+        const double rot0 = 0.5 * (e.inertia * we0 * we0 + gb.input_inertia * wi0 * wi0);
+        const double rot1 = 0.5 * (e.inertia * we1 * we1 + gb.input_inertia * wi1 * wi1);
+        if (k == 0) {
+            rot_start = rot0;
+        } else {
+            const double jump = rot0 - rot_prev_end;
+            if (jump > 0) s.p_engine_fixed += jump / dt;  // the engine spins itself up
+            else fixed_audit_.speed_changes -= jump;      // dropped into the clutch or engine friction
+        }
+        rot_prev_end = rot1;
+        if (s.mode == EngineMode::off) continue;
+
+        s.p_engine_fixed += car_.auxiliary_power + 0.5 * e.inertia * (we1 * we1 - we0 * we0) / dt;
+        auxiliary_energy_ += car_.auxiliary_power * dt;
+        s.w_e = std::clamp(0.5 * (we0 + we1), e.min_speed(), e.max_speed());
+        s.speed_pos = e.fuel.x().locate(s.w_e, OutOfRange::clamp);
+        s.t_max = e.max_torque(s.w_e);
+        s.t_mot = e.motoring_torque(s.w_e);
+        s.t_fr_extra = e.warmup.cold_friction_torque(s.w_e);
+        s.cutoff = s.mode == EngineMode::drive && s.w_e >= car_.fuel_cutoff_min_speed;
+        if (s.mode == EngineMode::idle) continue;
+
+        const double w_in = 0.5 * (wi0 + wi1);
+        s.slip = s.w_e / w_in;
+        s.p_in_inertia = 0.5 * gb.input_inertia * (wi1 * wi1 - wi0 * wi0) / dt;
+        s.p_gear = s.p_wheel >= 0 ? s.p_wheel / eps_fd : s.p_wheel * eps_fd;
+        // The map is over input torque, which itself depends on the efficiency: a few fixed-point
+        // sweeps at each reference temperature. In overrun the input torque is the engine's drag.
+        auto input_torque = [&](double eps) {
+            const double p_mesh = s.p_gear >= 0 ? s.p_gear / eps : s.p_gear * eps;
+            double t_in = (p_mesh + s.p_in_inertia) / w_in;
+            const double t_engine = (t_in * w_in * s.slip + s.p_engine_fixed) / s.w_e;
+            if (s.cutoff && t_engine < s.t_mot) t_in = (s.t_mot * s.w_e - s.p_engine_fixed) / (s.slip * w_in);
+            return std::abs(t_in);
+        };
+        const auto gi = static_cast<std::size_t>(g);
+        for (int t = 0; t < 2; ++t) {
+            const Table2D& map = t == 0 ? gb.efficiency_1[gi] : gb.efficiency_2[gi];
+            double eps = 0.95;
+            for (int it = 0; it < 6; ++it) eps = map(w_in, input_torque(eps));
+            (t == 0 ? s.eps_1 : s.eps_2) = eps;
+        }
+    }
+    for (auto& s : steps_) {
+        s.gb_conductance = gb.conductance(s.v);
+        s.gb_decay = std::exp(-s.gb_conductance * dt / gb.thermal.thermal_capacity_j_per_k);
+    }
+    const double m_eq = car_.body.equivalent_mass();
+    const double vb = cycle_.speed.back(), va = cycle_.speed.front();
+    fixed_audit_.kinetic = 0.5 * m_eq * (vb * vb - va * va);
+    fixed_audit_.rotational = rot_prev_end - rot_start;
+    fixed_audit_.auxiliaries = auxiliary_energy_;
+}
+
+Result ConventionalProblem::evaluate() const { return run<false>(nullptr); }
+
+Result ConventionalProblem::simulate(History& history) const {
+    history.resize(steps_.size());
+    return run<true>(&history);
+}
+
+template <bool Record>
+Result ConventionalProblem::run(History* h) const {
+    const auto& e = car_.engine;
+    const auto& gb = car_.gearbox;
+    const double dt = cycle_.dt;
+    const double eps_fd = car_.final_drive_efficiency;
+    const double lhv = e.lhv_j_per_kg;
+    const double amb = options_.ambient_k;
+    const double x_heat = e.warmup.heat_fraction;
+    const double h_ice = e.warmup.heat_loss_w_per_k;
+    const double k1 = gb.thermal.engine_conductance_w_per_k;
+    const double th_warm = e.warmup.warm_temperature_k;
+    const Axis& torque_axis = e.fuel.y();
+
+    double th_e = options_.hot_start ? th_warm : amb;
+    double th_gb = options_.hot_start ? gb.theta_2 : amb;
+    double fuel_kg = 0, nox_kg = 0, fuel_j = 0, work_j = 0, not_supplied = 0;
+    double gb_loss_j = 0, fd_loss_j = 0, slip_j = 0, brake_j = 0;
+
+    const int n = steps();
+    for (int k = 0; k < n; ++k) {
+        const Step& s = steps_[static_cast<std::size_t>(k)];
+        double fuel = 0, nox = 0, torque = 0, p_e = 0, p_brake = 0, eps = 1, p_gb_loss = 0;
+        if (s.mode == EngineMode::off || s.mode == EngineMode::idle) {
+            p_brake = std::max(-s.p_wheel, 0.0);
+            not_supplied += std::max(s.p_wheel, 0.0) * dt;
+        }
+        if (s.mode != EngineMode::off) {
+            const double fr = s.t_fr_extra * friction_factor_(th_e);
+            double p_mesh = 0, t_req;
+            if (s.mode == EngineMode::idle) {
+                t_req = s.p_engine_fixed / s.w_e;
+            } else {
+                eps = Gearbox::blend(s.eps_1, s.eps_2, gearbox_weight_(th_gb, OutOfRange::linear));
+                p_mesh = s.p_gear >= 0 ? s.p_gear / eps : s.p_gear * eps;
+                t_req = ((p_mesh + s.p_in_inertia) * s.slip + s.p_engine_fixed) / s.w_e;
+            }
+            const double t_mot = s.t_mot - fr;
+            torque = t_req;
+            if (torque > s.t_max) {
+                not_supplied += (torque - s.t_max) * s.w_e * dt;
+                torque = s.t_max;
+            } else {
+                torque = std::max(torque, s.cutoff ? t_mot : 0.0);
+            }
+            if (torque > t_mot) {
+                const AxisPos tp = torque_axis.locate(torque + fr, OutOfRange::clamp);
+                fuel = std::max(0.0, e.fuel.at(s.speed_pos, tp));
+                nox = std::max(0.0, e.nox.at(s.speed_pos, tp));
+            }
+            p_e = torque * s.w_e;
+            if (s.mode != EngineMode::idle) {
+                double p_gear = s.p_gear, p_clutch = p_mesh + s.p_in_inertia, p_wd = s.p_wheel;
+                if (torque > t_req) {  // the engine drags less than the braking needs: brakes take the rest
+                    p_clutch = (p_e - s.p_engine_fixed) / s.slip;
+                    p_mesh = p_clutch - s.p_in_inertia;
+                    p_gear = p_mesh >= 0 ? p_mesh * eps : p_mesh / eps;
+                    p_wd = p_gear >= 0 ? p_gear * eps_fd : p_gear / eps_fd;
+                    p_brake = p_wd - s.p_wheel;
+                }
+                p_gb_loss = std::abs(p_mesh - p_gear);
+                gb_loss_j += p_gb_loss * dt;
+                fd_loss_j += std::abs(p_gear - p_wd) * dt;
+                slip_j += p_clutch * (s.slip - 1.0) * dt;
+            }
+        }
+        brake_j += p_brake * dt;
+        fuel_kg += fuel * dt;
+        nox_kg += nox * dt;
+        fuel_j += fuel * lhv * dt;
+        work_j += p_e * dt;
+
+        if constexpr (Record) {
+            const auto i = static_cast<std::size_t>(k);
+            h->time_s[i] = k * dt;
+            h->speed_m_s[i] = s.v;
+            h->wheel_power_w[i] = s.p_wheel;
+            h->brake_power_w[i] = p_brake;
+            h->engine_speed_rad_s[i] = s.w_e;
+            h->engine_torque_nm[i] = torque;
+            h->fuel_rate_kg_s[i] = fuel;
+            h->nox_rate_kg_s[i] = nox;
+            h->engine_temperature_k[i] = th_e;
+            h->gearbox_temperature_k[i] = th_gb;
+            h->gearbox_efficiency[i] = eps;
+            h->gear[i] = s.gear;
+            h->engine_mode[i] = static_cast<int>(s.mode);
+        }
+
+        // Thermal states: exact one-step updates with the step's constant heat inputs.
+        const double heat = x_heat * (fuel * lhv - p_e);
+        double th_e_next;
+        if (h_ice > 0) {
+            const double eq = amb + heat / h_ice;
+            th_e_next = eq + (th_e - eq) * engine_decay_;
+        } else {
+            th_e_next = th_e + heat * dt / e.warmup.thermal_capacity_j_per_k;
+        }
+        th_e_next = std::min(th_e_next, std::max(th_e, th_warm));
+        const double eq_gb = (k1 * th_e + (s.gb_conductance - k1) * amb + p_gb_loss) / s.gb_conductance;
+        th_gb = eq_gb + (th_gb - eq_gb) * s.gb_decay;
+        th_e = th_e_next;
+    }
+
+    Result r;
+    r.audit = fixed_audit_;
+    r.audit.fuel_chemical = fuel_j;
+    r.audit.not_supplied = not_supplied;
+    r.audit.engine_losses = fuel_j - work_j;
+    r.audit.gearbox_losses = gb_loss_j;
+    r.audit.final_drive_losses = fd_loss_j;
+    r.audit.clutch_slip = slip_j;
+    r.audit.friction_brakes = brake_j;
+    auto& t = r.totals;
+    t.fuel_kg = fuel_kg;
+    t.nox_kg = nox_kg;
+    t.distance_m = cycle_.distance();
+    t.duration_s = cycle_.duration();
+    t.required_energy_j = required_energy_;
+    t.not_supplied_j = not_supplied;
+    t.final_engine_temperature_k = th_e;
+    t.final_gearbox_temperature_k = th_gb;
+    finish_totals(t, e.density_kg_per_m3, co2_per_litre(e.fuel_type));
+    return r;
+}
+
+template Result ConventionalProblem::run<false>(History*) const;
+template Result ConventionalProblem::run<true>(History*) const;
+
+}  // namespace hev

@@ -1,0 +1,83 @@
+#include "hev/table.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "hev/errors.hpp"
+
+namespace hev {
+
+namespace {
+void check_values(const std::vector<double>& v, std::size_t expected, const std::string& what) {
+    if (v.size() != expected)
+        throw InputError(what, "values", "expected " + std::to_string(expected) + " values, got " +
+                                             std::to_string(v.size()));
+    for (std::size_t i = 0; i < v.size(); ++i)
+        if (!std::isfinite(v[i]))
+            throw InputError(what, "values[" + std::to_string(i) + "]", "must be finite");
+}
+}  // namespace
+
+Axis::Axis(std::vector<double> points, const std::string& what) : x_(std::move(points)) {
+    if (x_.size() < 2) throw InputError(what, "axis", "needs at least 2 points");
+    for (std::size_t i = 0; i < x_.size(); ++i) {
+        if (!std::isfinite(x_[i]))
+            throw InputError(what, "axis[" + std::to_string(i) + "]", "must be finite");
+        if (i > 0 && !(x_[i] > x_[i - 1]))
+            throw InputError(what, "axis[" + std::to_string(i) + "]", "must be strictly increasing");
+    }
+    const double step = (x_.back() - x_.front()) / static_cast<double>(x_.size() - 1);
+    uniform_ = std::all_of(x_.begin(), x_.end(), [&, k = 0.0](double v) mutable {
+        return std::abs(v - (x_.front() + step * k++)) <= 1e-9 * std::max(1.0, std::abs(v));
+    });
+    inv_step_ = 1.0 / step;
+}
+
+AxisPos Axis::locate(double x, OutOfRange policy) const noexcept {
+    const int last_cell = static_cast<int>(x_.size()) - 2;
+    int i;
+    if (uniform_) {
+        const double s = (x - x_.front()) * inv_step_;
+        // Compare in floating point first so that a huge or NaN argument never overflows int.
+        i = s <= 0.0 ? 0 : (s >= last_cell ? last_cell : static_cast<int>(s));
+    } else {
+        auto it = std::upper_bound(x_.begin() + 1, x_.end() - 1, x);
+        i = static_cast<int>(it - x_.begin()) - 1;
+    }
+    const double x0 = x_[static_cast<std::size_t>(i)];
+    const double x1 = x_[static_cast<std::size_t>(i) + 1];
+    double w = (x - x0) / (x1 - x0);
+    if (policy == OutOfRange::clamp) w = std::clamp(w, 0.0, 1.0);
+    return {i, w};
+}
+
+Table1D::Table1D(Axis x, std::vector<double> values, const std::string& what)
+    : x_(std::move(x)), v_(std::move(values)) {
+    check_values(v_, static_cast<std::size_t>(x_.size()), what);
+}
+
+Table2D::Table2D(Axis x, Axis y, std::vector<double> values, const std::string& what)
+    : x_(std::move(x)), y_(std::move(y)), ny_(y_.size()), v_(std::move(values)) {
+    check_values(v_, static_cast<std::size_t>(x_.size()) * static_cast<std::size_t>(ny_), what);
+}
+
+Table3D::Table3D(Axis x, Axis y, Axis z, std::vector<double> values, const std::string& what)
+    : x_(std::move(x)), y_(std::move(y)), z_(std::move(z)), ny_(y_.size()), nz_(z_.size()),
+      v_(std::move(values)) {
+    check_values(v_, static_cast<std::size_t>(x_.size()) * ny_ * nz_, what);
+}
+
+double Table3D::at(AxisPos px, AxisPos py, AxisPos pz) const noexcept {
+    auto plane = [&](int i) {
+        const double* r0 = v_.data() + (static_cast<std::ptrdiff_t>(i) * ny_ + py.i) * nz_ + pz.i;
+        const double* r1 = r0 + nz_;
+        const double a = r0[0] + pz.w * (r0[1] - r0[0]);
+        const double b = r1[0] + pz.w * (r1[1] - r1[0]);
+        return a + py.w * (b - a);
+    };
+    const double a = plane(px.i);
+    const double b = plane(px.i + 1);
+    return a + px.w * (b - a);
+}
+
+}  // namespace hev

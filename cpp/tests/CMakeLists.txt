@@ -1,0 +1,13 @@
+include(doctest)
+add_library(hev_test_main OBJECT test_main.cpp)
+target_link_libraries(hev_test_main PUBLIC doctest::doctest)
+
+# One program per suite; every doctest case becomes its own ctest test.
+foreach(suite table cycle engine machine battery gearbox vehicle conventional loaders)
+  add_executable(test_${suite} test_${suite}.cpp)
+  target_compile_options(test_${suite} PRIVATE ${HEV_WARNINGS})
+  target_compile_definitions(test_${suite} PRIVATE
+    HEV_SOURCE_DIR="${PROJECT_SOURCE_DIR}" HEV_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
+  target_link_libraries(test_${suite} PRIVATE hevcore hev_test_main)
+  doctest_discover_tests(test_${suite} TEST_PREFIX "${suite}: ")
+endforeach()

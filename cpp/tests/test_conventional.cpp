@@ -1,0 +1,155 @@
+// Conventional car: hand-computed steps, physical checks, and the energy audit on every
+// shipped cycle and vehicle preset.
+#include <doctest/doctest.h>
+
+#include <cmath>
+
+#include "hev/data.hpp"
+#include "hev/powertrains/conventional.hpp"
+#include "hev/units.hpp"
+#include "test_util.hpp"
+
+using namespace hev;
+using doctest::Approx;
+
+namespace {
+const ConventionalCar& test_car() {
+    static const ConventionalCar c = ConventionalCar::load(test::data("car_test.json"));
+    return c;
+}
+Cycle constant(double kmh, int samples, double grade_pct = 0) {
+    return Cycle::from_speeds("constant", 1.0, std::vector<double>(static_cast<std::size_t>(samples), kmh / 3.6),
+                              std::vector<double>(static_cast<std::size_t>(samples), std::atan(grade_pct / 100)));
+}
+double hand_fuel(double w, double t) { return (t + 20) * w / (0.4 * 42.5e6); }
+SimOptions hot() { return SimOptions{true, 298.15}; }
+}  // namespace
+
+TEST_CASE("standing still: idle fuel by hand, Stop&Start burns none") {
+    const Cycle still = Cycle::from_speeds("still", 1.0, std::vector<double>(101, 0.0));
+    const ConventionalProblem p(test_car(), still, hot());
+    const double w_idle = units::rpm_to_rad_s(800);
+    const double t_aux = 300.0 / w_idle;
+    const auto r = p.evaluate();
+    CHECK(r.totals.fuel_kg == Approx(hand_fuel(w_idle, t_aux) * 100).epsilon(1e-9));
+    CHECK(r.audit.closure_rel() < 1e-12);
+    ConventionalCar ss = test_car();
+    ss.stop_start = true;
+    CHECK(ConventionalProblem(ss, still, hot()).evaluate().totals.fuel_kg == 0.0);
+}
+
+TEST_CASE("constant cruise: the first step by hand") {
+    const ConventionalProblem p(test_car(), constant(50, 201), hot());
+    History h;
+    const auto r = p.simulate(h);
+    const double v = 50 / 3.6;
+    const double p_wheel = (0.009 * 1500 * units::g + 0.5 * 1.2 * 0.65 * v * v) * v;
+    // 2nd gear (ratio 1.0 × 3.0) keeps the engine above 1200 rpm: ω = v/r·3.
+    const double w = v / 0.3 * 3.0;
+    CHECK(h.gear[0] == 2);
+    CHECK(h.engine_speed_rad_s[0] == Approx(w));
+    const double t_engine = (p_wheel / 0.98 / 0.95 + 300.0) / w;  // hot gearbox: ε = 0.95 at θ_2
+    CHECK(h.engine_torque_nm[0] == Approx(t_engine).epsilon(1e-12));
+    CHECK(h.fuel_rate_kg_s[0] == Approx(hand_fuel(w, t_engine)).epsilon(1e-12));
+    // Rolling and aero energy by hand: k_R·M·g·distance and ½ρc_WA·v³·t.
+    CHECK(r.audit.rolling == Approx(0.009 * 1500 * units::g * v * 200));
+    CHECK(r.audit.aero == Approx(0.5 * 1.2 * 0.65 * v * v * v * 200));
+    CHECK(r.audit.friction_brakes == Approx(0.0));
+    CHECK(r.audit.closure_rel() < 1e-12);
+}
+
+TEST_CASE("a cold engine burns more than a hot one, and warms up") {
+    const Cycle c = constant(50, 601);
+    const auto cold = ConventionalProblem(test_car(), c, SimOptions{false, 298.15}).evaluate();
+    const auto warm = ConventionalProblem(test_car(), c, hot()).evaluate();
+    CHECK(cold.totals.fuel_kg > warm.totals.fuel_kg * 1.01);
+    CHECK(cold.totals.final_engine_temperature_k > 298.15 + 10);
+    CHECK(cold.audit.closure_rel() < 1e-12);
+}
+
+TEST_CASE("a car that cannot follow the cycle reports energy not supplied") {
+    // 100 km/h up 30 %: far beyond 150 N·m.
+    const auto r = ConventionalProblem(test_car(), constant(100, 61, 30), hot()).evaluate();
+    CHECK(r.totals.energy_not_supplied_pct > 10);
+    CHECK(std::isfinite(r.totals.fuel_kg));
+    CHECK(r.audit.closure_rel() < 1e-12);
+}
+
+TEST_CASE("overrun: fuel cut off in gear, brakes take the rest") {
+    std::vector<double> v;
+    for (int k = 0; k <= 20; ++k) v.push_back((100.0 - 4.0 * k) / 3.6);  // −1.11 m/s²
+    const ConventionalProblem p(test_car(), Cycle::from_speeds("brake", 1.0, v), hot());
+    History h;
+    const auto r = p.simulate(h);
+    int cut = 0;
+    for (int k = 0; k < p.steps(); ++k) {
+        CHECK(h.brake_power_w[static_cast<std::size_t>(k)] >= -1e-9);
+        const auto i = static_cast<std::size_t>(k);
+        if (h.engine_mode[i] != static_cast<int>(EngineMode::drive)) continue;
+        if (h.brake_power_w[i] > 1e-9) {  // braking harder than the engine drags: fuel cut, motoring torque
+            CHECK(h.fuel_rate_kg_s[i] == 0.0);
+            CHECK(h.engine_torque_nm[i] == Approx(-20.0));
+            ++cut;
+        } else {  // gentle deceleration: the engine alone holds the trace
+            CHECK(h.engine_torque_nm[i] > -20.0);
+        }
+    }
+    CHECK(cut > 10);
+    CHECK(r.audit.friction_brakes > 0);
+    CHECK(r.audit.closure_rel() < 1e-12);
+}
+
+TEST_CASE("launch: the clutch slips below its engage speed and the slip is a loss") {
+    std::vector<double> v;
+    for (int k = 0; k <= 10; ++k) v.push_back(k * 1.0 / 3.6 * 3.0);
+    const ConventionalProblem p(test_car(), Cycle::from_speeds("launch", 1.0, v), hot());
+    History h;
+    const auto r = p.simulate(h);
+    CHECK(h.engine_mode[0] == static_cast<int>(EngineMode::slip));
+    CHECK(h.engine_speed_rad_s[0] == Approx(units::rpm_to_rad_s(1000)));
+    CHECK(r.audit.clutch_slip > 0);
+    CHECK(r.audit.closure_rel() < 1e-12);
+}
+
+TEST_CASE("evaluate and simulate agree, repeated evaluations are identical") {
+    const ConventionalProblem p(test_car(), Cycle::load(test::source("cycles/nedc.csv")));
+    History h;
+    const auto a = p.evaluate(), b = p.simulate(h), c = p.evaluate();
+    CHECK(a.totals.fuel_kg == b.totals.fuel_kg);
+    CHECK(a.totals.fuel_kg == c.totals.fuel_kg);
+    double sum = 0;
+    for (double f : h.fuel_rate_kg_s) sum += f;
+    CHECK(sum == Approx(a.totals.fuel_kg));
+}
+
+TEST_CASE("energy audit closes on every shipped cycle for every preset, cold and hot") {
+    data::set_root(test::source(""));
+    for (const auto& v : data::vehicle_presets()) {
+        const auto car = ConventionalCar::load(data::vehicle_path(v));
+        for (const auto& c : data::cycle_presets()) {
+            const auto cycle = Cycle::load(data::cycle_path(c));
+            for (bool warm : {false, true}) {
+                const auto r = ConventionalProblem(car, cycle, SimOptions{warm, 298.15}).evaluate();
+                INFO(v << " / " << c << (warm ? " hot" : " cold"));
+                CHECK(r.audit.closure_rel() < 1e-9);
+                CHECK(r.audit.friction_brakes >= 0);
+                CHECK(r.audit.gearbox_losses > 0);
+                // A cycle from rest to rest stores no kinetic energy.
+                CHECK(std::abs(r.audit.kinetic) < 1e-6 * r.audit.fuel_chemical);
+                CHECK(r.audit.rolling == Approx(car.body.rolling_resistance * car.body.mass_kg * units::g *
+                                                cycle.distance()));
+            }
+        }
+    }
+}
+
+TEST_CASE("Stop&Start saves fuel on NEDC") {
+    data::set_root(test::source(""));
+    const auto cycle = Cycle::load(data::cycle_path("nedc"));
+    for (std::string v : {"conventional-ci", "conventional-si"}) {
+        const double base = ConventionalProblem(ConventionalCar::load(data::vehicle_path(v)), cycle).evaluate().totals.fuel_kg;
+        const double ss =
+            ConventionalProblem(ConventionalCar::load(data::vehicle_path(v + "-ss")), cycle).evaluate().totals.fuel_kg;
+        CHECK(ss < base * 0.99);
+    }
+}
