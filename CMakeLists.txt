@@ -21,7 +21,12 @@ endif()
 
 option(HEV_WERROR "Treat compiler warnings as errors" OFF)
 option(HEV_BUILD_TESTS "Build the ctest suites" ON)
-option(HEV_BUILD_PYTHON "Build the pybind11 module hevcpp._core" ${SKBUILD})
+if(SKBUILD)
+  set(hev_python_default ON)
+else()
+  set(hev_python_default OFF)
+endif()
+option(HEV_BUILD_PYTHON "Build the pybind11 module hevcpp._core" ${hev_python_default})
 
 # A missing system library stops here with the Debian package that provides it.
 macro(hev_require pkg debian)

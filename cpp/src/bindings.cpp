@@ -39,8 +39,8 @@ py::array_t<double> array(const std::vector<double>& v) { return py::array_t<dou
 PYBIND11_MODULE(_core, m) {
     m.doc() = R"doc(Compiled core of hevcpp: components, cycles, powertrains and the fast kernel.)doc";
     m.attr("__version__") = HEV_VERSION;
-    static py::exception<InputError> input_error(m, "InputError", PyExc_ValueError);
-    input_error.doc() = "Bad input data; the message reads FILE: FIELD: RULE.";
+    py::register_exception<InputError>(m, "InputError", PyExc_ValueError).doc() =
+        "Bad input data; the message reads FILE: FIELD: RULE.";
 
     m.def("set_data_root", &data::set_root, py::arg("root"), "Folder holding the shipped maps/ and cycles/.");
     m.def("data_root", &data::root);

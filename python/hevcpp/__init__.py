@@ -22,8 +22,10 @@ from ._core import (
     SimOptions,
     Totals,
     __version__,
+    cycle_path,
     cycle_presets,
     data_root,
+    vehicle_path,
     vehicle_presets,
 )
 from .simulation import Run, load_cycle, load_vehicle, simulate
@@ -45,10 +47,12 @@ __all__ = [
     "SimOptions",
     "Totals",
     "__version__",
+    "cycle_path",
     "cycle_presets",
     "data_root",
     "load_cycle",
     "load_vehicle",
     "simulate",
+    "vehicle_path",
     "vehicle_presets",
 ]

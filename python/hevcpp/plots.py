@@ -1,0 +1,75 @@
+"""Plots people would rather look at than read: the speed trace and the engine operating points.
+
+Every function takes a :class:`hevcpp.Run` and returns the matplotlib Figure, leaving saving
+and showing to the caller.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .simulation import Run
+
+RPM_PER_RAD_S = 30.0 / np.pi
+
+
+def _figure(**kwargs):
+    import matplotlib.pyplot as plt
+
+    return plt.figure(**kwargs)
+
+
+def speed_trace(run: Run):
+    """Vehicle speed [km/h], gear and engine speed over time."""
+    if run.history is None:
+        raise ValueError("speed_trace needs a run with history (simulate(..., history=True))")
+    h = run.history
+    fig = _figure(figsize=(10, 5.5))
+    ax_v, ax_g = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    ax_v.plot(h.time_s, h.speed_m_s * 3.6, color="black", lw=1.2, label="speed")
+    ax_v.set_ylabel("speed [km/h]")
+    ax_v.set_title(f"{run.car.name} on {run.cycle.name}")
+    ax_e = ax_v.twinx()
+    ax_e.plot(h.time_s, h.engine_speed_rad_s * RPM_PER_RAD_S, color="tab:red", lw=0.8, alpha=0.7)
+    ax_e.set_ylabel("engine speed [rpm]", color="tab:red")
+    ax_g.step(h.time_s, h.gear, where="post", color="tab:blue", lw=1.0)
+    ax_g.set_ylabel("gear (0 = neutral)")
+    ax_g.set_xlabel("time [s]")
+    fig.tight_layout()
+    return fig
+
+
+def operating_points(run: Run, levels: int = 12):
+    """Engine operating points over the BSFC map, each point weighted by its time (thesis Fig. 4.4)."""
+    if run.history is None:
+        raise ValueError("operating_points needs a run with history (simulate(..., history=True))")
+    engine = run.car.engine
+    speed, torque = engine.speed_axis, engine.torque_axis
+    fuel = engine.fuel_map_kg_s
+    w, t = np.meshgrid(speed, torque, indexing="ij")
+    power = w * t
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bsfc = np.where(power > 1.0, fuel * 3.6e9 / power, np.nan)  # g/kWh
+    full_load = engine.full_load_torque
+    bsfc[t > full_load[:, None]] = np.nan
+
+    fig = _figure(figsize=(8, 5.5))
+    ax = fig.add_subplot()
+    finite = bsfc[np.isfinite(bsfc)]
+    lo = float(np.nanmin(finite))
+    contour = ax.contour(speed * RPM_PER_RAD_S, torque, bsfc.T,
+                         levels=np.linspace(lo, min(lo * 2.0, float(np.nanmax(finite))), levels),
+                         cmap="viridis_r", linewidths=0.8)
+    ax.clabel(contour, fmt="%.0f", fontsize=7)
+    ax.plot(speed * RPM_PER_RAD_S, full_load, color="black", lw=1.5, label="full load")
+    ax.plot(speed * RPM_PER_RAD_S, engine.motoring_torque, color="gray", lw=1.0, ls="--", label="motoring")
+    h = run.history
+    running = h.engine_mode != 0
+    pts_w = h.engine_speed_rad_s[running] * RPM_PER_RAD_S
+    pts_t = h.engine_torque_nm[running]
+    ax.scatter(pts_w, pts_t, s=6, color="tab:red", alpha=0.35, label="operating points (1 s each)")
+    ax.set_xlabel("engine speed [rpm]")
+    ax.set_ylabel("brake torque [N·m]")
+    ax.set_title(f"{engine.name}: BSFC [g/kWh] and operating points on {run.cycle.name}")
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    return fig
