@@ -36,17 +36,19 @@ Axis::Axis(std::vector<double> points, const std::string& what) : x_(std::move(p
 AxisPos Axis::locate(double x, OutOfRange policy) const noexcept {
     const int last_cell = static_cast<int>(x_.size()) - 2;
     int i;
+    double w;
     if (uniform_) {
+        // Arithmetic location; compare in floating point so that a huge or NaN argument never
+        // overflows int. The cell fraction needs no division on a uniform axis.
         const double s = (x - x_.front()) * inv_step_;
-        // Compare in floating point first so that a huge or NaN argument never overflows int.
         i = s <= 0.0 ? 0 : (s >= last_cell ? last_cell : static_cast<int>(s));
+        w = s - i;
     } else {
         auto it = std::upper_bound(x_.begin() + 1, x_.end() - 1, x);
         i = static_cast<int>(it - x_.begin()) - 1;
+        const double x0 = x_[static_cast<std::size_t>(i)];
+        w = (x - x0) / (x_[static_cast<std::size_t>(i) + 1] - x0);
     }
-    const double x0 = x_[static_cast<std::size_t>(i)];
-    const double x1 = x_[static_cast<std::size_t>(i) + 1];
-    double w = (x - x0) / (x1 - x0);
     if (policy == OutOfRange::clamp) w = std::clamp(w, 0.0, 1.0);
     return {i, w};
 }

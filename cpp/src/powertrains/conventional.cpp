@@ -182,6 +182,7 @@ void ConventionalProblem::build() {
         s.p_engine_fixed += car_.auxiliary_power + 0.5 * e.inertia * (we1 * we1 - we0 * we0) / dt;
         auxiliary_energy_ += car_.auxiliary_power * dt;
         s.w_e = std::clamp(0.5 * (we0 + we1), e.min_speed(), e.max_speed());
+        s.inv_w_e = 1.0 / s.w_e;
         s.speed_pos = e.fuel.x().locate(s.w_e, OutOfRange::clamp);
         s.t_max = e.max_torque(s.w_e);
         s.t_mot = e.motoring_torque(s.w_e);
@@ -212,6 +213,9 @@ void ConventionalProblem::build() {
     }
     for (auto& s : steps_) {
         s.gb_conductance = gb.conductance(s.v);
+        s.inv_gb_conductance = 1.0 / s.gb_conductance;
+        s.gb_engine_share = gb.thermal.engine_conductance_w_per_k * s.inv_gb_conductance;
+        s.gb_air_share = 1.0 - s.gb_engine_share;
         s.gb_decay = std::exp(-s.gb_conductance * dt / gb.thermal.thermal_capacity_j_per_k);
     }
     const double m_eq = car_.body.equivalent_mass();
@@ -238,7 +242,7 @@ Result ConventionalProblem::run(History* h) const {
     const double amb = options_.ambient_k;
     const double x_heat = e.warmup.heat_fraction;
     const double h_ice = e.warmup.heat_loss_w_per_k;
-    const double k1 = gb.thermal.engine_conductance_w_per_k;
+    const double inv_h_ice = h_ice > 0 ? 1.0 / h_ice : 0.0;
     const double th_warm = e.warmup.warm_temperature_k;
     const Axis& torque_axis = e.fuel.y();
 
@@ -256,14 +260,15 @@ Result ConventionalProblem::run(History* h) const {
             not_supplied += std::max(s.p_wheel, 0.0) * dt;
         }
         if (s.mode != EngineMode::off) {
-            const double fr = s.t_fr_extra * friction_factor_(th_e);
+            // Once warm the thermostat holds θ_warm and the cold-friction term vanishes.
+            const double fr = th_e < th_warm ? s.t_fr_extra * friction_factor_(th_e) : 0.0;
             double p_mesh = 0, t_req;
             if (s.mode == EngineMode::idle) {
-                t_req = s.p_engine_fixed / s.w_e;
+                t_req = s.p_engine_fixed * s.inv_w_e;
             } else {
                 eps = Gearbox::blend(s.eps_1, s.eps_2, gearbox_weight_(th_gb, OutOfRange::linear));
                 p_mesh = s.p_gear >= 0 ? s.p_gear / eps : s.p_gear * eps;
-                t_req = ((p_mesh + s.p_in_inertia) * s.slip + s.p_engine_fixed) / s.w_e;
+                t_req = ((p_mesh + s.p_in_inertia) * s.slip + s.p_engine_fixed) * s.inv_w_e;
             }
             const double t_mot = s.t_mot - fr;
             torque = t_req;
@@ -321,13 +326,13 @@ Result ConventionalProblem::run(History* h) const {
         const double heat = x_heat * (fuel * lhv - p_e);
         double th_e_next;
         if (h_ice > 0) {
-            const double eq = amb + heat / h_ice;
+            const double eq = amb + heat * inv_h_ice;
             th_e_next = eq + (th_e - eq) * engine_decay_;
         } else {
             th_e_next = th_e + heat * dt / e.warmup.thermal_capacity_j_per_k;
         }
         th_e_next = std::min(th_e_next, std::max(th_e, th_warm));
-        const double eq_gb = (k1 * th_e + (s.gb_conductance - k1) * amb + p_gb_loss) / s.gb_conductance;
+        const double eq_gb = s.gb_engine_share * th_e + s.gb_air_share * amb + p_gb_loss * s.inv_gb_conductance;
         th_gb = eq_gb + (th_gb - eq_gb) * s.gb_decay;
         th_e = th_e_next;
     }

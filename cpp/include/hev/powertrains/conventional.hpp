@@ -75,6 +75,7 @@ public:
     /// One step of precomputed demand (public for tests and the forward mode).
     struct Step {
         double w_e = 0;             ///< mean engine speed [rad/s] (0 when off)
+        double inv_w_e = 0;         ///< 1/w_e (the kernel multiplies instead of dividing)
         AxisPos speed_pos;          ///< w_e on the engine map's speed axis
         double t_max = 0, t_mot = 0, t_fr_extra = 0;  ///< full load, motoring, cold extra friction at w_e [N·m]
         double p_engine_fixed = 0;  ///< auxiliaries + engine rotational power + speed-jump supply [W]
@@ -84,6 +85,9 @@ public:
         double eps_1 = 1, eps_2 = 1;///< gearbox efficiency at θ_1 and θ_2
         double slip = 1;            ///< ω_e/ω_in (> 1 while the launch clutch slips)
         double gb_conductance = 0;  ///< k_1 + k_3 + k_4(v) [W/K]
+        double gb_air_share = 0;    ///< (k_3 + k_4(v))/G: the ambient's weight in the equilibrium
+        double gb_engine_share = 0; ///< k_1/G
+        double inv_gb_conductance = 0;
         double gb_decay = 1;        ///< exp(−G·dt/C_gb)
         double v = 0;               ///< mean speed [m/s]
         int gear = 0;               ///< from 1, 0 = neutral
