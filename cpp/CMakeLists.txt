@@ -10,7 +10,12 @@ add_library(hevcore STATIC
   src/components/battery.cpp
   src/components/gearbox.cpp
   src/components/vehicle.cpp
+  src/vehicle_reader.cpp
+  src/powertrains/driveline.cpp
   src/powertrains/conventional.cpp
+  src/powertrains/oop.cpp
+  src/forward/driver.cpp
+  src/forward/cvode.cpp
 )
 target_include_directories(hevcore PUBLIC include)
 target_compile_options(hevcore PRIVATE ${HEV_WARNINGS})

@@ -10,7 +10,7 @@ double EnergyAudit::closure_rel() const {
     // car coasts on its own momentum (sources can then be zero).
     double turnover = 0;
     for (double t : {engine_losses, auxiliaries, speed_changes, clutch_slip, gearbox_losses, final_drive_losses,
-                     friction_brakes, rolling, aero, potential, kinetic, rotational})
+                     machine_losses, battery_losses, friction_brakes, rolling, aero, potential, kinetic, rotational})
         turnover += std::abs(t);
     const double scale = std::max(sources(), 0.5 * turnover);
     return scale > 0 ? std::abs(residual()) / scale : 0.0;
@@ -19,7 +19,8 @@ double EnergyAudit::closure_rel() const {
 void History::resize(std::size_t n) {
     for (auto* v : {&time_s, &speed_m_s, &wheel_power_w, &brake_power_w, &engine_speed_rad_s, &engine_torque_nm,
                     &fuel_rate_kg_s, &nox_rate_kg_s, &engine_temperature_k, &gearbox_temperature_k,
-                    &gearbox_efficiency})
+                    &gearbox_efficiency, &machine_power_w, &machine_electric_power_w, &battery_power_w, &soc,
+                    &battery_temperature_k})
         v->assign(n, 0.0);
     gear.assign(n, 0);
     engine_mode.assign(n, 0);

@@ -29,6 +29,8 @@ struct EnergyAudit {
     double clutch_slip = 0;          ///< launch clutch
     double gearbox_losses = 0;
     double final_drive_losses = 0;
+    double machine_losses = 0;       ///< electric machines (and inverters): |P_elec − P_mech|
+    double battery_losses = 0;       ///< (V_oc − V)·i: ohmic and charge-transfer
     double friction_brakes = 0;
     double rolling = 0;
     double aero = 0;
@@ -40,7 +42,7 @@ struct EnergyAudit {
     double sources() const { return fuel_chemical + battery_chemical + not_supplied; }
     double sinks() const {
         return engine_losses + auxiliaries + speed_changes + clutch_slip + gearbox_losses + final_drive_losses +
-               friction_brakes + rolling + aero + potential + kinetic + rotational;
+               machine_losses + battery_losses + friction_brakes + rolling + aero + potential + kinetic + rotational;
     }
     double residual() const { return sources() - sinks(); }
     /// |residual| / max(sources, half the sum of |terms|)
@@ -71,6 +73,7 @@ struct History {
     std::vector<double> time_s, speed_m_s, wheel_power_w, brake_power_w;
     std::vector<double> engine_speed_rad_s, engine_torque_nm, fuel_rate_kg_s, nox_rate_kg_s;
     std::vector<double> engine_temperature_k, gearbox_temperature_k, gearbox_efficiency;
+    std::vector<double> machine_power_w, machine_electric_power_w, battery_power_w, soc, battery_temperature_k;
     std::vector<int> gear;           ///< from 1; 0 = neutral
     std::vector<int> engine_mode;    ///< EngineMode
     void resize(std::size_t n);

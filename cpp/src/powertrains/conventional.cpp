@@ -3,32 +3,14 @@
 #include <algorithm>
 #include <cmath>
 
-#include "../json_reader.hpp"
+#include "../vehicle_reader.hpp"
+#include "driveline.hpp"
 #include "hev/errors.hpp"
 #include "hev/units.hpp"
 
 namespace hev {
 
 namespace {
-
-template <class Component>
-Component load_component(const io::JsonReader& r, const std::string& key) {
-    const auto p = r.path(key);
-    if (!std::filesystem::exists(p)) r.fail(key, "refers to a file that does not exist: " + p.string());
-    return Component::load(p);
-}
-
-/// A function of temperature tabulated on a uniform 0.05 K grid (the kernel's lookups are O(1)).
-template <class F>
-Table1D tabulate(double from, double to, F f) {
-    const int n = static_cast<int>(std::ceil((to - from) / 0.05)) + 1;
-    std::vector<double> x(static_cast<std::size_t>(n)), y(static_cast<std::size_t>(n));
-    for (int i = 0; i < n; ++i) {
-        x[static_cast<std::size_t>(i)] = from + (to - from) * i / (n - 1);
-        y[static_cast<std::size_t>(i)] = f(x[static_cast<std::size_t>(i)]);
-    }
-    return Table1D(Axis(std::move(x)), std::move(y));
-}
 
 double co2_per_litre(FuelType f) { return f == FuelType::diesel ? 2640.0 : 2340.0; }  // SPEC §7 [g/l]
 
@@ -37,37 +19,9 @@ double co2_per_litre(FuelType f) { return f == FuelType::diesel ? 2640.0 : 2340.
 ConventionalCar ConventionalCar::load(const std::filesystem::path& path) {
     auto r = io::JsonReader::open(path);
     r.expect_format("hevcpp-vehicle", 1);
-    ConventionalCar c;
-    c.name = r.has("name") ? r.text("name") : path.stem().string();
     r.choice("architecture", {"conventional"});
-    c.body.mass_kg = r.positive("mass_kg");
-    c.body.cw_a_m2 = r.positive("cw_a_m2");
-    c.body.rolling_resistance = r.non_negative("rolling_resistance");
-    c.body.air_density = r.positive("air_density_kg_per_m3");
-    c.engine = load_component<Engine>(r, "engine");
-    c.gearbox = load_component<Gearbox>(r, "gearbox");
-    c.wheel = load_component<Wheel>(r, "wheel");
-    c.wheel_count = r.integer("wheel_count", 1);
-    c.final_drive_ratio = r.positive("final_drive_ratio");
-    c.final_drive_efficiency = r.fraction("final_drive_efficiency");
-    c.auxiliary_power = r.non_negative("auxiliary_power_w");
-    c.stop_start = r.boolean("stop_start");
-    const auto s = r.object("shift_schedule");
-    c.shift.min_engine_speed = units::rpm_to_rad_s(s.positive("min_engine_speed_rpm"));
-    c.shift.max_load_fraction = s.fraction("max_load_fraction");
-    s.finish();
-    const auto l = r.object("launch");
-    c.clutch_engage_speed = units::rpm_to_rad_s(l.positive("clutch_engage_speed_rpm"));
-    if (c.clutch_engage_speed < c.engine.idle_speed)
-        l.fail("clutch_engage_speed_rpm", "must be at or above the engine's idle speed");
-    l.finish();
-    c.fuel_cutoff_min_speed = units::rpm_to_rad_s(r.non_negative("fuel_cutoff_min_speed_rpm"));
+    auto c = io::read_drivetrain(r, path);
     r.finish();
-    // Gearbox output and final drive always turn with the wheels: lumped into M_eq.
-    const double radius = c.wheel.dynamic_radius;
-    c.body.wheel_inertia_mass =
-        (c.wheel_count * c.wheel.inertia + c.gearbox.output_inertia * c.final_drive_ratio * c.final_drive_ratio) /
-        (radius * radius);
     return c;
 }
 
@@ -93,33 +47,13 @@ void ConventionalProblem::build() {
     steps_.assign(static_cast<std::size_t>(n), Step{});
 
     const auto& wu = e.warmup;
-    friction_factor_ = tabulate(std::min(150.0, options_.ambient_k), wu.warm_temperature_k,
+    friction_factor_ = detail::tabulate(std::min(150.0, options_.ambient_k), wu.warm_temperature_k,
                                 [&](double th) { return e.cold_friction_factor(th); });
-    gearbox_weight_ = tabulate(150.0, 500.0, [&](double th) { return gb.temperature_weight(th); });
+    gearbox_weight_ = detail::tabulate(150.0, 500.0, [&](double th) { return gb.temperature_weight(th); });
     engine_decay_ = e.temperature_decay(dt);
 
     auto w_in_at = [&](int g, double v) { return v / radius * car_.overall_ratio(g); };
-    auto engine_load_ok = [&](int g, double v, double p_wheel) {
-        const double w = w_in_at(g, v);
-        const double p = std::max(p_wheel, 0.0) / (eps_fd * 0.95) + car_.auxiliary_power;
-        return p / w <= car_.shift.max_load_fraction * e.max_torque(w);
-    };
-    auto schedule = [&](double v, double p_wheel) {
-        for (int g = gb.gears() - 1; g >= 0; --g) {
-            const double w = w_in_at(g, v);
-            if (w <= e.max_speed() && w >= car_.shift.min_engine_speed && engine_load_ok(g, v, p_wheel)) return g;
-        }
-        if (w_in_at(0, v) < car_.shift.min_engine_speed) return 0;  // launch speeds
-        int best = 0;  // too much load for the schedule: the gear with most power
-        double best_p = -1;
-        for (int g = 0; g < gb.gears(); ++g) {
-            const double w = w_in_at(g, v);
-            if (w < e.idle_speed || w > e.max_speed()) continue;
-            const double p = e.max_torque(w) * w;
-            if (p > best_p) best_p = p, best = g;
-        }
-        return best;
-    };
+    auto schedule = [&](double v, double p_wheel) { return detail::schedule_gear(car_, v, p_wheel); };
 
     fixed_audit_ = {};
     required_energy_ = auxiliary_energy_ = 0;

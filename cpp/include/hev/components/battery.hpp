@@ -87,4 +87,31 @@ private:
     double series_over_parallel_ = 1;
 };
 
+/// The pack prepared for a fixed step dt: pack-level tables on the cell's grid (the RC decay
+/// exp(−dt/(R_ct·C_dl)) tabulated too), so that a kernel step costs two axis locations, four
+/// bilinear lookups and one square root. Same equations as Battery::advance.
+class PackKernel {
+public:
+    PackKernel(const Battery& battery, double dt, double ambient_k);
+
+    struct Limits {
+        double discharge = 0;  ///< largest terminal power now [W]
+        double charge = 0;     ///< largest charging power magnitude now [W]
+    };
+    /// Power limits at the state: ratings × derating, and the circuit's e²/(4R).
+    Limits limits(const Battery::State& s) const noexcept;
+    /// Advances `s` by one step at terminal power P (clipped to the circuit's limit, returned
+    /// in `out.feasible`); fills current, OCV, chemical power and heat.
+    void advance(Battery::State& s, double power, Battery::Step& out) const noexcept;
+
+private:
+    double dt_, ambient_;
+    Table2D ocv_, r_ohm_, r_ct_, decay_;   // over temperature × SOC, pack level
+    double inv_capacity_ = 0;              // 1/Q [1/C]
+    double rated_discharge_ = 0, rated_charge_ = 0;
+    double inv_heat_capacity_ = 0;
+    double fan_on_k_ = 0, fan_h_ = 0, passive_h_ = 0, fan_decay_ = 1, passive_decay_ = 1;
+    double soc_min_ = 0, soc_max_ = 1, inv_soc_band_ = 0, temp_max_ = 0, inv_temp_band_ = 0;
+};
+
 }  // namespace hev

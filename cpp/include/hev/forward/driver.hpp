@@ -20,8 +20,8 @@
 namespace hev {
 
 struct DriverGains {
-    double proportional = 0.5;     ///< c_1 [1/(m/s)]
-    double integral = 0.1;         ///< c_2 [1/m]
+    double proportional = 1.0;     ///< c_1 [1/(m/s)]
+    double integral = 0.5;         ///< c_2 [1/m]
     double tracking_time_s = 1.0;  ///< T_t, the back-calculation time constant [s]
     bool feed_forward = true;      ///< add u_ff from the trace's road load
 };

@@ -1,0 +1,42 @@
+#include "driveline.hpp"
+
+#include <algorithm>
+
+namespace hev::detail {
+
+int schedule_gear(const ConventionalCar& car, double v, double p_wheel) {
+    const auto& e = car.engine;
+    const auto& gb = car.gearbox;
+    const double radius = car.wheel.dynamic_radius;
+    auto w_in = [&](int g) { return v / radius * car.overall_ratio(g); };
+    auto load_ok = [&](int g) {
+        const double w = w_in(g);
+        const double p = std::max(p_wheel, 0.0) / (car.final_drive_efficiency * 0.95) + car.auxiliary_power;
+        return p / w <= car.shift.max_load_fraction * e.max_torque(w);
+    };
+    for (int g = gb.gears() - 1; g >= 0; --g) {
+        const double w = w_in(g);
+        if (w <= e.max_speed() && w >= car.shift.min_engine_speed && load_ok(g)) return g;
+    }
+    if (w_in(0) < car.shift.min_engine_speed) return 0;  // launch speeds
+    int best = 0;
+    double best_p = -1;
+    for (int g = 0; g < gb.gears(); ++g) {
+        const double w = w_in(g);
+        if (w < e.idle_speed || w > e.max_speed()) continue;
+        const double p = e.max_torque(w) * w;
+        if (p > best_p) best_p = p, best = g;
+    }
+    return best;
+}
+
+double gear_efficiency(const Table2D& map, double w_in, double p_gear, double extra_power) {
+    double eps = 0.95;
+    for (int it = 0; it < 6; ++it) {
+        const double p_mesh = p_gear >= 0 ? p_gear / eps : p_gear * eps;
+        eps = map(w_in, std::abs(p_mesh + extra_power) / w_in);
+    }
+    return eps;
+}
+
+}  // namespace hev::detail

@@ -1,0 +1,33 @@
+#pragma once
+// Per-cycle demand computations that every powertrain with the manual gearbox shares.
+// Internal to the powertrain implementations.
+#include <cmath>
+#include <vector>
+
+#include "hev/powertrains/conventional.hpp"
+
+namespace hev::detail {
+
+/// The gear schedule of docs/models.md: highest gear keeping the engine above the shift speed
+/// with torque within the load fraction; first gear at launch speeds; the gear with most power
+/// when none meets the load. Gears count from 0.
+int schedule_gear(const ConventionalCar& car, double v, double p_wheel);
+
+/// Gearbox efficiency at one reference map for mesh power flowing out at p_gear (reverse when
+/// negative), with `extra_power` on the input shaft: the fixed point of the map over input
+/// torque T_in = |p_mesh(ε) + extra|/ω_in.
+double gear_efficiency(const Table2D& map, double w_in, double p_gear, double extra_power);
+
+/// A function of temperature tabulated on a uniform 0.05 K grid (O(1) lookups in kernels).
+template <class F>
+Table1D tabulate(double from, double to, F f) {
+    const int n = static_cast<int>(std::ceil((to - from) / 0.05)) + 1;
+    std::vector<double> x(static_cast<std::size_t>(n)), y(static_cast<std::size_t>(n));
+    for (int i = 0; i < n; ++i) {
+        x[static_cast<std::size_t>(i)] = from + (to - from) * i / (n - 1);
+        y[static_cast<std::size_t>(i)] = f(x[static_cast<std::size_t>(i)]);
+    }
+    return Table1D(Axis(std::move(x)), std::move(y));
+}
+
+}  // namespace hev::detail
