@@ -4,6 +4,7 @@ add_library(hevcore STATIC
   src/json_reader.cpp
   src/cycle.cpp
   src/kernel.cpp
+  src/simulation.cpp
   src/data.cpp
   src/components/engine.cpp
   src/components/machine.cpp
@@ -13,6 +14,8 @@ add_library(hevcore STATIC
   src/vehicle_reader.cpp
   src/powertrains/driveline.cpp
   src/powertrains/conventional.cpp
+  src/powertrains/hybrid.cpp
+  src/powertrains/parallel.cpp
   src/powertrains/oop.cpp
   src/forward/driver.cpp
   src/forward/cvode.cpp

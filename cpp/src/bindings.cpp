@@ -2,6 +2,7 @@
 // presets, plots and conveniences. InputError arrives as hevcpp.InputError (a ValueError).
 #include <pybind11/numpy.h>
 #include <chrono>
+#include <span>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 #include <pybind11/stl/filesystem.h>
@@ -12,6 +13,8 @@
 #include "hev/errors.hpp"
 #include "hev/kernel.hpp"
 #include "hev/powertrains/conventional.hpp"
+#include "hev/powertrains/parallel.hpp"
+#include "hev/simulation.hpp"
 
 namespace py = pybind11;
 using namespace hev;
@@ -115,7 +118,7 @@ PYBIND11_MODULE(_core, m) {
 #define HEV_FIELD(f) .def_readonly(#f, &EnergyAudit::f)
         HEV_FIELD(fuel_chemical) HEV_FIELD(battery_chemical) HEV_FIELD(not_supplied) HEV_FIELD(engine_losses)
         HEV_FIELD(auxiliaries) HEV_FIELD(speed_changes) HEV_FIELD(clutch_slip) HEV_FIELD(gearbox_losses)
-        HEV_FIELD(final_drive_losses) HEV_FIELD(friction_brakes) HEV_FIELD(rolling) HEV_FIELD(aero)
+        HEV_FIELD(final_drive_losses) HEV_FIELD(machine_losses) HEV_FIELD(battery_losses) HEV_FIELD(friction_brakes) HEV_FIELD(rolling) HEV_FIELD(aero)
         HEV_FIELD(potential) HEV_FIELD(kinetic) HEV_FIELD(rotational)
 #undef HEV_FIELD
         .def_property_readonly("sources", &EnergyAudit::sources)
@@ -139,7 +142,8 @@ PYBIND11_MODULE(_core, m) {
         HEV_FIELD(time_s) HEV_FIELD(speed_m_s) HEV_FIELD(wheel_power_w) HEV_FIELD(brake_power_w)
         HEV_FIELD(engine_speed_rad_s) HEV_FIELD(engine_torque_nm) HEV_FIELD(fuel_rate_kg_s) HEV_FIELD(nox_rate_kg_s)
         HEV_FIELD(engine_temperature_k) HEV_FIELD(gearbox_temperature_k) HEV_FIELD(gearbox_efficiency)
-        HEV_FIELD(gear) HEV_FIELD(engine_mode)
+        HEV_FIELD(gear) HEV_FIELD(engine_mode) HEV_FIELD(machine_power_w) HEV_FIELD(machine_electric_power_w)
+        HEV_FIELD(battery_power_w) HEV_FIELD(soc) HEV_FIELD(battery_temperature_k)
 #undef HEV_FIELD
         ;
 
@@ -185,4 +189,132 @@ PYBIND11_MODULE(_core, m) {
         .def_property_readonly("car", &ConventionalProblem::car)
         .def_property_readonly("cycle", &ConventionalProblem::cycle)
         .def_property_readonly("gears", &ConventionalProblem::gears);
+
+    py::enum_<Architecture>(m, "Architecture")
+        .value("conventional", Architecture::conventional)
+        .value("parallel", Architecture::parallel)
+        .value("series", Architecture::series);
+    m.def("architecture_of", &architecture_of, py::arg("vehicle_file"));
+
+    py::class_<Run>(m, "Run", "A vehicle over a cycle with its default strategy.")
+        .def_readonly("vehicle", &Run::vehicle)
+        .def_readonly("architecture", &Run::architecture)
+        .def_readonly("result", &Run::result)
+        .def_readonly("history", &Run::history);
+    m.def("simulate_default", &simulate_default, py::arg("vehicle_file"), py::arg("cycle"), py::arg("options"),
+          py::arg("with_history") = true, py::call_guard<py::gil_scoped_release>(),
+          "Simulates a vehicle file with its default strategy (conventional rules or the hybrid rule-based one).");
+
+    py::class_<Objective>(m, "Objective", "J = w_1·M_fuel + w_2·M_NOx + w_3·ΔSOC + w_4·ΔE_req (Eq. 3.16), masses in g.")
+        .def(py::init<>())
+        .def_readwrite("fuel_weight", &Objective::fuel_weight)
+        .def_readwrite("nox_weight", &Objective::nox_weight)
+        .def_readwrite("soc_weight", &Objective::soc_weight)
+        .def_readwrite("not_supplied_weight", &Objective::not_supplied_weight)
+        .def_readwrite("soc_target", &Objective::soc_target)
+        .def_readwrite("soc_tolerance", &Objective::soc_tolerance);
+
+    py::class_<HybridOptions>(m, "HybridOptions")
+        .def(py::init<>())
+        .def_readwrite("sim", &HybridOptions::sim)
+        .def_readwrite("objective", &HybridOptions::objective)
+        .def_readwrite("soc_start", &HybridOptions::soc_start)
+        .def_readwrite("hold_steps", &HybridOptions::hold_steps);
+
+    PYBIND11_NUMPY_DTYPE(Evaluation, objective, fuel_kg, nox_kg, final_soc, not_supplied_share, saturated_j);
+    py::class_<Evaluation>(m, "Evaluation", "J and its parts for one control vector.")
+        .def_readonly("objective", &Evaluation::objective)
+        .def_readonly("fuel_kg", &Evaluation::fuel_kg)
+        .def_readonly("nox_kg", &Evaluation::nox_kg)
+        .def_readonly("final_soc", &Evaluation::final_soc)
+        .def_readonly("not_supplied_share", &Evaluation::not_supplied_share)
+        .def_readonly("saturated_j", &Evaluation::saturated_j);
+
+    py::class_<ParallelRule>(m, "ParallelRule")
+        .def(py::init<>())
+        .def_readwrite("electric_below_w", &ParallelRule::electric_below_w)
+        .def_readwrite("soc_gain_w", &ParallelRule::soc_gain_w)
+        .def_readwrite("max_shift_w", &ParallelRule::max_shift_w);
+
+    py::class_<ParallelCar>(m, "ParallelCar", "P2 parallel hybrid: engine, clutch, 30 kW machine, gearbox, battery.")
+        .def_static("load", &ParallelCar::load, py::arg("path"))
+        .def_property_readonly("name", [](const ParallelCar& c) { return c.drivetrain.name; })
+        .def_property_readonly("engine", [](const ParallelCar& c) { return c.drivetrain.engine; })
+        .def_readonly("soc_start", &ParallelCar::soc_start)
+        .def_readonly("plug_in", &ParallelCar::plug_in)
+        .def_property_readonly("battery_energy_j", [](const ParallelCar& c) { return c.battery.nominal_energy_j(); });
+
+    using Controls = py::array_t<double, py::array::c_style | py::array::forcecast>;
+    auto span_of = [](const Controls& a) { return std::span<const double>(a.data(), static_cast<std::size_t>(a.size())); };
+    py::class_<ParallelProblem>(m, "ParallelProblem",
+                                "Per-cycle demand of a parallel hybrid and its kernel: evaluate control vectors of P_EM [W].")
+        .def(py::init<ParallelCar, Cycle, HybridOptions>(), py::arg("car"), py::arg("cycle"),
+             py::arg("options") = HybridOptions{})
+        .def_property_readonly("steps", &ParallelProblem::steps)
+        .def_property_readonly("dimension", &ParallelProblem::dimension)
+        .def_property_readonly("soc_start", &ParallelProblem::soc_start)
+        .def_property_readonly("soc_target", &ParallelProblem::soc_target)
+        .def_property_readonly("car", &ParallelProblem::car)
+        .def_property_readonly("cycle", &ParallelProblem::cycle)
+        .def("bounds", [](const ParallelProblem& p) { return py::make_tuple(array(p.lower_bounds()), array(p.upper_bounds())); },
+             "(lower, upper) per gene [W].")
+        .def_property_readonly("gene_of_step", [](const ParallelProblem& p) { return p.genome().gene_of_step(); })
+        .def(
+            "evaluate",
+            [span_of](const ParallelProblem& p, const Controls& u) {
+                if (u.ndim() != 1) throw InputError("controls", "shape", "must be a 1-D array");
+                const auto s = span_of(u);
+                py::gil_scoped_release release;
+                return p.evaluate(s);
+            },
+            py::arg("controls"))
+        .def(
+            "evaluate_batch",
+            [](const ParallelProblem& p, py::array_t<double, py::array::c_style> population, int threads) {
+                // The population is read in place (C-contiguous float64 required: no silent copy).
+                if (population.ndim() != 2 || population.shape(1) != p.dimension())
+                    throw InputError("population", "shape", "must be (n, " + std::to_string(p.dimension()) + ")");
+                const auto n = static_cast<std::size_t>(population.shape(0));
+                py::array_t<Evaluation> out(static_cast<py::ssize_t>(n));
+                std::span<const double> in(population.data(), static_cast<std::size_t>(population.size()));
+                std::span<Evaluation> res(out.mutable_data(), n);
+                {
+                    py::gil_scoped_release release;
+                    p.evaluate_batch(in, res, threads);
+                }
+                return out;
+            },
+            py::arg("population").noconvert(), py::arg("threads") = 0,
+            "Structured array (objective, fuel_kg, nox_kg, final_soc, not_supplied_share, saturated_j) per row.")
+        .def(
+            "simulate",
+            [span_of](const ParallelProblem& p, const Controls& u) {
+                History h;
+                Evaluation ev;
+                Result r;
+                const auto s = span_of(u);
+                {
+                    py::gil_scoped_release release;
+                    r = p.simulate(s, h, &ev);
+                }
+                return py::make_tuple(r, std::move(h), ev);
+            },
+            py::arg("controls"), "(Result, History, Evaluation)")
+        .def("evaluate_rule", &ParallelProblem::evaluate_rule, py::arg("rule") = ParallelRule{},
+             py::call_guard<py::gil_scoped_release>())
+        .def(
+            "time_evaluations",
+            [span_of](const ParallelProblem& p, const Controls& u, int repeats) {
+                std::vector<double> ns(static_cast<std::size_t>(repeats));
+                const auto s = span_of(u);
+                py::gil_scoped_release release;
+                volatile double sink = 0;
+                for (auto& t : ns) {
+                    const auto a = std::chrono::steady_clock::now();
+                    sink = sink + p.evaluate(s).objective;
+                    t = std::chrono::duration<double, std::nano>(std::chrono::steady_clock::now() - a).count();
+                }
+                return ns;
+            },
+            py::arg("controls"), py::arg("repeats"));
 }

@@ -6,6 +6,7 @@
 
 #include "hev/data.hpp"
 #include "hev/powertrains/conventional.hpp"
+#include "hev/simulation.hpp"
 #include "hev/units.hpp"
 #include "test_util.hpp"
 
@@ -125,6 +126,7 @@ TEST_CASE("evaluate and simulate agree, repeated evaluations are identical") {
 TEST_CASE("energy audit closes on every shipped cycle for every preset, cold and hot") {
     data::set_root(test::source(""));
     for (const auto& v : data::vehicle_presets()) {
+        if (architecture_of(data::vehicle_path(v)) != Architecture::conventional) continue;
         const auto car = ConventionalCar::load(data::vehicle_path(v));
         for (const auto& c : data::cycle_presets()) {
             const auto cycle = Cycle::load(data::cycle_path(c));

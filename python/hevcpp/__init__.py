@@ -11,13 +11,20 @@ from pathlib import Path
 
 from . import _core
 from ._core import (
+    Architecture,
     ConventionalCar,
     ConventionalProblem,
     Cycle,
     EnergyAudit,
     Engine,
+    Evaluation,
     History,
+    HybridOptions,
     InputError,
+    Objective,
+    ParallelCar,
+    ParallelProblem,
+    ParallelRule,
     Result,
     SimOptions,
     Totals,
@@ -28,20 +35,27 @@ from ._core import (
     vehicle_path,
     vehicle_presets,
 )
-from .simulation import Run, load_cycle, load_vehicle, simulate
+from .simulation import Run, load_cycle, load_vehicle, parallel_problem, simulate
 
 _packaged = Path(__file__).resolve().parent / "data"
 if (_packaged / "maps" / "vehicles").is_dir():
     _core.set_data_root(str(_packaged))
 
 __all__ = [
+    "Architecture",
     "ConventionalCar",
     "ConventionalProblem",
     "Cycle",
     "EnergyAudit",
     "Engine",
+    "Evaluation",
     "History",
+    "HybridOptions",
     "InputError",
+    "Objective",
+    "ParallelCar",
+    "ParallelProblem",
+    "ParallelRule",
     "Result",
     "Run",
     "SimOptions",
@@ -52,6 +66,7 @@ __all__ = [
     "data_root",
     "load_cycle",
     "load_vehicle",
+    "parallel_problem",
     "simulate",
     "vehicle_path",
     "vehicle_presets",

@@ -1,4 +1,4 @@
-"""Loading vehicles and cycles by preset name or path, and running them."""
+"""Loading vehicles and cycles by preset name or path, running them, and building hybrid problems."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -9,9 +9,16 @@ import numpy as np
 from . import _core
 
 
-def load_vehicle(name_or_path: str | PathLike) -> _core.ConventionalCar:
-    """A vehicle preset (see :func:`hevcpp.vehicle_presets`) or a vehicle JSON file."""
-    return _core.ConventionalCar.load(_core.vehicle_path(str(name_or_path)))
+def load_vehicle(name_or_path: str | PathLike):
+    """A vehicle preset (see :func:`hevcpp.vehicle_presets`) or a vehicle JSON file, as the
+    object of its architecture (:class:`ConventionalCar` or :class:`ParallelCar`)."""
+    path = _core.vehicle_path(str(name_or_path))
+    arch = _core.architecture_of(path)
+    if arch == _core.Architecture.parallel:
+        return _core.ParallelCar.load(path)
+    if arch == _core.Architecture.conventional:
+        return _core.ConventionalCar.load(path)
+    raise ValueError(f"{path}: architecture: {arch.name} vehicles cannot be loaded by this build")
 
 
 def load_cycle(name_or_path: str | PathLike | np.ndarray, dt: float = 1.0) -> _core.Cycle:
@@ -19,6 +26,8 @@ def load_cycle(name_or_path: str | PathLike | np.ndarray, dt: float = 1.0) -> _c
     if isinstance(name_or_path, np.ndarray):
         speeds = np.asarray(name_or_path, dtype=float) / 3.6
         return _core.Cycle.from_speeds("array", dt, speeds.tolist())
+    if isinstance(name_or_path, _core.Cycle):
+        return name_or_path
     return _core.Cycle.load(_core.cycle_path(str(name_or_path)))
 
 
@@ -26,18 +35,13 @@ def load_cycle(name_or_path: str | PathLike | np.ndarray, dt: float = 1.0) -> _c
 class Run:
     """One simulation: totals, energy audit and (optionally) the time history as numpy arrays."""
 
-    problem: _core.ConventionalProblem
+    vehicle: str
+    architecture: _core.Architecture
+    cycle: _core.Cycle
     totals: _core.Totals
     audit: _core.EnergyAudit
     history: _core.History | None
-
-    @property
-    def car(self) -> _core.ConventionalCar:
-        return self.problem.car
-
-    @property
-    def cycle(self) -> _core.Cycle:
-        return self.problem.cycle
+    car: object
 
     def summary(self) -> dict[str, float]:
         t = self.totals
@@ -47,18 +51,34 @@ class Run:
             "nox_mg_per_km": t.nox_mg_per_km,
             "co2_wtw_g_per_km": t.co2_wtw_g_per_km,
             "distance_km": t.distance_km,
+            "final_soc": t.final_soc,
             "energy_not_supplied_pct": t.energy_not_supplied_pct,
             "closure_rel": self.audit.closure_rel,
         }
 
 
 def simulate(vehicle, cycle, *, hot_start: bool = False, ambient_k: float = 298.15, history: bool = True) -> Run:
-    """Simulates ``vehicle`` (preset, path or loaded car) over ``cycle`` (preset, path, array or Cycle)."""
-    car = vehicle if isinstance(vehicle, _core.ConventionalCar) else load_vehicle(vehicle)
-    cyc = cycle if isinstance(cycle, _core.Cycle) else load_cycle(cycle)
-    problem = _core.ConventionalProblem(car, cyc, _core.SimOptions(hot_start=hot_start, ambient_k=ambient_k))
-    if history:
-        result, hist = problem.simulate()
-    else:
-        result, hist = problem.evaluate(), None
-    return Run(problem, result.totals, result.audit, hist)
+    """Simulates ``vehicle`` (preset or path) over ``cycle`` (preset, path, array or Cycle) with
+    its default strategy: a conventional car's driving rules, or a hybrid's rule-based strategy."""
+    path = _core.vehicle_path(str(vehicle))
+    cyc = load_cycle(cycle)
+    run = _core.simulate_default(path, cyc, _core.SimOptions(hot_start=hot_start, ambient_k=ambient_k), history)
+    result = run.result
+    return Run(run.vehicle, run.architecture, cyc, result.totals, result.audit, run.history if history else None,
+               load_vehicle(path))
+
+
+def parallel_problem(vehicle, cycle, *, hot_start: bool = False, hold_steps: int = 1,
+                     objective: _core.Objective | None = None, soc_start: float | None = None) -> _core.ParallelProblem:
+    """The optimization problem of a parallel hybrid: evaluate vectors of P_EM [W] per gene."""
+    car = vehicle if isinstance(vehicle, _core.ParallelCar) else load_vehicle(vehicle)
+    if not isinstance(car, _core.ParallelCar):
+        raise ValueError(f"{vehicle}: architecture: a parallel hybrid is needed here")
+    options = _core.HybridOptions()
+    options.sim = _core.SimOptions(hot_start=hot_start)
+    options.hold_steps = hold_steps
+    if objective is not None:
+        options.objective = objective
+    if soc_start is not None:
+        options.soc_start = soc_start
+    return _core.ParallelProblem(car, load_cycle(cycle), options)

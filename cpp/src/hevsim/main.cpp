@@ -3,6 +3,7 @@
 //   hevsim run --vehicle NAME|FILE --cycle NAME|FILE [--hot-start] [--json] [--history FILE.csv]
 //   hevsim table [--cycle NAME|FILE]... [--hot-start]
 //   hevsim list
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
@@ -12,7 +13,7 @@
 
 #include "hev/data.hpp"
 #include "hev/errors.hpp"
-#include "hev/powertrains/conventional.hpp"
+#include "hev/simulation.hpp"
 #include "hev/units.hpp"
 
 namespace {
@@ -99,21 +100,20 @@ Options parse(int argc, char** argv) {
     return o;
 }
 
-hev::ConventionalProblem problem(const std::string& vehicle, const std::string& cycle, bool hot) {
-    auto car = hev::ConventionalCar::load(hev::data::vehicle_path(vehicle));
-    auto cyc = hev::Cycle::load(hev::data::cycle_path(cycle));
+hev::Run simulate(const std::string& vehicle, const hev::Cycle& cycle, bool hot, bool history) {
     hev::SimOptions opt;
     opt.hot_start = hot;
-    return hev::ConventionalProblem(std::move(car), std::move(cyc), opt);
+    return hev::simulate_default(hev::data::vehicle_path(vehicle), cycle, opt, history);
 }
 
-nlohmann::json to_json(const hev::ConventionalProblem& p, const hev::Result& r) {
-    const auto& t = r.totals;
-    const auto& a = r.audit;
+nlohmann::json to_json(const hev::Run& run, const hev::Cycle& cycle, bool hot) {
+    const auto& t = run.result.totals;
+    const auto& a = run.result.audit;
     nlohmann::json j;
-    j["vehicle"] = p.car().name;
-    j["cycle"] = p.cycle().name;
-    j["hot_start"] = p.options().hot_start;
+    j["vehicle"] = run.vehicle;
+    j["architecture"] = hev::to_string(run.architecture);
+    j["cycle"] = cycle.name;
+    j["hot_start"] = hot;
     j["fuel_g"] = t.fuel_g;
     j["fuel_l"] = t.fuel_l;
     j["fuel_l_per_100km"] = t.fuel_l_per_100km;
@@ -123,6 +123,7 @@ nlohmann::json to_json(const hev::ConventionalProblem& p, const hev::Result& r) 
     j["distance_km"] = t.distance_km;
     j["duration_s"] = t.duration_s;
     j["energy_not_supplied_pct"] = t.energy_not_supplied_pct;
+    j["final_soc"] = std::isnan(t.final_soc) ? nlohmann::json(nullptr) : nlohmann::json(t.final_soc);
     j["final_engine_temperature_k"] = t.final_engine_temperature_k;
     j["final_gearbox_temperature_k"] = t.final_gearbox_temperature_k;
     j["energy_audit"] = {
@@ -132,6 +133,7 @@ nlohmann::json to_json(const hev::ConventionalProblem& p, const hev::Result& r) 
         {"sinks", {{"engine_losses", a.engine_losses}, {"auxiliaries", a.auxiliaries},
                    {"speed_changes", a.speed_changes}, {"clutch_slip", a.clutch_slip},
                    {"gearbox_losses", a.gearbox_losses}, {"final_drive_losses", a.final_drive_losses},
+                   {"machine_losses", a.machine_losses}, {"battery_losses", a.battery_losses},
                    {"friction_brakes", a.friction_brakes}, {"rolling", a.rolling}, {"aero", a.aero}}},
         {"stored", {{"potential", a.potential}, {"kinetic", a.kinetic}, {"rotational", a.rotational}}},
         {"residual", a.residual()},
@@ -139,56 +141,61 @@ nlohmann::json to_json(const hev::ConventionalProblem& p, const hev::Result& r) 
     return j;
 }
 
-void write_history(const std::string& path, const hev::ConventionalProblem& p) {
-    hev::History h;
-    p.simulate(h);
+void write_history(const std::string& path, const hev::History& h) {
     std::ofstream out(path);
     if (!out) throw hev::InputError(path, "(file)", "cannot be written");
     out << "time_s,speed_kmh,wheel_power_kw,brake_power_kw,gear,engine_mode,engine_speed_rpm,engine_torque_nm,"
-           "fuel_g_per_s,nox_mg_per_s,engine_temperature_k,gearbox_temperature_k,gearbox_efficiency\n";
+           "fuel_g_per_s,nox_mg_per_s,engine_temperature_k,gearbox_temperature_k,gearbox_efficiency,"
+           "machine_power_kw,machine_electric_power_kw,battery_power_kw,soc,battery_temperature_k\n";
     for (std::size_t i = 0; i < h.time_s.size(); ++i) {
         out << h.time_s[i] << ',' << hev::units::m_s_to_kmh(h.speed_m_s[i]) << ',' << h.wheel_power_w[i] / 1e3 << ','
             << h.brake_power_w[i] / 1e3 << ',' << h.gear[i] << ',' << h.engine_mode[i] << ','
             << hev::units::rad_s_to_rpm(h.engine_speed_rad_s[i]) << ',' << h.engine_torque_nm[i] << ','
             << h.fuel_rate_kg_s[i] * 1e3 << ',' << h.nox_rate_kg_s[i] * 1e6 << ',' << h.engine_temperature_k[i]
-            << ',' << h.gearbox_temperature_k[i] << ',' << h.gearbox_efficiency[i] << '\n';
+            << ',' << h.gearbox_temperature_k[i] << ',' << h.gearbox_efficiency[i] << ','
+            << h.machine_power_w[i] / 1e3 << ',' << h.machine_electric_power_w[i] / 1e3 << ','
+            << h.battery_power_w[i] / 1e3 << ',' << h.soc[i] << ',' << h.battery_temperature_k[i] << '\n';
     }
 }
 
 int cmd_run(const Options& o) {
-    const auto p = problem(o.vehicle, o.cycles.front(), o.hot_start);
-    const auto r = p.evaluate();
-    if (!o.history.empty()) write_history(o.history, p);
+    const auto cycle = hev::Cycle::load(hev::data::cycle_path(o.cycles.front()));
+    const auto run = simulate(o.vehicle, cycle, o.hot_start, !o.history.empty());
+    if (!o.history.empty()) write_history(o.history, run.history);
     if (o.json) {
-        std::cout << to_json(p, r).dump(2) << '\n';
+        std::cout << to_json(run, cycle, o.hot_start).dump(2) << '\n';
         return 0;
     }
-    const auto& t = r.totals;
-    std::printf("%s on %s (%s start)\n", p.car().name.c_str(), p.cycle().name.c_str(), o.hot_start ? "hot" : "cold");
+    const auto& t = run.result.totals;
+    std::printf("%s on %s (%s start)\n", run.vehicle.c_str(), cycle.name.c_str(), o.hot_start ? "hot" : "cold");
     std::printf("  distance              %10.3f km\n", t.distance_km);
     std::printf("  fuel                  %10.1f g   %6.2f l/100 km\n", t.fuel_g, t.fuel_l_per_100km);
     std::printf("  CO2 well-to-wheel     %10.1f g/km\n", t.co2_wtw_g_per_km);
     std::printf("  NOx                   %10.1f mg/km\n", t.nox_mg_per_km);
+    if (!std::isnan(t.final_soc)) std::printf("  final SOC             %10.4f\n", t.final_soc);
     std::printf("  energy not supplied   %10.3f %%\n", t.energy_not_supplied_pct);
-    std::printf("  energy audit closure  %10.2e (relative)\n", r.audit.closure_rel());
+    std::printf("  energy audit closure  %10.2e (relative)\n", run.result.audit.closure_rel());
     return 0;
 }
 
 int cmd_table(const Options& o) {
     const std::vector<std::string> cycles = o.cycles.empty() ? std::vector<std::string>{"nedc"} : o.cycles;
-    std::printf("%-22s %-22s %9s %9s %10s %10s %9s %8s\n", "vehicle", "cycle", "fuel g", "l/100km", "CO2 g/km",
-                "NOx mg/km", "ENS %", "cold +%");
-    for (const auto& c : cycles)
+    std::printf("%-20s %-14s %8s %8s %9s %10s %7s %7s %8s\n", "vehicle", "cycle", "fuel g", "l/100km", "CO2 g/km",
+                "NOx mg/km", "SOC end", "ENS %", "cold +%");
+    for (const auto& c : cycles) {
+        const auto cycle = hev::Cycle::load(hev::data::cycle_path(c));
         for (const auto& v : hev::data::vehicle_presets()) {
-            const auto p = problem(v, c, o.hot_start);
-            const auto r = p.evaluate();
-            const auto hot = problem(v, c, true).evaluate();
-            const auto cold = o.hot_start ? problem(v, c, false).evaluate() : r;
-            const auto& t = r.totals;
-            std::printf("%-22s %-22s %9.1f %9.2f %10.1f %10.1f %9.3f %8.1f\n", v.c_str(), p.cycle().name.c_str(),
-                        t.fuel_g, t.fuel_l_per_100km, t.co2_wtw_g_per_km, t.nox_mg_per_km, t.energy_not_supplied_pct,
-                        100.0 * (cold.totals.fuel_kg / hot.totals.fuel_kg - 1.0));
+            if (hev::architecture_of(hev::data::vehicle_path(v)) == hev::Architecture::series) continue;
+            const auto cold = simulate(v, cycle, false, false).result.totals;
+            const auto hot = simulate(v, cycle, true, false).result.totals;
+            const auto& t = o.hot_start ? hot : cold;
+            char soc[16] = "      -";
+            if (!std::isnan(t.final_soc)) std::snprintf(soc, sizeof soc, "%7.3f", t.final_soc);
+            std::printf("%-20s %-14s %8.1f %8.2f %9.1f %10.1f %7s %7.3f %8.1f\n", v.c_str(), cycle.name.c_str(), t.fuel_g,
+                        t.fuel_l_per_100km, t.co2_wtw_g_per_km, t.nox_mg_per_km, soc, t.energy_not_supplied_pct,
+                        100.0 * (cold.fuel_kg / hot.fuel_kg - 1.0));
         }
+    }
     return 0;
 }
 

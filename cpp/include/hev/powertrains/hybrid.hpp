@@ -1,0 +1,60 @@
+#pragma once
+// What every hybrid problem shares: the objective (Eq. 3.16), the result of one evaluation,
+// and the genome map that ties optimizer genes to cycle steps.
+#include <cstdint>
+#include <limits>
+#include <span>
+#include <vector>
+
+#include "hev/kernel.hpp"
+
+namespace hev {
+
+/// J = w_1·M_fuel + w_2·M_NOx + w_3·ΔSOC + w_4·ΔE_req   (Eq. 3.16)
+/// Masses in grams; ΔSOC = max(0, |SOC_end − SOC_target| − soc_tolerance); ΔE_req the share
+/// (0..1) of the required traction energy not supplied. J is in gram-equivalents of fuel.
+struct Objective {
+    double fuel_weight = 1.0;            ///< w_1 [1/g]
+    double nox_weight = 0.0;             ///< w_2 [1/g]
+    double soc_weight = 5000.0;          ///< w_3 [g-equivalent per unit SOC]
+    double not_supplied_weight = 1.0e4;  ///< w_4 [g-equivalent per unit share]
+    double soc_target = std::numeric_limits<double>::quiet_NaN();  ///< NaN: the vehicle's default
+    double soc_tolerance = 0.0;
+};
+
+struct HybridOptions {
+    SimOptions sim;
+    Objective objective;
+    double soc_start = std::numeric_limits<double>::quiet_NaN();   ///< NaN: the vehicle's default
+    int hold_steps = 1;                  ///< each gene holds the control over this many active steps
+};
+
+/// The result of one evaluation of a control vector.
+struct Evaluation {
+    double objective = 0;                ///< J (Eq. 3.16)
+    double fuel_kg = 0, nox_kg = 0;
+    double final_soc = 0;
+    double not_supplied_share = 0;       ///< ΔE_req, 0..1
+    double saturated_j = 0;              ///< |requested − applied| control energy where limits cut in
+};
+
+/// Which steps carry a gene and how genes expand to steps: gene_of_step[k] = g ≥ 0, or −1
+/// where the control cannot matter (standstill, braking) and the step follows a fixed rule.
+class GenomeMap {
+public:
+    GenomeMap() = default;
+    /// One gene per `hold` consecutive active steps.
+    static GenomeMap from_active(const std::vector<bool>& active, int hold);
+    int genes() const { return genes_; }
+    int steps() const { return static_cast<int>(gene_of_step_.size()); }
+    int gene(int step) const { return gene_of_step_[static_cast<std::size_t>(step)]; }
+    const std::vector<int>& gene_of_step() const { return gene_of_step_; }
+    /// Per-step controls from genes; NaN where a step has no gene.
+    std::vector<double> expand(std::span<const double> genes) const;
+
+private:
+    std::vector<int> gene_of_step_;
+    int genes_ = 0;
+};
+
+}  // namespace hev

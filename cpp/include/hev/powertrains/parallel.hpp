@@ -1,0 +1,126 @@
+#pragma once
+// Parallel hybrid, P2 layout [3.2], SPEC §3: engine — clutch 1 — EM — clutch 2 — 6-speed
+// manual gearbox — final drive — wheels.
+//
+// Control: the machine's mechanical power P_EM(t) in each traction step. The engine gives the
+// rest (Eq. 3.12):  P_ICE = P_req,cs − P_EM + (I_ICE + I_EM)·ω·dω/dt,
+// with P_req,cs the power the gearbox input asks for. A control at or above P_req,cs means
+// electric-only: engine off, clutch 1 open. Braking: the machine regenerates up to
+// `regen_share` (90 %) of the braking power within its torque and the battery's charge limit;
+// friction brakes take the rest. Standstill: engine off.
+//
+// Decisions (docs/models.md): the EM turns with the gearbox input in every mode; at launch
+// speeds a running engine couples through a slipping clutch 1. Auxiliaries are electric and
+// drawn from the battery. Controls beyond a limit (machine torque, battery power with its SOC
+// and temperature derating, engine full load) are saturated; the shortfall counts in the
+// energy not supplied, and the cut control energy in `Evaluation::saturated_j`.
+#include <filesystem>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "hev/components/battery.hpp"
+#include "hev/components/machine.hpp"
+#include "hev/powertrains/conventional.hpp"
+#include "hev/powertrains/hybrid.hpp"
+
+namespace hev {
+
+struct ParallelCar {
+    /// Reads an `hevcpp-vehicle` file with architecture "parallel".
+    static ParallelCar load(const std::filesystem::path& path);
+
+    ConventionalCar drivetrain;     ///< body, engine, gearbox, final drive, shift schedule, launch
+    Machine machine;
+    Battery battery{Cell{}, PackLayout{}};
+    double soc_start = 0.6;
+    bool plug_in = false;
+    double regen_share = 0.9;
+};
+
+/// The default rule-based strategy: regenerate, drive electrically below a power threshold,
+/// otherwise engine with a load shift proportional to the SOC error (charge sustaining).
+struct ParallelRule {
+    double electric_below_w = 5000;     ///< electric-only when the demand is below this
+    double soc_gain_w = 2.0e5;          ///< load shift per unit SOC error [W]
+    double max_shift_w = 10000;         ///< load-shift magnitude limit [W]
+};
+
+class ParallelProblem {
+public:
+    ParallelProblem(ParallelCar car, Cycle cycle, HybridOptions options = {});
+
+    int steps() const { return static_cast<int>(steps_.size()); }
+    /// Genes of a control vector (one per `hold_steps` traction steps).
+    int dimension() const { return genome_.genes(); }
+    const GenomeMap& genome() const { return genome_; }
+    /// Per-gene bounds [W]: the machine's generating and motoring limits and the demand.
+    const std::vector<double>& lower_bounds() const { return lower_; }
+    const std::vector<double>& upper_bounds() const { return upper_; }
+    double soc_start() const { return soc_start_; }
+    double soc_target() const { return soc_target_; }
+
+    /// J and its parts for one control vector; no allocation, thread-safe. Throws InputError
+    /// for a vector of the wrong length or with NaN or infinite values.
+    Evaluation evaluate(std::span<const double> controls) const;
+    /// `population` holds n × dimension() controls row-major; OpenMP over individuals, results
+    /// bit-identical for any thread count (threads ≤ 0: OpenMP's default).
+    void evaluate_batch(std::span<const double> population, std::span<Evaluation> out, int threads = 0) const;
+    /// Full result (totals, audit) and time history of one control vector.
+    Result simulate(std::span<const double> controls, History& history, Evaluation* evaluation = nullptr) const;
+
+    Evaluation evaluate_rule(const ParallelRule& rule = {}) const;
+    Result simulate_rule(const ParallelRule& rule, History& history, Evaluation* evaluation = nullptr) const;
+
+    const ParallelCar& car() const { return car_; }
+    const Cycle& cycle() const { return cycle_; }
+    const HybridOptions& options() const { return options_; }
+
+    enum class Kind : std::uint8_t { standstill, traction, braking };
+    /// One step of precomputed demand.
+    struct Step {
+        Kind kind = Kind::standstill;
+        int gear = 0;                    ///< from 1, 0 at standstill
+        bool engine_allowed = false;     ///< false where the engine would overspeed
+        bool slip = false;               ///< a running engine couples through a slipping clutch 1
+        double v = 0, p_wheel = 0, p_gear = 0;
+        double p_in_inertia = 0;         ///< input shaft + EM rotational power, jumps included [W]
+        double eps_1 = 1, eps_2 = 1;
+        // machine at the gearbox input speed
+        double w_m = 0, inv_w_m = 0, t_motor = 0, t_generator = 0;
+        AxisPos machine_speed_pos;
+        // engine when running
+        double w_e = 0, inv_w_e = 0, slip_ratio = 1;
+        AxisPos engine_speed_pos;
+        double t_max = 0, t_mot = 0, t_fr_extra = 0;
+        double p_engine_inertia = 0;     ///< within-step engine rotational power when running
+        double e_start = 0, e_end = 0;   ///< engine rotational energy at the step's ends when running
+        // gearbox thermal
+        double gb_engine_share = 0, gb_air_share = 0, inv_gb_conductance = 0, gb_decay = 1;
+        // control bounds [W]
+        double lo = 0, hi = 0;
+    };
+    const std::vector<Step>& demand() const { return steps_; }
+
+private:
+    struct Output;
+    template <class Control, bool Record>
+    Output run(const Control& control, History* history) const;
+    void build();
+    void check(std::span<const double> controls) const;
+
+    ParallelCar car_;
+    Cycle cycle_;
+    HybridOptions options_;
+    std::vector<Step> steps_;
+    GenomeMap genome_;
+    std::vector<double> lower_, upper_;
+    PackKernel pack_;
+    Table1D friction_factor_, gearbox_weight_;
+    double engine_decay_ = 1;
+    double soc_start_ = 0.6, soc_target_ = 0.6;
+    EnergyAudit fixed_audit_;
+    double required_energy_ = 0;
+};
+
+}  // namespace hev

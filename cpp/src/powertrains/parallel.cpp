@@ -1,0 +1,464 @@
+#include "hev/powertrains/parallel.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <omp.h>
+
+#include "../vehicle_reader.hpp"
+#include "driveline.hpp"
+#include "hev/errors.hpp"
+
+namespace hev {
+
+ParallelCar ParallelCar::load(const std::filesystem::path& path) {
+    auto r = io::JsonReader::open(path);
+    r.expect_format("hevcpp-vehicle", 1);
+    r.choice("architecture", {"parallel"});
+    ParallelCar c;
+    c.drivetrain = io::read_drivetrain(r, path);
+    c.machine = io::load_component<Machine>(r, "machine");
+    c.battery = io::read_battery(r);
+    c.plug_in = r.boolean("plug_in");
+    // A plug-in car must store enough to drive on electricity: at least 3 kWh nominal.
+    if (c.plug_in && c.battery.nominal_energy_j() < 3.0 * 3.6e6)
+        r.fail("plug_in", "needs a battery of at least 3 kWh nominal (this one holds " +
+                              std::to_string(c.battery.nominal_energy_j() / 3.6e6) + " kWh)");
+    c.soc_start = r.fraction("soc_start");
+    const auto& l = c.battery.layout();
+    if (c.soc_start < l.soc_min || c.soc_start > l.soc_max) r.fail("soc_start", "must lie within battery.soc_min..soc_max");
+    c.regen_share = r.fraction("regenerative_braking_share");
+    r.finish();
+    return c;
+}
+
+namespace {
+
+double co2_per_litre(FuelType f) { return f == FuelType::diesel ? 2640.0 : 2340.0; }  // SPEC §7 [g/l]
+
+/// Reads the control of a step from a control vector through the genome map.
+struct VectorControl {
+    const double* genes;
+    const GenomeMap* genome;
+    double operator()(int k, double /*soc*/, double /*p_need*/) const {
+        return genes[genome->gene(k)];
+    }
+};
+
+struct RuleControl {
+    ParallelRule rule;
+    double soc_target;
+    double kinetic_soc;  ///< SOC that braking from 1 m/s² of v² would bring back (Eq. 3.28 with ε = 0.6)
+    const std::vector<ParallelProblem::Step>* steps;
+    double operator()(int k, double soc, double p_need) const {
+        // Aim below the target by the SOC that braking from the present speed will bring back.
+        const double v = (*steps)[static_cast<std::size_t>(k)].v;
+        const double aim = soc_target - kinetic_soc * v * v;
+        if (p_need < rule.electric_below_w && soc > aim) return p_need;  // electric
+        // negative: the engine charges; positive: the machine assists
+        return std::clamp(rule.soc_gain_w * (soc - aim), -rule.max_shift_w, rule.max_shift_w);
+    }
+};
+
+}  // namespace
+
+struct ParallelProblem::Output {
+    Evaluation evaluation;
+    Result result;
+};
+
+ParallelProblem::ParallelProblem(ParallelCar car, Cycle cycle, HybridOptions options)
+    : car_(std::move(car)), cycle_(std::move(cycle)), options_(options),
+      pack_(car_.battery, cycle_.dt, options.sim.ambient_k) {
+    if (cycle_.steps() < 1) throw InputError(cycle_.name, "speed", "a cycle needs at least one step");
+    if (options_.hold_steps < 1) throw InputError("options", "hold_steps", "must be >= 1");
+    const auto& l = car_.battery.layout();
+    soc_start_ = std::isnan(options_.soc_start) ? car_.soc_start : options_.soc_start;
+    if (soc_start_ < l.soc_min || soc_start_ > l.soc_max)
+        throw InputError("options", "soc_start", "must lie within the battery's SOC window");
+    const double default_target = car_.plug_in ? l.soc_min : soc_start_;
+    soc_target_ = std::isnan(options_.objective.soc_target) ? default_target : options_.objective.soc_target;
+    build();
+}
+
+void ParallelProblem::build() {
+    const auto& d = car_.drivetrain;
+    const auto& e = d.engine;
+    const auto& gb = d.gearbox;
+    const auto& m = car_.machine;
+    const double dt = cycle_.dt;
+    const double radius = d.wheel.dynamic_radius;
+    const double eps_fd = d.final_drive_efficiency;
+    const int n = cycle_.steps();
+    steps_.assign(static_cast<std::size_t>(n), Step{});
+    friction_factor_ = detail::tabulate(std::min(150.0, options_.sim.ambient_k), e.warmup.warm_temperature_k,
+                                        [&](double th) { return e.cold_friction_factor(th); });
+    gearbox_weight_ = detail::tabulate(150.0, 500.0, [&](double th) { return gb.temperature_weight(th); });
+    engine_decay_ = e.temperature_decay(dt);
+    fixed_audit_ = {};
+    required_energy_ = 0;
+
+    const double shaft_inertia = gb.input_inertia + m.inertia;
+    double rot_prev_end = 0, rot_start = 0;
+    std::vector<bool> active(static_cast<std::size_t>(n), false);
+    for (int k = 0; k < n; ++k) {
+        Step& s = steps_[static_cast<std::size_t>(k)];
+        const double v0 = cycle_.speed[static_cast<std::size_t>(k)];
+        const double v1 = cycle_.speed[static_cast<std::size_t>(k) + 1];
+        s.v = cycle_.step_speed(k);
+        const RoadLoad f = d.body.road_load(s.v, cycle_.step_acceleration(k), cycle_.step_grade(k));
+        s.p_wheel = f.total() * s.v;
+        fixed_audit_.rolling += f.rolling * s.v * dt;
+        fixed_audit_.aero += f.aero * s.v * dt;
+        fixed_audit_.potential += f.grade * s.v * dt;
+        required_energy_ += std::max(s.p_wheel, 0.0) * dt;
+        const double g_cond = gb.conductance(s.v);
+        s.inv_gb_conductance = 1.0 / g_cond;
+        s.gb_engine_share = gb.thermal.engine_conductance_w_per_k / g_cond;
+        s.gb_air_share = 1.0 - s.gb_engine_share;
+        s.gb_decay = std::exp(-g_cond * dt / gb.thermal.thermal_capacity_j_per_k);
+
+        double wi0 = 0, wi1 = 0;
+        if (!(v0 == 0.0 && v1 == 0.0)) {
+            s.kind = s.p_wheel >= 0 ? Kind::traction : Kind::braking;
+            const int g = detail::schedule_gear(d, s.v, s.p_wheel);
+            s.gear = g + 1;
+            wi0 = v0 / radius * d.overall_ratio(g);
+            wi1 = v1 / radius * d.overall_ratio(g);
+        }
+        // Input shaft and machine: ½·I·ω² at the step's ends; a rise at a gear change is drawn
+        // from the shaft in this step, a drop is dissipated.
+        const double rot0 = 0.5 * shaft_inertia * wi0 * wi0, rot1 = 0.5 * shaft_inertia * wi1 * wi1;
+        s.p_in_inertia = (rot1 - rot0) / dt;
+        if (k == 0) {
+            rot_start = rot0;
+        } else {
+            const double jump = rot0 - rot_prev_end;
+            if (jump > 0) s.p_in_inertia += jump / dt;
+            else fixed_audit_.speed_changes -= jump;
+        }
+        rot_prev_end = rot1;
+        if (s.kind == Kind::standstill) continue;
+
+        s.w_m = 0.5 * (wi0 + wi1);
+        s.inv_w_m = s.w_m > 0 ? 1.0 / s.w_m : 0.0;
+        const double w_m_clamped = std::min(s.w_m, m.max_speed());
+        s.machine_speed_pos = m.efficiency.x().locate(w_m_clamped, OutOfRange::clamp);
+        s.t_motor = s.w_m <= m.max_speed() ? m.max_motor_torque(w_m_clamped) : 0.0;
+        s.t_generator = s.w_m <= m.max_speed() ? m.max_generator_torque(w_m_clamped) : 0.0;
+        s.p_gear = s.p_wheel >= 0 ? s.p_wheel / eps_fd : s.p_wheel * eps_fd;
+        const auto gi = static_cast<std::size_t>(s.gear - 1);
+        s.eps_1 = detail::gear_efficiency(gb.efficiency_1[gi], s.w_m, s.p_gear, s.p_in_inertia);
+        s.eps_2 = detail::gear_efficiency(gb.efficiency_2[gi], s.w_m, s.p_gear, s.p_in_inertia);
+
+        // The engine, should it run: at the input speed, or at the clutch's engage speed at launch.
+        s.engine_allowed = std::max(wi0, wi1) <= e.max_speed() && s.kind == Kind::traction;
+        s.slip = std::min(wi0, wi1) < d.clutch_engage_speed;
+        const double we0 = s.slip ? std::max(wi0, d.clutch_engage_speed) : wi0;
+        const double we1 = s.slip ? std::max(wi1, d.clutch_engage_speed) : wi1;
+        s.w_e = std::clamp(0.5 * (we0 + we1), e.min_speed(), e.max_speed());
+        s.inv_w_e = 1.0 / s.w_e;
+        s.slip_ratio = s.w_e * s.inv_w_m;
+        s.engine_speed_pos = e.fuel.x().locate(s.w_e, OutOfRange::clamp);
+        s.t_max = e.max_torque(s.w_e);
+        s.t_mot = e.motoring_torque(s.w_e);
+        s.t_fr_extra = e.warmup.cold_friction_torque(s.w_e);
+        s.e_start = 0.5 * e.inertia * we0 * we0;
+        s.e_end = 0.5 * e.inertia * we1 * we1;
+        s.p_engine_inertia = (s.e_end - s.e_start) / dt;
+
+        if (s.kind == Kind::traction) {
+            // Bounds: generate at most the machine's limit, motor at most its limit and never
+            // beyond the demand (more is electric-only all the same).
+            const double p_need_hot = s.p_gear / s.eps_2 + s.p_in_inertia;
+            s.lo = -s.t_generator * s.w_m;
+            s.hi = std::min(s.t_motor * s.w_m, std::max(p_need_hot, 0.0));
+            if (!s.engine_allowed) s.lo = s.hi;
+            active[static_cast<std::size_t>(k)] = s.engine_allowed;
+        }
+    }
+    const double vb = cycle_.speed.back(), va = cycle_.speed.front();
+    fixed_audit_.kinetic = 0.5 * d.body.equivalent_mass() * (vb * vb - va * va);
+    fixed_audit_.rotational = rot_prev_end - rot_start;
+    genome_ = GenomeMap::from_active(active, options_.hold_steps);
+    lower_.assign(static_cast<std::size_t>(genome_.genes()), 0.0);
+    upper_.assign(static_cast<std::size_t>(genome_.genes()), 0.0);
+    std::vector<bool> seen(static_cast<std::size_t>(genome_.genes()), false);
+    for (int k = 0; k < n; ++k) {
+        const int g = genome_.gene(k);
+        if (g < 0) continue;
+        const auto& s = steps_[static_cast<std::size_t>(k)];
+        const auto gi = static_cast<std::size_t>(g);
+        lower_[gi] = seen[gi] ? std::min(lower_[gi], s.lo) : s.lo;
+        upper_[gi] = seen[gi] ? std::max(upper_[gi], s.hi) : s.hi;
+        seen[gi] = true;
+    }
+}
+
+void ParallelProblem::check(std::span<const double> u) const {
+    if (static_cast<int>(u.size()) != dimension())
+        throw InputError("controls", "length", "expected " + std::to_string(dimension()) + " values (one per gene), got " +
+                                                   std::to_string(u.size()));
+    for (std::size_t i = 0; i < u.size(); ++i)
+        if (!std::isfinite(u[i])) throw InputError("controls", "[" + std::to_string(i) + "]", "must be finite");
+}
+
+Evaluation ParallelProblem::evaluate(std::span<const double> u) const {
+    check(u);
+    return run<VectorControl, false>(VectorControl{u.data(), &genome_}, nullptr).evaluation;
+}
+
+void ParallelProblem::evaluate_batch(std::span<const double> population, std::span<Evaluation> out, int threads) const {
+    const auto dim = static_cast<std::size_t>(dimension());
+    if (dim == 0 ? !population.empty() : population.size() % dim != 0)
+        throw InputError("population", "size", "must be a multiple of the dimension " + std::to_string(dim));
+    const std::size_t n = dim == 0 ? out.size() : population.size() / dim;
+    if (out.size() != n) throw InputError("population", "output", "needs one result slot per individual");
+    for (std::size_t i = 0; i < population.size(); ++i)
+        if (!std::isfinite(population[i]))
+            throw InputError("population", "[" + std::to_string(i / dim) + "][" + std::to_string(i % dim) + "]",
+                             "must be finite");
+    const int nt = threads > 0 ? threads : omp_get_max_threads();
+    const auto count = static_cast<long long>(n);
+#pragma omp parallel for schedule(static) num_threads(nt)
+    for (long long i = 0; i < count; ++i) {
+        const double* genes = population.data() + static_cast<std::size_t>(i) * dim;
+        out[static_cast<std::size_t>(i)] = run<VectorControl, false>(VectorControl{genes, &genome_}, nullptr).evaluation;
+    }
+}
+
+Result ParallelProblem::simulate(std::span<const double> u, History& h, Evaluation* ev) const {
+    check(u);
+    h.resize(steps_.size());
+    auto o = run<VectorControl, true>(VectorControl{u.data(), &genome_}, &h);
+    if (ev) *ev = o.evaluation;
+    return o.result;
+}
+
+namespace {
+RuleControl make_rule(const ParallelRule& rule, double soc_target, const ParallelCar& car,
+                      const std::vector<ParallelProblem::Step>& steps) {
+    const double kinetic_per_v2 = 0.6 * 0.5 * car.drivetrain.body.equivalent_mass();
+    return RuleControl{rule, soc_target, kinetic_per_v2 / car.battery.nominal_energy_j(), &steps};
+}
+}  // namespace
+
+Evaluation ParallelProblem::evaluate_rule(const ParallelRule& rule) const {
+    return run<RuleControl, false>(make_rule(rule, soc_target_, car_, steps_), nullptr).evaluation;
+}
+
+Result ParallelProblem::simulate_rule(const ParallelRule& rule, History& h, Evaluation* ev) const {
+    h.resize(steps_.size());
+    auto o = run<RuleControl, true>(make_rule(rule, soc_target_, car_, steps_), &h);
+    if (ev) *ev = o.evaluation;
+    return o.result;
+}
+
+template <class Control, bool Record>
+ParallelProblem::Output ParallelProblem::run(const Control& control, History* h) const {
+    const auto& d = car_.drivetrain;
+    const auto& e = d.engine;
+    const auto& m = car_.machine;
+    const double dt = cycle_.dt;
+    const double inv_dt = 1.0 / dt;
+    const double eps_fd = d.final_drive_efficiency;
+    const double lhv = e.lhv_j_per_kg;
+    const double amb = options_.sim.ambient_k;
+    const double x_heat = e.warmup.heat_fraction;
+    const double h_ice = e.warmup.heat_loss_w_per_k;
+    const double inv_h_ice = h_ice > 0 ? 1.0 / h_ice : 0.0;
+    const double th_warm = e.warmup.warm_temperature_k;
+    const double p_aux = d.auxiliary_power;
+    const double regen = car_.regen_share;
+    const Axis& engine_torque_axis = e.fuel.y();
+    const Axis& machine_torque_axis = m.efficiency.y();
+
+    double th_e = options_.sim.hot_start ? th_warm : amb;
+    double th_gb = options_.sim.hot_start ? d.gearbox.theta_2 : amb;
+    Battery::State batt;
+    batt.soc = soc_start_;
+    batt.temperature = amb;
+    bool was_on = false;
+    double e_prev_end = 0;
+    double fuel_kg = 0, nox_kg = 0, fuel_j = 0, work_j = 0, not_supplied = 0, saturated = 0;
+    double gb_j = 0, fd_j = 0, slip_j = 0, brake_j = 0, machine_j = 0, batt_chem_j = 0, batt_loss_j = 0,
+           engine_speed_j = 0;
+    Battery::Step bs;
+
+    const int n = steps();
+    for (int k = 0; k < n; ++k) {
+        const Step& s = steps_[static_cast<std::size_t>(k)];
+        const auto lim = pack_.limits(batt);
+        double p_em = 0, p_el = 0, p_brake = 0, eps = 1, p_gb_loss = 0, p_ice = 0, torque = 0, fuel = 0, nox = 0;
+        bool on = false;
+        if (s.kind != Kind::standstill) {
+            eps = Gearbox::blend(s.eps_1, s.eps_2, gearbox_weight_(th_gb, OutOfRange::linear));
+            const double p_mesh_req = s.p_gear >= 0 ? s.p_gear / eps : s.p_gear * eps;
+            const double p_need = p_mesh_req + s.p_in_inertia;  // power at the machine's shaft
+            // The machine's power as asked, then its torque and the battery's limits.
+            double asked;
+            if (s.kind == Kind::traction) {
+                asked = s.engine_allowed ? control(k, batt.soc, p_need) : p_need;
+                const double clamped = std::clamp(asked, s.lo, std::max(s.hi, s.lo));
+                saturated += std::abs(asked - clamped) * dt;
+                asked = clamped;
+                p_em = s.engine_allowed && asked < p_need ? asked : std::min(p_need, s.t_motor * s.w_m);
+            } else {
+                p_em = p_need < 0 ? std::max(regen * p_need, -s.t_generator * s.w_m) : std::min(p_need, s.t_motor * s.w_m);
+            }
+            auto electric = [&](double p) {
+                const double t = p * s.inv_w_m;
+                const double eta = m.efficiency.at(s.machine_speed_pos, machine_torque_axis.locate(t, OutOfRange::clamp));
+                return p >= 0 ? p / eta : p * eta;
+            };
+            p_el = electric(p_em);
+            // Battery limits: scale the machine's power into them (its efficiency barely moves).
+            for (int it = 0; it < 2; ++it) {
+                const double p_batt = p_el + p_aux;
+                double limit_el;
+                if (p_batt > lim.discharge) limit_el = lim.discharge - p_aux;
+                else if (p_batt < -lim.charge) limit_el = -lim.charge - p_aux;
+                else break;
+                const double scaled = (p_el != 0 && limit_el * p_el > 0) ? p_em * (limit_el / p_el) * 0.999 : 0.0;
+                if (s.kind == Kind::traction) saturated += std::abs(p_em - scaled) * dt;
+                p_em = scaled;
+                p_el = electric(p_em);
+            }
+            if (s.kind == Kind::traction) {
+                const double p_clutch = p_need - p_em;
+                if (p_clutch > 1e-9 * std::abs(p_need) + 1e-12) {
+                    if (s.engine_allowed) {
+                        on = true;
+                        const double spin = was_on ? std::max(0.0, s.e_start - e_prev_end) : s.e_start;
+                        engine_speed_j += was_on ? std::max(0.0, e_prev_end - s.e_start) : 0.0;
+                        const double p_slip = s.slip ? p_clutch * (s.slip_ratio - 1.0) : 0.0;
+                        p_ice = p_clutch + p_slip + s.p_engine_inertia + spin * inv_dt;
+                        slip_j += p_slip * dt;
+                        const double t_req = p_ice * s.inv_w_e;
+                        torque = t_req;
+                        if (torque > s.t_max) {
+                            not_supplied += (torque - s.t_max) * s.w_e * dt;
+                            torque = s.t_max;
+                        }
+                        const double fr = th_e < th_warm ? s.t_fr_extra * friction_factor_(th_e) : 0.0;
+                        if (torque > s.t_mot - fr) {
+                            const AxisPos tp = engine_torque_axis.locate(torque + fr, OutOfRange::clamp);
+                            fuel = std::max(0.0, e.fuel.at(s.engine_speed_pos, tp));
+                            nox = std::max(0.0, e.nox.at(s.engine_speed_pos, tp));
+                        }
+                        p_ice = torque * s.w_e;
+                    } else {
+                        not_supplied += p_clutch * dt;  // nothing can give it
+                    }
+                }
+                p_gb_loss = std::abs(p_mesh_req - s.p_gear);
+                fd_j += std::abs(s.p_gear - s.p_wheel) * dt;
+            } else if (p_need > p_em) {
+                // A braking step whose shaft still asks for power (a gear-change spin-up) beyond
+                // the machine: the rest is not supplied.
+                not_supplied += (p_need - p_em) * dt;
+                p_gb_loss = std::abs(p_mesh_req - s.p_gear);
+                fd_j += std::abs(s.p_gear - s.p_wheel) * dt;
+            } else {
+                // Braking: the machine absorbs p_em at its shaft; the brakes take the rest at the wheels.
+                const double p_mesh = p_em - s.p_in_inertia;
+                const double p_gear = p_mesh >= 0 ? p_mesh * eps : p_mesh / eps;
+                const double p_wd = p_gear >= 0 ? p_gear * eps_fd : p_gear / eps_fd;
+                p_brake = p_wd - s.p_wheel;
+                p_gb_loss = std::abs(p_mesh - p_gear);
+                fd_j += std::abs(p_gear - p_wd) * dt;
+            }
+        }
+        if (!on && was_on) engine_speed_j += e_prev_end;
+        e_prev_end = on ? s.e_end : 0.0;
+        was_on = on;
+
+        // Battery: machine plus auxiliaries.
+        const double p_batt = p_el + p_aux;
+        pack_.advance(batt, p_batt, bs);
+        if (!bs.feasible) not_supplied += (p_batt - bs.voltage * bs.current) * dt;
+        batt_chem_j += bs.chemical_power * dt;
+        batt_loss_j += (bs.ocv - bs.voltage) * bs.current * dt;
+        machine_j += std::abs(p_el - p_em) * dt;
+        gb_j += p_gb_loss * dt;
+        brake_j += p_brake * dt;
+        fuel_kg += fuel * dt;
+        nox_kg += nox * dt;
+        fuel_j += fuel * lhv * dt;
+        work_j += p_ice * dt;
+
+        if constexpr (Record) {
+            const auto i = static_cast<std::size_t>(k);
+            h->time_s[i] = k * dt;
+            h->speed_m_s[i] = s.v;
+            h->wheel_power_w[i] = s.p_wheel;
+            h->brake_power_w[i] = p_brake;
+            h->engine_speed_rad_s[i] = on ? s.w_e : 0.0;
+            h->engine_torque_nm[i] = torque;
+            h->fuel_rate_kg_s[i] = fuel;
+            h->nox_rate_kg_s[i] = nox;
+            h->engine_temperature_k[i] = th_e;
+            h->gearbox_temperature_k[i] = th_gb;
+            h->gearbox_efficiency[i] = eps;
+            h->gear[i] = s.gear;
+            h->engine_mode[i] = static_cast<int>(on ? (s.slip ? EngineMode::slip : EngineMode::drive) : EngineMode::off);
+            h->machine_power_w[i] = p_em;
+            h->machine_electric_power_w[i] = p_el;
+            h->battery_power_w[i] = p_batt;
+            h->soc[i] = batt.soc;
+            h->battery_temperature_k[i] = batt.temperature;
+        }
+
+        const double heat = x_heat * (fuel * lhv - p_ice);
+        double th_e_next = h_ice > 0 ? (amb + heat * inv_h_ice) + (th_e - (amb + heat * inv_h_ice)) * engine_decay_
+                                     : th_e + heat * dt / e.warmup.thermal_capacity_j_per_k;
+        th_e_next = std::min(th_e_next, std::max(th_e, th_warm));
+        const double eq_gb = s.gb_engine_share * th_e + s.gb_air_share * amb + p_gb_loss * s.inv_gb_conductance;
+        th_gb = eq_gb + (th_gb - eq_gb) * s.gb_decay;
+        th_e = th_e_next;
+    }
+
+    Output o;
+    auto& a = o.result.audit;
+    a = fixed_audit_;
+    a.fuel_chemical = fuel_j;
+    a.battery_chemical = batt_chem_j;
+    a.not_supplied = not_supplied;
+    a.engine_losses = fuel_j - work_j;
+    a.auxiliaries = p_aux * dt * n;
+    a.speed_changes += engine_speed_j;
+    a.rotational += e_prev_end;  // the engine started from rest
+    a.clutch_slip = slip_j;
+    a.gearbox_losses = gb_j;
+    a.final_drive_losses = fd_j;
+    a.machine_losses = machine_j;
+    a.battery_losses = batt_loss_j;
+    a.friction_brakes = brake_j;
+    auto& t = o.result.totals;
+    t.fuel_kg = fuel_kg;
+    t.nox_kg = nox_kg;
+    t.distance_m = cycle_.distance();
+    t.duration_s = cycle_.duration();
+    t.required_energy_j = required_energy_;
+    t.not_supplied_j = not_supplied;
+    t.final_soc = batt.soc;
+    t.final_engine_temperature_k = th_e;
+    t.final_gearbox_temperature_k = th_gb;
+    finish_totals(t, e.density_kg_per_m3, co2_per_litre(e.fuel_type));
+    if (car_.plug_in && t.distance_km > 0)  // Eq. 4.4: net battery energy from the grid
+        t.co2_wtw_g_per_km += std::max(batt_chem_j, 0.0) / 3.6e6 * 400.0 / (0.93 * t.distance_km);
+
+    auto& ev = o.evaluation;
+    const auto& obj = options_.objective;
+    ev.fuel_kg = fuel_kg;
+    ev.nox_kg = nox_kg;
+    ev.final_soc = batt.soc;
+    ev.not_supplied_share = required_energy_ > 0 ? not_supplied / required_energy_ : 0.0;
+    ev.saturated_j = saturated;
+    const double dsoc = std::max(0.0, std::abs(batt.soc - soc_target_) - obj.soc_tolerance);
+    const bool depleting_ok = car_.plug_in && batt.soc >= soc_target_;  // plug-in: ending above the floor is fine
+    ev.objective = obj.fuel_weight * fuel_kg * 1e3 + obj.nox_weight * nox_kg * 1e3 +
+                   (depleting_ok ? 0.0 : obj.soc_weight * dsoc) + obj.not_supplied_weight * ev.not_supplied_share;
+    return o;
+}
+
+}  // namespace hev
