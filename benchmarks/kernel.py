@@ -1,26 +1,28 @@
-"""Fast-kernel speed: ns per time step, median of many single evaluations. Prints one JSON object.
+"""Fast-kernel speed: ns per time step (median of many single evaluations) and batch throughput.
 
-    python benchmarks/kernel.py [--repeats N] [--cycles nedc,wltc-3b]
+    python benchmarks/kernel.py [--repeats N] [--population N] [--cycles nedc,wltc-3b]
 
-Each key is `vehicle/cycle`; the timing loop runs in C++ (no Python per evaluation), on one core.
-Setup (loading files, precomputing the per-cycle demand) is timed separately as `setup_ms`.
+Prints one JSON object keyed `vehicle/cycle`. Single evaluations are timed in C++ (no Python per
+evaluation) on one core; setup (loading files, precomputing the per-cycle demand) is timed
+separately as `setup_ms`. Hybrids add `evals_per_s_1thread` and `evals_per_s_2threads` for
+`evaluate_batch` on a seeded population of random feasible control vectors.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import time
+
+import numpy as np
 
 import hevcpp
 
 
-def bench(vehicle: str, cycle: str, repeats: int) -> dict:
-    t0 = time.perf_counter()
-    problem = hevcpp.ConventionalProblem(hevcpp.load_vehicle(vehicle), hevcpp.load_cycle(cycle), hevcpp.SimOptions())
-    setup_ms = (time.perf_counter() - t0) * 1e3
-    problem.time_evaluations(max(10, repeats // 10))  # warm caches
-    ns = problem.time_evaluations(repeats)
+def single(problem, repeats: int, *controls) -> dict:
+    problem.time_evaluations(*controls, max(10, repeats // 10))  # warm caches
+    ns = problem.time_evaluations(*controls, repeats)
     median = statistics.median(ns)
     return {
         "steps": problem.steps,
@@ -28,19 +30,48 @@ def bench(vehicle: str, cycle: str, repeats: int) -> dict:
         "ns_per_step_min": min(ns) / problem.steps,
         "us_per_evaluation": median / 1e3,
         "evaluations": repeats,
-        "setup_ms": setup_ms,
     }
+
+
+def conventional(vehicle: str, cycle: str, repeats: int) -> dict:
+    t0 = time.perf_counter()
+    problem = hevcpp.ConventionalProblem(hevcpp.load_vehicle(vehicle), hevcpp.load_cycle(cycle), hevcpp.SimOptions())
+    setup_ms = (time.perf_counter() - t0) * 1e3
+    return {**single(problem, repeats), "setup_ms": setup_ms}
+
+
+def hybrid(vehicle: str, cycle: str, repeats: int, population: int) -> dict:
+    t0 = time.perf_counter()
+    problem = hevcpp.parallel_problem(vehicle, cycle)
+    setup_ms = (time.perf_counter() - t0) * 1e3
+    lo, hi = problem.bounds()
+    rng = np.random.default_rng(2026)
+    pop = lo + (hi - lo) * rng.random((population, problem.dimension))
+    out = single(problem, repeats, pop[0])
+    for threads in (1, 2):
+        problem.evaluate_batch(pop[:200], threads)  # warm up the thread pool
+        t = time.perf_counter()
+        problem.evaluate_batch(pop, threads)
+        out[f"evals_per_s_{threads}thread{'s' if threads > 1 else ''}"] = population / (time.perf_counter() - t)
+    out["speedup_2threads"] = out["evals_per_s_2threads"] / out["evals_per_s_1thread"]
+    out["genes"] = problem.dimension
+    out["population"] = population
+    out["setup_ms"] = setup_ms
+    return out
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--repeats", type=int, default=3000)
+    parser.add_argument("--population", type=int, default=10000)
     parser.add_argument("--cycles", default="nedc,wltc-3b,artemis-urban")
     args = parser.parse_args()
-    out = {}
-    for vehicle in ("conventional-ci", "conventional-si", "conventional-ci-ss", "conventional-si-ss"):
-        for cycle in args.cycles.split(","):
-            out[f"{vehicle}/{cycle}"] = bench(vehicle, cycle, args.repeats)
+    out = {"_machine": {"cpus": os.cpu_count()}}
+    for cycle in args.cycles.split(","):
+        for vehicle in ("conventional-ci", "conventional-si", "conventional-ci-ss", "conventional-si-ss"):
+            out[f"{vehicle}/{cycle}"] = conventional(vehicle, cycle, args.repeats)
+        for vehicle in ("parallel-ci", "parallel-si"):
+            out[f"{vehicle}/{cycle}"] = hybrid(vehicle, cycle, args.repeats, args.population)
     print(json.dumps(out, indent=2))
 
 

@@ -31,26 +31,8 @@ Axis::Axis(std::vector<double> points, const std::string& what) : x_(std::move(p
         return std::abs(v - (x_.front() + step * k++)) <= 1e-9 * std::max(1.0, std::abs(v));
     });
     inv_step_ = 1.0 / step;
-}
-
-AxisPos Axis::locate(double x, OutOfRange policy) const noexcept {
-    const int last_cell = static_cast<int>(x_.size()) - 2;
-    int i;
-    double w;
-    if (uniform_) {
-        // Arithmetic location; compare in floating point so that a huge or NaN argument never
-        // overflows int. The cell fraction needs no division on a uniform axis.
-        const double s = (x - x_.front()) * inv_step_;
-        i = s <= 0.0 ? 0 : (s >= last_cell ? last_cell : static_cast<int>(s));
-        w = s - i;
-    } else {
-        auto it = std::upper_bound(x_.begin() + 1, x_.end() - 1, x);
-        i = static_cast<int>(it - x_.begin()) - 1;
-        const double x0 = x_[static_cast<std::size_t>(i)];
-        w = (x - x0) / (x_[static_cast<std::size_t>(i) + 1] - x0);
-    }
-    if (policy == OutOfRange::clamp) w = std::clamp(w, 0.0, 1.0);
-    return {i, w};
+    x0_ = x_.front();
+    last_cell_ = static_cast<double>(x_.size() - 2);
 }
 
 Table1D::Table1D(Axis x, std::vector<double> values, const std::string& what)

@@ -8,6 +8,8 @@
 //
 // Hot loops locate an axis once (AxisPos) and reuse the position for every table that shares
 // the axis: a fuel and a NOx map on the same grid cost one search.
+#include <algorithm>
+#include <array>
 #include <span>
 #include <string>
 #include <vector>
@@ -40,7 +42,7 @@ public:
 private:
     std::vector<double> x_;
     bool uniform_ = false;
-    double inv_step_ = 0.0;
+    double x0_ = 0.0, inv_step_ = 0.0, last_cell_ = 0.0;  // the uniform fast path's constants
 };
 
 class Table1D {
@@ -89,6 +91,40 @@ private:
     std::vector<double> v_;
 };
 
+/// N tables on one grid, interleaved per node: one location and one pass of loads serve all N
+/// (the battery's circuit parameters, an engine's fuel and NOx maps).
+template <int N>
+class Table2DSet {
+public:
+    Table2DSet() = default;
+    /// The tables must share their axes.
+    explicit Table2DSet(const std::array<const Table2D*, N>& tables) : x_(tables[0]->x()), y_(tables[0]->y()) {
+        ny_ = y_.size();
+        v_.resize(static_cast<std::size_t>(x_.size()) * static_cast<std::size_t>(ny_) * N);
+        for (int i = 0; i < x_.size(); ++i)
+            for (int j = 0; j < ny_; ++j)
+                for (int n = 0; n < N; ++n) v_[(static_cast<std::size_t>(i) * ny_ + j) * N + n] = tables[n]->value(i, j);
+    }
+    std::array<double, N> at(AxisPos px, AxisPos py) const noexcept {
+        const double* r0 = v_.data() + (static_cast<std::ptrdiff_t>(px.i) * ny_ + py.i) * N;
+        const double* r1 = r0 + static_cast<std::ptrdiff_t>(ny_) * N;
+        std::array<double, N> out;
+        for (int n = 0; n < N; ++n) {
+            const double a = r0[n] + py.w * (r0[N + n] - r0[n]);
+            const double b = r1[n] + py.w * (r1[N + n] - r1[n]);
+            out[static_cast<std::size_t>(n)] = a + px.w * (b - a);
+        }
+        return out;
+    }
+    const Axis& x() const noexcept { return x_; }
+    const Axis& y() const noexcept { return y_; }
+
+private:
+    Axis x_, y_;
+    int ny_ = 0;
+    std::vector<double> v_;
+};
+
 /// values[(i·ny + j)·nz + k] at (x[i], y[j], z[k]).
 class Table3D {
 public:
@@ -107,5 +143,26 @@ private:
     int ny_ = 0, nz_ = 0;
     std::vector<double> v_;
 };
+
+// Hot in every kernel: defined here so that it inlines.
+inline AxisPos Axis::locate(double x, OutOfRange policy) const noexcept {
+    int i;
+    double w;
+    if (uniform_) [[likely]] {
+        // Arithmetic location; clamp in floating point so that a huge or NaN argument never
+        // overflows int. The cell fraction needs no division on a uniform axis.
+        const double s = (x - x0_) * inv_step_;
+        const double cell = s <= 0.0 ? 0.0 : (s >= last_cell_ ? last_cell_ : s);
+        i = static_cast<int>(cell);
+        w = s - i;
+    } else {
+        auto it = std::upper_bound(x_.begin() + 1, x_.end() - 1, x);
+        i = static_cast<int>(it - x_.begin()) - 1;
+        const double x0 = x_[static_cast<std::size_t>(i)];
+        w = (x - x0) / (x_[static_cast<std::size_t>(i) + 1] - x0);
+    }
+    if (policy == OutOfRange::clamp) w = std::clamp(w, 0.0, 1.0);
+    return {i, w};
+}
 
 }  // namespace hev

@@ -119,12 +119,17 @@ PackKernel::PackKernel(const Battery& b, double dt, double ambient_k) : dt_(dt),
         for (double& x : v) x *= k;
         return Table2D(t.x(), t.y(), std::move(v));
     };
-    ocv_ = scaled(c.ocv, b.layout().series);
-    r_ohm_ = scaled(c.r_ohm, sp);
-    r_ct_ = scaled(c.r_ct, sp);
+    const Table2D ocv = scaled(c.ocv, b.layout().series), r_ohm = scaled(c.r_ohm, sp), r_ct = scaled(c.r_ct, sp);
     std::vector<double> decay(c.r_ct.values().size());
     for (std::size_t i = 0; i < decay.size(); ++i) decay[i] = std::exp(-dt / (c.r_ct.values()[i] * c.c_dl.values()[i]));
-    decay_ = Table2D(c.r_ct.x(), c.r_ct.y(), std::move(decay));
+    const Table2D decay_table(c.r_ct.x(), c.r_ct.y(), std::move(decay));
+    auto reciprocal = [](const Table2D& t, double k) {
+        std::vector<double> v = t.values();
+        for (double& x : v) x = k / x;
+        return Table2D(t.x(), t.y(), std::move(v));
+    };
+    const Table2D inv_2r = reciprocal(r_ohm, 0.5), g_ct = reciprocal(r_ct, 1.0);
+    circuit_ = Table2DSet<6>({&ocv, &r_ohm, &r_ct, &decay_table, &inv_2r, &g_ct});
     inv_capacity_ = 1.0 / b.capacity_c();
     rated_discharge_ = c.max_discharge_power * b.cells();
     rated_charge_ = c.max_charge_power * b.cells();
@@ -136,56 +141,13 @@ PackKernel::PackKernel(const Battery& b, double dt, double ambient_k) : dt_(dt),
     passive_h_ = l.passive_conductance_w_per_k;
     fan_decay_ = std::exp(-fan_h_ * dt / heat_capacity);
     passive_decay_ = std::exp(-passive_h_ * dt / heat_capacity);
+    inv_fan_h_ = fan_h_ > 0 ? 1.0 / fan_h_ : 0.0;
+    inv_passive_h_ = passive_h_ > 0 ? 1.0 / passive_h_ : 0.0;
     soc_min_ = l.soc_min;
     soc_max_ = l.soc_max;
     inv_soc_band_ = l.soc_derating_band > 0 ? 1.0 / l.soc_derating_band : 1e12;
     temp_max_ = l.temperature_max_k;
     inv_temp_band_ = l.temperature_derating_k > 0 ? 1.0 / l.temperature_derating_k : 1e12;
-}
-
-PackKernel::Limits PackKernel::limits(const Battery::State& s) const noexcept {
-    auto ramp = [](double x) { return x <= 0 ? 0.0 : (x >= 1 ? 1.0 : x); };
-    const double temp = ramp((temp_max_ - s.temperature) * inv_temp_band_);
-    const AxisPos pt = ocv_.x().locate(s.temperature, OutOfRange::clamp);
-    const AxisPos ps = ocv_.y().locate(s.soc, OutOfRange::clamp);
-    const double e = ocv_.at(pt, ps) - s.v_ct;
-    const double circuit = e * e / (4.0 * r_ohm_.at(pt, ps));
-    Limits l;
-    l.discharge = std::min(circuit, rated_discharge_ * temp * ramp((s.soc - soc_min_) * inv_soc_band_));
-    l.charge = rated_charge_ * temp * ramp((soc_max_ - s.soc) * inv_soc_band_);
-    return l;
-}
-
-void PackKernel::advance(Battery::State& s, double power, Battery::Step& out) const noexcept {
-    const AxisPos pt = ocv_.x().locate(s.temperature, OutOfRange::clamp);
-    const AxisPos ps = ocv_.y().locate(s.soc, OutOfRange::clamp);
-    const double ocv = ocv_.at(pt, ps), r = r_ohm_.at(pt, ps), rct = r_ct_.at(pt, ps), decay = decay_.at(pt, ps);
-    const double e = ocv - s.v_ct;
-    double disc = e * e - 4.0 * r * power;
-    out.feasible = disc >= 0;
-    if (!out.feasible) {
-        power = e * e / (4.0 * r);
-        disc = 0;
-    }
-    const double i = 2.0 * power / (e + std::sqrt(disc));
-    const double v_inf = i * rct;
-    const double v_end = v_inf + (s.v_ct - v_inf) * decay;
-    const double i_ct = 0.5 * (s.v_ct + v_end) / rct;
-    out.current = i;
-    out.ocv = ocv;
-    out.voltage = e - r * i;
-    out.chemical_power = ocv * i;
-    out.heat = r * i * i + rct * i_ct * i_ct;
-    s.v_ct = v_end;
-    s.soc -= i * dt_ * inv_capacity_;
-    const bool fan = s.temperature > fan_on_k_;
-    const double h = fan ? fan_h_ : passive_h_;
-    if (h > 0) {
-        const double eq = ambient_ + out.heat / h;
-        s.temperature = eq + (s.temperature - eq) * (fan ? fan_decay_ : passive_decay_);
-    } else {
-        s.temperature += out.heat * dt_ * inv_heat_capacity_;
-    }
 }
 
 }  // namespace hev

@@ -56,6 +56,7 @@ Engine Engine::load(const std::filesystem::path& path) {
     }
     e.fuel = Table2D(speed, torque, std::move(fuel), where + ": fuel_g_per_s");
     e.nox = Table2D(speed, torque, std::move(nox), where + ": nox_mg_per_s");
+    e.fuel_nox = Table2DSet<2>({&e.fuel, &e.nox});
 
     auto tmax = torque_values(r, "full_load_torque_nm", "full_load_bmep_bar", ns, e.displacement_m3);
     r.check_each("full_load_torque_nm", tmax, [](double v) { return v > 0; }, "must be > 0");

@@ -62,10 +62,6 @@ double Gearbox::temperature_weight(double theta) const {
     return std::log(theta / theta_1) / std::log(theta_2 / theta_1);
 }
 
-double Gearbox::blend(double eps_1, double eps_2, double weight) {
-    return std::clamp(eps_1 + (eps_2 - eps_1) * weight, 0.05, 1.0);
-}
-
 double Gearbox::efficiency(int gear, double torque_in, double w_in, double theta) const {
     const auto k = static_cast<std::size_t>(gear);
     const double t = std::abs(torque_in);

@@ -214,8 +214,9 @@ Result ConventionalProblem::run(History* h) const {
             }
             if (torque > t_mot) {
                 const AxisPos tp = torque_axis.locate(torque + fr, OutOfRange::clamp);
-                fuel = std::max(0.0, e.fuel.at(s.speed_pos, tp));
-                nox = std::max(0.0, e.nox.at(s.speed_pos, tp));
+                const auto fn = e.fuel_nox.at(s.speed_pos, tp);
+                fuel = std::max(0.0, fn[0]);
+                nox = std::max(0.0, fn[1]);
             }
             p_e = torque * s.w_e;
             if (s.mode != EngineMode::idle) {

@@ -172,10 +172,12 @@ void ParallelProblem::build() {
             const double p_need_hot = s.p_gear / s.eps_2 + s.p_in_inertia;
             s.lo = -s.t_generator * s.w_m;
             s.hi = std::min(s.t_motor * s.w_m, std::max(p_need_hot, 0.0));
+            s.hi_is_demand = s.hi < s.t_motor * s.w_m;
             if (!s.engine_allowed) s.lo = s.hi;
             active[static_cast<std::size_t>(k)] = s.engine_allowed;
         }
     }
+    distance_ = cycle_.distance();
     const double vb = cycle_.speed.back(), va = cycle_.speed.front();
     fixed_audit_.kinetic = 0.5 * d.body.equivalent_mass() * (vb * vb - va * va);
     fixed_audit_.rotational = rot_prev_end - rot_start;
@@ -204,7 +206,7 @@ void ParallelProblem::check(std::span<const double> u) const {
 
 Evaluation ParallelProblem::evaluate(std::span<const double> u) const {
     check(u);
-    return run<VectorControl, false>(VectorControl{u.data(), &genome_}, nullptr).evaluation;
+    return run<VectorControl, false, false>(VectorControl{u.data(), &genome_}, nullptr).evaluation;
 }
 
 void ParallelProblem::evaluate_batch(std::span<const double> population, std::span<Evaluation> out, int threads) const {
@@ -222,14 +224,14 @@ void ParallelProblem::evaluate_batch(std::span<const double> population, std::sp
 #pragma omp parallel for schedule(static) num_threads(nt)
     for (long long i = 0; i < count; ++i) {
         const double* genes = population.data() + static_cast<std::size_t>(i) * dim;
-        out[static_cast<std::size_t>(i)] = run<VectorControl, false>(VectorControl{genes, &genome_}, nullptr).evaluation;
+        out[static_cast<std::size_t>(i)] = run<VectorControl, false, false>(VectorControl{genes, &genome_}, nullptr).evaluation;
     }
 }
 
 Result ParallelProblem::simulate(std::span<const double> u, History& h, Evaluation* ev) const {
     check(u);
     h.resize(steps_.size());
-    auto o = run<VectorControl, true>(VectorControl{u.data(), &genome_}, &h);
+    auto o = run<VectorControl, true, true>(VectorControl{u.data(), &genome_}, &h);
     if (ev) *ev = o.evaluation;
     return o.result;
 }
@@ -243,17 +245,17 @@ RuleControl make_rule(const ParallelRule& rule, double soc_target, const Paralle
 }  // namespace
 
 Evaluation ParallelProblem::evaluate_rule(const ParallelRule& rule) const {
-    return run<RuleControl, false>(make_rule(rule, soc_target_, car_, steps_), nullptr).evaluation;
+    return run<RuleControl, false, false>(make_rule(rule, soc_target_, car_, steps_), nullptr).evaluation;
 }
 
 Result ParallelProblem::simulate_rule(const ParallelRule& rule, History& h, Evaluation* ev) const {
     h.resize(steps_.size());
-    auto o = run<RuleControl, true>(make_rule(rule, soc_target_, car_, steps_), &h);
+    auto o = run<RuleControl, true, true>(make_rule(rule, soc_target_, car_, steps_), &h);
     if (ev) *ev = o.evaluation;
     return o.result;
 }
 
-template <class Control, bool Record>
+template <class Control, bool Full, bool Record>
 ParallelProblem::Output ParallelProblem::run(const Control& control, History* h) const {
     const auto& d = car_.drivetrain;
     const auto& e = d.engine;
@@ -287,7 +289,7 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h)
     const int n = steps();
     for (int k = 0; k < n; ++k) {
         const Step& s = steps_[static_cast<std::size_t>(k)];
-        const auto lim = pack_.limits(batt);
+        const auto lim = pack_.at(batt);
         double p_em = 0, p_el = 0, p_brake = 0, eps = 1, p_gb_loss = 0, p_ice = 0, torque = 0, fuel = 0, nox = 0;
         bool on = false;
         if (s.kind != Kind::standstill) {
@@ -301,7 +303,10 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h)
                 const double clamped = std::clamp(asked, s.lo, std::max(s.hi, s.lo));
                 saturated += std::abs(asked - clamped) * dt;
                 asked = clamped;
-                p_em = s.engine_allowed && asked < p_need ? asked : std::min(p_need, s.t_motor * s.w_m);
+                // At or above the demand is electric-only; so is the upper bound where it is the demand
+                // (the gearbox's temperature moves the demand a little within the run).
+                const bool electric = asked >= p_need || (s.hi_is_demand && asked >= s.hi);
+                p_em = s.engine_allowed && !electric ? asked : std::min(p_need, s.t_motor * s.w_m);
             } else {
                 p_em = p_need < 0 ? std::max(regen * p_need, -s.t_generator * s.w_m) : std::min(p_need, s.t_motor * s.w_m);
             }
@@ -329,10 +334,10 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h)
                     if (s.engine_allowed) {
                         on = true;
                         const double spin = was_on ? std::max(0.0, s.e_start - e_prev_end) : s.e_start;
-                        engine_speed_j += was_on ? std::max(0.0, e_prev_end - s.e_start) : 0.0;
+                        if constexpr (Full) engine_speed_j += was_on ? std::max(0.0, e_prev_end - s.e_start) : 0.0;
                         const double p_slip = s.slip ? p_clutch * (s.slip_ratio - 1.0) : 0.0;
                         p_ice = p_clutch + p_slip + s.p_engine_inertia + spin * inv_dt;
-                        slip_j += p_slip * dt;
+                        if constexpr (Full) slip_j += p_slip * dt;
                         const double t_req = p_ice * s.inv_w_e;
                         torque = t_req;
                         if (torque > s.t_max) {
@@ -342,8 +347,9 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h)
                         const double fr = th_e < th_warm ? s.t_fr_extra * friction_factor_(th_e) : 0.0;
                         if (torque > s.t_mot - fr) {
                             const AxisPos tp = engine_torque_axis.locate(torque + fr, OutOfRange::clamp);
-                            fuel = std::max(0.0, e.fuel.at(s.engine_speed_pos, tp));
-                            nox = std::max(0.0, e.nox.at(s.engine_speed_pos, tp));
+                            const auto fn = e.fuel_nox.at(s.engine_speed_pos, tp);
+                            fuel = std::max(0.0, fn[0]);
+                            nox = std::max(0.0, fn[1]);
                         }
                         p_ice = torque * s.w_e;
                     } else {
@@ -351,13 +357,13 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h)
                     }
                 }
                 p_gb_loss = std::abs(p_mesh_req - s.p_gear);
-                fd_j += std::abs(s.p_gear - s.p_wheel) * dt;
+                if constexpr (Full) fd_j += std::abs(s.p_gear - s.p_wheel) * dt;
             } else if (p_need > p_em) {
                 // A braking step whose shaft still asks for power (a gear-change spin-up) beyond
                 // the machine: the rest is not supplied.
                 not_supplied += (p_need - p_em) * dt;
                 p_gb_loss = std::abs(p_mesh_req - s.p_gear);
-                fd_j += std::abs(s.p_gear - s.p_wheel) * dt;
+                if constexpr (Full) fd_j += std::abs(s.p_gear - s.p_wheel) * dt;
             } else {
                 // Braking: the machine absorbs p_em at its shaft; the brakes take the rest at the wheels.
                 const double p_mesh = p_em - s.p_in_inertia;
@@ -365,26 +371,29 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h)
                 const double p_wd = p_gear >= 0 ? p_gear * eps_fd : p_gear / eps_fd;
                 p_brake = p_wd - s.p_wheel;
                 p_gb_loss = std::abs(p_mesh - p_gear);
-                fd_j += std::abs(p_gear - p_wd) * dt;
+                if constexpr (Full) fd_j += std::abs(p_gear - p_wd) * dt;
             }
         }
-        if (!on && was_on) engine_speed_j += e_prev_end;
+        if constexpr (Full)
+            if (!on && was_on) engine_speed_j += e_prev_end;
         e_prev_end = on ? s.e_end : 0.0;
         was_on = on;
 
         // Battery: machine plus auxiliaries.
         const double p_batt = p_el + p_aux;
-        pack_.advance(batt, p_batt, bs);
+        pack_.advance(batt, lim, p_batt, bs);
         if (!bs.feasible) not_supplied += (p_batt - bs.voltage * bs.current) * dt;
-        batt_chem_j += bs.chemical_power * dt;
-        batt_loss_j += (bs.ocv - bs.voltage) * bs.current * dt;
-        machine_j += std::abs(p_el - p_em) * dt;
-        gb_j += p_gb_loss * dt;
-        brake_j += p_brake * dt;
         fuel_kg += fuel * dt;
         nox_kg += nox * dt;
-        fuel_j += fuel * lhv * dt;
-        work_j += p_ice * dt;
+        if constexpr (Full) {
+            batt_chem_j += bs.chemical_power * dt;
+            batt_loss_j += (bs.ocv - bs.voltage) * bs.current * dt;
+            machine_j += std::abs(p_el - p_em) * dt;
+            gb_j += p_gb_loss * dt;
+            brake_j += p_brake * dt;
+            fuel_j += fuel * lhv * dt;
+            work_j += p_ice * dt;
+        }
 
         if constexpr (Record) {
             const auto i = static_cast<std::size_t>(k);
@@ -436,7 +445,7 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h)
     auto& t = o.result.totals;
     t.fuel_kg = fuel_kg;
     t.nox_kg = nox_kg;
-    t.distance_m = cycle_.distance();
+    t.distance_m = distance_;
     t.duration_s = cycle_.duration();
     t.required_energy_j = required_energy_;
     t.not_supplied_j = not_supplied;

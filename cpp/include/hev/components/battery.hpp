@@ -9,6 +9,8 @@
 // Over a step the current is held constant; v_ct and θ use exact exponential updates.
 // Power limits derate linearly in a band near the SOC bounds and below θ_max (Fig. 3.5).
 #include <filesystem>
+#include <algorithm>
+#include <cmath>
 #include <string>
 
 #include "hev/table.hpp"
@@ -94,24 +96,78 @@ class PackKernel {
 public:
     PackKernel(const Battery& battery, double dt, double ambient_k);
 
-    struct Limits {
-        double discharge = 0;  ///< largest terminal power now [W]
+    /// The pack's circuit at a state: looked up once per step, used for the limits and the step.
+    struct Point {
+        AxisPos temperature, soc;
+        double ocv = 0, r_ohm = 0, r_ct = 0, decay = 0, inv_2r_ohm = 0, g_ct = 0;
+        double discharge = 0;  ///< largest terminal power now [W]: ratings × derating, and e²/(4R)
         double charge = 0;     ///< largest charging power magnitude now [W]
     };
-    /// Power limits at the state: ratings × derating, and the circuit's e²/(4R).
-    Limits limits(const Battery::State& s) const noexcept;
-    /// Advances `s` by one step at terminal power P (clipped to the circuit's limit, returned
-    /// in `out.feasible`); fills current, OCV, chemical power and heat.
-    void advance(Battery::State& s, double power, Battery::Step& out) const noexcept;
+    Point at(const Battery::State& s) const noexcept;
+    /// Advances `s` by one step at terminal power P (clipped to the circuit's limit, flagged in
+    /// `out.feasible`); fills current, OCV, chemical power and heat.
+    void advance(Battery::State& s, const Point& p, double power, Battery::Step& out) const noexcept;
+    void advance(Battery::State& s, double power, Battery::Step& out) const noexcept { advance(s, at(s), power, out); }
 
 private:
     double dt_, ambient_;
-    Table2D ocv_, r_ohm_, r_ct_, decay_;   // over temperature × SOC, pack level
+    // Over temperature × SOC, pack level: V_oc, R_ohm, R_ct, exp(−dt/τ), 1/(2·R_ohm), 1/R_ct
+    // (the reciprocals serve the limits and the heat, where an interpolated conductance is as good).
+    Table2DSet<6> circuit_;
     double inv_capacity_ = 0;              // 1/Q [1/C]
     double rated_discharge_ = 0, rated_charge_ = 0;
     double inv_heat_capacity_ = 0;
-    double fan_on_k_ = 0, fan_h_ = 0, passive_h_ = 0, fan_decay_ = 1, passive_decay_ = 1;
+    double fan_on_k_ = 0, fan_h_ = 0, passive_h_ = 0, fan_decay_ = 1, passive_decay_ = 1, inv_fan_h_ = 0, inv_passive_h_ = 0;
     double soc_min_ = 0, soc_max_ = 1, inv_soc_band_ = 0, temp_max_ = 0, inv_temp_band_ = 0;
 };
+
+// The kernels' per-step calls: defined here so that they inline.
+inline PackKernel::Point PackKernel::at(const Battery::State& s) const noexcept {
+    auto ramp = [](double x) { return x <= 0 ? 0.0 : (x >= 1 ? 1.0 : x); };
+    Point p;
+    p.temperature = circuit_.x().locate(s.temperature, OutOfRange::clamp);
+    p.soc = circuit_.y().locate(s.soc, OutOfRange::clamp);
+    const auto c = circuit_.at(p.temperature, p.soc);
+    p.ocv = c[0];
+    p.r_ohm = c[1];
+    p.r_ct = c[2];
+    p.decay = c[3];
+    p.inv_2r_ohm = c[4];
+    p.g_ct = c[5];
+    const double temp = ramp((temp_max_ - s.temperature) * inv_temp_band_);
+    const double e = p.ocv - s.v_ct;
+    p.discharge = std::min(e * e * 0.5 * p.inv_2r_ohm, rated_discharge_ * temp * ramp((s.soc - soc_min_) * inv_soc_band_));
+    p.charge = rated_charge_ * temp * ramp((soc_max_ - s.soc) * inv_soc_band_);
+    return p;
+}
+
+inline void PackKernel::advance(Battery::State& s, const Point& p, double power, Battery::Step& out) const noexcept {
+    const double e = p.ocv - s.v_ct;
+    double disc = e * e - 4.0 * p.r_ohm * power;
+    out.feasible = disc >= 0;
+    if (!out.feasible) {
+        power = e * e / (4.0 * p.r_ohm);
+        disc = 0;
+    }
+    // The small root of R·i² − e·i + P = 0 in its cancellation-free form.
+    const double i = 2.0 * power / (e + std::sqrt(disc));
+    const double v_inf = i * p.r_ct;
+    const double v_end = v_inf + (s.v_ct - v_inf) * p.decay;
+    const double v_mean = 0.5 * (s.v_ct + v_end);
+    out.current = i;
+    out.ocv = p.ocv;
+    out.voltage = e - p.r_ohm * i;
+    out.chemical_power = p.ocv * i;
+    out.heat = p.r_ohm * i * i + v_mean * v_mean * p.g_ct;  // R_ct·i_ct² with i_ct = v_ct/R_ct
+    s.v_ct = v_end;
+    s.soc -= i * dt_ * inv_capacity_;
+    if (s.temperature > fan_on_k_ ? fan_h_ > 0 : passive_h_ > 0) {
+        const bool fan = s.temperature > fan_on_k_;
+        const double eq = ambient_ + out.heat * (fan ? inv_fan_h_ : inv_passive_h_);
+        s.temperature = eq + (s.temperature - eq) * (fan ? fan_decay_ : passive_decay_);
+    } else {
+        s.temperature += out.heat * dt_ * inv_heat_capacity_;
+    }
+}
 
 }  // namespace hev

@@ -40,6 +40,7 @@ public:
     double inertia = 0;              ///< I_ICE [kg·m²]
     Table2D fuel;                    ///< ṁ_f [kg/s] over speed [rad/s] × torque [N·m]
     Table2D nox;                     ///< ṁ_NOx [kg/s], same grid (zeros when the file has none)
+    Table2DSet<2> fuel_nox;          ///< both maps interleaved: one lookup in the kernels
     Table1D full_load;               ///< T_max(ω) [N·m]
     Table1D motoring;                ///< T_mot(ω) < 0 [N·m]
     EngineWarmup warmup;

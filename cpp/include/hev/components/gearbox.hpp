@@ -6,6 +6,7 @@
 //   C_gb·dθ/dt = k_1·(θ_ICE − θ) + (1 − ε)·|P_in| − k_3·(θ − θ_air) − k_4(v)·(θ − θ_air)   (Fig. 3.6)
 // Power flowing backwards (overrun, braking through the engine) uses the map at |T_in|.
 // Log interpolation also extrapolates; the result is held within [0.05, 1].
+#include <algorithm>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -40,7 +41,9 @@ public:
     double temperature_weight(double theta) const;
     /// ε_gb(gear, T_in, ω_in, θ); gear counts from 0.
     double efficiency(int gear, double torque_in, double w_in, double theta) const;
-    static double blend(double eps_1, double eps_2, double weight);
+    static double blend(double eps_1, double eps_2, double weight) {
+        return std::clamp(eps_1 + (eps_2 - eps_1) * weight, 0.05, 1.0);
+    }
     /// Sum of conductances k_1 + k_3 + k_4(v) [W/K].
     double conductance(double v) const;
     /// Exact one-step update of the 0-D thermal model with constant inputs.

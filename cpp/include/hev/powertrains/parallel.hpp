@@ -99,12 +99,14 @@ public:
         double gb_engine_share = 0, gb_air_share = 0, inv_gb_conductance = 0, gb_decay = 1;
         // control bounds [W]
         double lo = 0, hi = 0;
+        bool hi_is_demand = false;       ///< hi is the demand itself: asking for hi means electric-only
     };
     const std::vector<Step>& demand() const { return steps_; }
 
 private:
     struct Output;
-    template <class Control, bool Record>
+    /// Full: the energy audit too; Record: the time history too.
+    template <class Control, bool Full, bool Record>
     Output run(const Control& control, History* history) const;
     void build();
     void check(std::span<const double> controls) const;
@@ -121,6 +123,7 @@ private:
     double soc_start_ = 0.6, soc_target_ = 0.6;
     EnergyAudit fixed_audit_;
     double required_energy_ = 0;
+    double distance_ = 0;
 };
 
 }  // namespace hev

@@ -1,0 +1,83 @@
+"""Hybrid problems from Python: numpy in, numpy out, the batch kernel, and bad controls."""
+import json
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+import hevcpp
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return hevcpp.parallel_problem("parallel-ci", "nedc", hot_start=True)
+
+
+def random_population(problem, n, seed=1):
+    lo, hi = problem.bounds()
+    return lo + (hi - lo) * np.random.default_rng(seed).random((n, problem.dimension))
+
+
+def test_bounds_and_genome(problem):
+    lo, hi = problem.bounds()
+    assert lo.shape == hi.shape == (problem.dimension,)
+    assert np.all(lo <= hi)
+    genes = np.asarray(problem.gene_of_step)
+    assert genes.shape == (problem.steps,)
+    assert genes.max() == problem.dimension - 1
+
+
+def test_batch_equals_single_and_is_thread_independent(problem):
+    pop = random_population(problem, 64)
+    one = problem.evaluate_batch(pop, threads=1)
+    two = problem.evaluate_batch(pop, threads=2)
+    assert one.dtype.names[:4] == ("objective", "fuel_kg", "nox_kg", "final_soc")
+    np.testing.assert_array_equal(one["objective"], two["objective"])
+    for i in (0, 17, 63):
+        assert problem.evaluate(pop[i]).objective == one["objective"][i]
+
+
+def test_batch_reads_the_population_in_place(problem):
+    pop = np.asfortranarray(random_population(problem, 4))
+    with pytest.raises(TypeError):
+        problem.evaluate_batch(pop)  # a silent copy would hide a layout mistake
+    with pytest.raises(ValueError, match="population: shape"):
+        problem.evaluate_batch(np.zeros((3, problem.dimension + 1)))
+
+
+def test_bad_controls_are_value_errors(problem):
+    with pytest.raises(ValueError, match="expected"):
+        problem.evaluate(np.zeros(5))
+    u = np.zeros(problem.dimension)
+    u[3] = np.nan
+    with pytest.raises(ValueError, match=r"controls: \[3\]: must be finite"):
+        problem.evaluate(u)
+
+
+def test_simulate_gives_the_soc_history_and_closes_the_audit(problem):
+    result, history, evaluation = problem.simulate(np.zeros(problem.dimension))
+    assert history.soc.shape == (problem.steps,)
+    assert history.soc[-1] == pytest.approx(evaluation.final_soc)
+    assert result.audit.closure_rel < 1e-9
+    assert result.audit.battery_chemical != 0
+
+
+def test_default_strategy_from_simulate():
+    run = hevcpp.simulate("parallel-si", "nedc")
+    assert run.architecture == hevcpp.Architecture.parallel
+    assert abs(run.totals.final_soc - 0.6) < 0.01
+    assert run.audit.closure_rel < 1e-9
+    conventional = hevcpp.simulate("conventional-si", "nedc", history=False)
+    assert run.totals.fuel_kg < 0.95 * conventional.totals.fuel_kg
+
+
+@pytest.mark.skipif(shutil.which("hevsim") is None, reason="hevsim is not on PATH")
+def test_cli_runs_hybrids():
+    out = subprocess.run(["hevsim", "run", "--vehicle", "parallel-ci", "--cycle", "nedc", "--json"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    j = json.loads(out.stdout)
+    assert j["architecture"] == "parallel"
+    assert 0.55 < j["final_soc"] < 0.65
+    assert j["energy_audit"]["closure_rel"] < 1e-9
