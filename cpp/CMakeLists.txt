@@ -16,9 +16,12 @@ add_library(hevcore STATIC
   src/powertrains/conventional.cpp
   src/powertrains/hybrid.cpp
   src/powertrains/parallel.cpp
+  src/powertrains/series.cpp
   src/powertrains/oop.cpp
   src/forward/driver.cpp
   src/forward/cvode.cpp
+  src/forward/hybrid.cpp
+  src/optim/ga.cpp
 )
 target_include_directories(hevcore PUBLIC include)
 target_compile_options(hevcore PRIVATE ${HEV_WARNINGS})

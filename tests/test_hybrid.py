@@ -81,3 +81,35 @@ def test_cli_runs_hybrids():
     assert j["architecture"] == "parallel"
     assert 0.55 < j["final_soc"] < 0.65
     assert j["energy_audit"]["closure_rel"] < 1e-9
+
+
+def test_series_problem_batch_and_rule():
+    problem = hevcpp.series_problem("series-ci", "nedc", hot_start=True)
+    lo, hi = problem.bounds()
+    assert np.all(lo == 0) and np.all(hi > 300)  # engine speeds, 0 = off
+    pop = lo + (hi - lo) * np.random.default_rng(2).random((8, problem.dimension))
+    one, two = problem.evaluate_batch(pop, threads=1), problem.evaluate_batch(pop, threads=2)
+    np.testing.assert_array_equal(one["objective"], two["objective"])
+    rule = problem.evaluate_rule()
+    assert abs(rule.final_soc - problem.soc_start) < 0.02
+    # All engine off: the battery alone drives, no fuel.
+    off = problem.evaluate(np.zeros(problem.dimension))
+    assert off.fuel_kg == 0 and off.final_soc < problem.soc_start
+
+
+def test_oop_cube_line_and_best_point():
+    car = hevcpp.load_vehicle("series-ci")
+    cube = hevcpp.OopCube.generate(car.engine, car.generator, car.oop_options(hevcpp.OopTarget.fuel))
+    line = cube.line
+    assert line["speed_rad_s"].shape == line["engine_power_w"].shape
+    assert np.all(line["electric_power_w"] <= line["engine_power_w"])
+    best = cube.best_point
+    assert 0.30 < best["system_efficiency"] < 0.40
+
+
+def test_oop_variant_study_writes_csv_and_markdown(tmp_path):
+    rows = hevcpp.oop_variant_study("series-ci", "nedc", out=tmp_path / "tab42")
+    assert len(rows) == 5
+    assert rows[-1]["fuel_pct_vs_5"] == 0.0
+    assert (tmp_path / "tab42.csv").read_text().startswith("variant,fuel_g,final_soc")
+    assert "| OOP map |" in (tmp_path / "tab42.md").read_text()

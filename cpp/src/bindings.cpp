@@ -1,6 +1,7 @@
 // hevcpp._core — the Python face of the C++ core. Physics stays in C++; python/hevcpp adds
 // presets, plots and conveniences. InputError arrives as hevcpp.InputError (a ValueError).
 #include <pybind11/numpy.h>
+#include <atomic>
 #include <chrono>
 #include <span>
 #include <pybind11/pybind11.h>
@@ -8,13 +9,19 @@
 #include <pybind11/stl/filesystem.h>
 
 #include "hev/components/engine.hpp"
+#include "hev/components/machine.hpp"
 #include "hev/cycle.hpp"
 #include "hev/data.hpp"
 #include "hev/errors.hpp"
 #include "hev/kernel.hpp"
 #include "hev/powertrains/conventional.hpp"
 #include "hev/powertrains/parallel.hpp"
+#include "hev/powertrains/series.hpp"
+#include "hev/powertrains/oop.hpp"
 #include "hev/simulation.hpp"
+#include "hev/forward/cvode.hpp"
+#include "hev/optim/benchmark.hpp"
+#include "hev/optim/ga.hpp"
 
 namespace py = pybind11;
 using namespace hev;
@@ -36,6 +43,80 @@ py::array_t<double> matrix(const Table2D& t) {
 }
 
 py::array_t<double> array(const std::vector<double>& v) { return py::array_t<double>(v.size(), v.data()); }
+
+using Controls = py::array_t<double, py::array::c_style | py::array::forcecast>;
+std::span<const double> span_of(const Controls& a) { return {a.data(), static_cast<std::size_t>(a.size())}; }
+
+/// The methods every hybrid problem shares: numpy in, numpy out, the GIL released while C++ runs.
+template <class Problem>
+py::class_<Problem> bind_problem(py::module_& m, const char* name, const char* doc) {
+    return py::class_<Problem>(m, name, doc)
+        .def_property_readonly("steps", &Problem::steps)
+        .def_property_readonly("dimension", &Problem::dimension)
+        .def_property_readonly("soc_start", &Problem::soc_start)
+        .def_property_readonly("soc_target", &Problem::soc_target)
+        .def_property_readonly("car", &Problem::car)
+        .def_property_readonly("cycle", &Problem::cycle)
+        .def("bounds", [](const Problem& p) { return py::make_tuple(array(p.lower_bounds()), array(p.upper_bounds())); },
+             "(lower, upper) per gene.")
+        .def_property_readonly("gene_of_step", [](const Problem& p) { return p.genome().gene_of_step(); })
+        .def(
+            "evaluate",
+            [](const Problem& p, const Controls& u) {
+                if (u.ndim() != 1) throw InputError("controls", "shape", "must be a 1-D array");
+                const auto s = span_of(u);
+                py::gil_scoped_release release;
+                return p.evaluate(s);
+            },
+            py::arg("controls"))
+        .def(
+            "evaluate_batch",
+            [](const Problem& p, py::array_t<double, py::array::c_style> population, int threads) {
+                // The population is read in place (C-contiguous float64 required: no silent copy).
+                if (population.ndim() != 2 || population.shape(1) != p.dimension())
+                    throw InputError("population", "shape", "must be (n, " + std::to_string(p.dimension()) + ")");
+                const auto n = static_cast<std::size_t>(population.shape(0));
+                py::array_t<Evaluation> out(static_cast<py::ssize_t>(n));
+                std::span<const double> in(population.data(), static_cast<std::size_t>(population.size()));
+                std::span<Evaluation> res(out.mutable_data(), n);
+                {
+                    py::gil_scoped_release release;
+                    p.evaluate_batch(in, res, threads);
+                }
+                return out;
+            },
+            py::arg("population").noconvert(), py::arg("threads") = 0,
+            "Structured array (objective, fuel_kg, nox_kg, final_soc, not_supplied_share, saturated_j) per row.")
+        .def(
+            "simulate",
+            [](const Problem& p, const Controls& u) {
+                History h;
+                Evaluation ev;
+                Result r;
+                const auto s = span_of(u);
+                {
+                    py::gil_scoped_release release;
+                    r = p.simulate(s, h, &ev);
+                }
+                return py::make_tuple(r, std::move(h), ev);
+            },
+            py::arg("controls"), "(Result, History, Evaluation)")
+        .def(
+            "time_evaluations",
+            [](const Problem& p, const Controls& u, int repeats) {
+                std::vector<double> ns(static_cast<std::size_t>(repeats));
+                const auto s = span_of(u);
+                py::gil_scoped_release release;
+                volatile double sink = 0;
+                for (auto& t : ns) {
+                    const auto a = std::chrono::steady_clock::now();
+                    sink = sink + p.evaluate(s).objective;
+                    t = std::chrono::duration<double, std::nano>(std::chrono::steady_clock::now() - a).count();
+                }
+                return ns;
+            },
+            py::arg("controls"), py::arg("repeats"), "Wall time of `repeats` single evaluations [ns each].");
+}
 
 }  // namespace
 
@@ -78,6 +159,18 @@ PYBIND11_MODULE(_core, m) {
         .def("max_torque", &Engine::max_torque, py::arg("speed"))
         .def("bsfc_g_per_kwh", &Engine::bsfc_g_per_kwh, py::arg("speed"), py::arg("torque"))
         .def("best_efficiency", &Engine::best_efficiency, py::arg("speed"));
+
+    py::class_<Machine>(m, "Machine", "Electric machine: efficiency map over both quadrants and torque limits.")
+        .def_static("load", &Machine::load, py::arg("path"))
+        .def_readonly("name", &Machine::name)
+        .def_readonly("inertia", &Machine::inertia)
+        .def_property_readonly("speed_axis", [](const Machine& e) { return array(e.efficiency.x().points()); })
+        .def_property_readonly("torque_axis", [](const Machine& e) { return array(e.efficiency.y().points()); })
+        .def_property_readonly("efficiency_map", [](const Machine& e) { return matrix(e.efficiency); })
+        .def("electric_power", &Machine::electric_power, py::arg("speed"), py::arg("torque"))
+        .def("max_motor_torque", &Machine::max_motor_torque, py::arg("speed"))
+        .def("max_generator_torque", &Machine::max_generator_torque, py::arg("speed"))
+        .def_property_readonly("rated_power", &Machine::rated_power);
 
     py::class_<Cycle>(m, "Cycle", "A driving cycle sampled at a uniform step (speeds in m/s).")
         .def_static("load", &Cycle::load, py::arg("path"))
@@ -244,77 +337,183 @@ PYBIND11_MODULE(_core, m) {
         .def_readonly("plug_in", &ParallelCar::plug_in)
         .def_property_readonly("battery_energy_j", [](const ParallelCar& c) { return c.battery.nominal_energy_j(); });
 
-    using Controls = py::array_t<double, py::array::c_style | py::array::forcecast>;
-    auto span_of = [](const Controls& a) { return std::span<const double>(a.data(), static_cast<std::size_t>(a.size())); };
-    py::class_<ParallelProblem>(m, "ParallelProblem",
-                                "Per-cycle demand of a parallel hybrid and its kernel: evaluate control vectors of P_EM [W].")
+    bind_problem<ParallelProblem>(m, "ParallelProblem",
+                                  "Per-cycle demand of a parallel hybrid and its kernel: control vectors of P_EM [W].")
         .def(py::init<ParallelCar, Cycle, HybridOptions>(), py::arg("car"), py::arg("cycle"),
              py::arg("options") = HybridOptions{})
-        .def_property_readonly("steps", &ParallelProblem::steps)
-        .def_property_readonly("dimension", &ParallelProblem::dimension)
-        .def_property_readonly("soc_start", &ParallelProblem::soc_start)
-        .def_property_readonly("soc_target", &ParallelProblem::soc_target)
-        .def_property_readonly("car", &ParallelProblem::car)
-        .def_property_readonly("cycle", &ParallelProblem::cycle)
-        .def("bounds", [](const ParallelProblem& p) { return py::make_tuple(array(p.lower_bounds()), array(p.upper_bounds())); },
-             "(lower, upper) per gene [W].")
-        .def_property_readonly("gene_of_step", [](const ParallelProblem& p) { return p.genome().gene_of_step(); })
-        .def(
-            "evaluate",
-            [span_of](const ParallelProblem& p, const Controls& u) {
-                if (u.ndim() != 1) throw InputError("controls", "shape", "must be a 1-D array");
-                const auto s = span_of(u);
-                py::gil_scoped_release release;
-                return p.evaluate(s);
-            },
-            py::arg("controls"))
-        .def(
-            "evaluate_batch",
-            [](const ParallelProblem& p, py::array_t<double, py::array::c_style> population, int threads) {
-                // The population is read in place (C-contiguous float64 required: no silent copy).
-                if (population.ndim() != 2 || population.shape(1) != p.dimension())
-                    throw InputError("population", "shape", "must be (n, " + std::to_string(p.dimension()) + ")");
-                const auto n = static_cast<std::size_t>(population.shape(0));
-                py::array_t<Evaluation> out(static_cast<py::ssize_t>(n));
-                std::span<const double> in(population.data(), static_cast<std::size_t>(population.size()));
-                std::span<Evaluation> res(out.mutable_data(), n);
-                {
-                    py::gil_scoped_release release;
-                    p.evaluate_batch(in, res, threads);
-                }
-                return out;
-            },
-            py::arg("population").noconvert(), py::arg("threads") = 0,
-            "Structured array (objective, fuel_kg, nox_kg, final_soc, not_supplied_share, saturated_j) per row.")
-        .def(
-            "simulate",
-            [span_of](const ParallelProblem& p, const Controls& u) {
-                History h;
-                Evaluation ev;
-                Result r;
-                const auto s = span_of(u);
-                {
-                    py::gil_scoped_release release;
-                    r = p.simulate(s, h, &ev);
-                }
-                return py::make_tuple(r, std::move(h), ev);
-            },
-            py::arg("controls"), "(Result, History, Evaluation)")
         .def("evaluate_rule", &ParallelProblem::evaluate_rule, py::arg("rule") = ParallelRule{},
              py::call_guard<py::gil_scoped_release>())
-        .def(
-            "time_evaluations",
-            [span_of](const ParallelProblem& p, const Controls& u, int repeats) {
-                std::vector<double> ns(static_cast<std::size_t>(repeats));
-                const auto s = span_of(u);
-                py::gil_scoped_release release;
-                volatile double sink = 0;
-                for (auto& t : ns) {
-                    const auto a = std::chrono::steady_clock::now();
-                    sink = sink + p.evaluate(s).objective;
-                    t = std::chrono::duration<double, std::nano>(std::chrono::steady_clock::now() - a).count();
-                }
-                return ns;
-            },
-            py::arg("controls"), py::arg("repeats"));
+        .def("rule_genes", [](const ParallelProblem& p, const ParallelRule& rule) {
+            History h;
+            p.simulate_rule(rule, h);
+            return array(optim::genes_from_steps(p.genome(), h.machine_power_w));
+        }, py::arg("rule") = ParallelRule{}, "The default strategy's controls as genes (a GA seed).");
+
+    py::enum_<OopTarget>(m, "OopTarget").value("fuel", OopTarget::fuel).value("nox", OopTarget::nox);
+    py::enum_<OopVariant>(m, "OopVariant", "The five OOP map variants of thesis Tab. 4.2.")
+        .value("engine_hot_stationary", OopVariant::engine_hot_stationary)
+        .value("engine_stationary", OopVariant::engine_stationary)
+        .value("system_hot_stationary", OopVariant::system_hot_stationary)
+        .value("system_stationary", OopVariant::system_stationary)
+        .value("system_transient", OopVariant::system_transient);
+    py::class_<OopOptions>(m, "OopOptions")
+        .def(py::init<>())
+        .def_readwrite("target", &OopOptions::target)
+        .def_readwrite("system", &OopOptions::system)
+        .def_readwrite("warmup", &OopOptions::warmup)
+        .def_readwrite("transient", &OopOptions::transient);
+    m.def("oop_variant", &oop_variant, py::arg("variant"), py::arg("base") = OopOptions{});
+    py::class_<OopCube, std::shared_ptr<OopCube>>(m, "OopCube",
+                                                   "Series engine-generator optimal operating points over (ω, dω/dt, θ).")
+        .def_static("generate", [](const Engine& e, const Machine& g, const OopOptions& o) {
+            return std::make_shared<OopCube>(OopCube::generate(e, g, o));
+        }, py::arg("engine"), py::arg("generator"), py::arg("options") = OopOptions{},
+           py::call_guard<py::gil_scoped_release>())
+        .def("engine_power", &OopCube::engine_power, py::arg("speed"), py::arg("acceleration"), py::arg("temperature"))
+        .def("electric_power", &OopCube::electric_power, py::arg("speed"), py::arg("acceleration"), py::arg("temperature"))
+        .def("torque", &OopCube::torque, py::arg("speed"), py::arg("acceleration"), py::arg("temperature"))
+        .def_property_readonly("line", [](const OopCube& c) {
+            const auto& l = c.line();
+            std::vector<double> w, pe, pel, eff;
+            for (const auto& pt : l) {
+                w.push_back(pt.speed);
+                pe.push_back(pt.engine_power);
+                pel.push_back(pt.electric_power);
+                eff.push_back(pt.system_efficiency);
+            }
+            py::dict d;
+            d["speed_rad_s"] = array(w);
+            d["engine_power_w"] = array(pe);
+            d["electric_power_w"] = array(pel);
+            d["system_efficiency"] = array(eff);
+            return d;
+        }, "The optimal operating line at dω/dt = 0 and θ_warm (thesis Fig. 3.11) as numpy arrays.")
+        .def_property_readonly("best_point", [](const OopCube& c) {
+            const auto& b = c.best_point();
+            py::dict d;
+            d["speed_rad_s"] = b.speed;
+            d["engine_power_w"] = b.engine_power;
+            d["electric_power_w"] = b.electric_power;
+            d["system_efficiency"] = b.system_efficiency;
+            return d;
+        });
+
+    py::class_<SeriesRule>(m, "SeriesRule")
+        .def(py::init<>())
+        .def_readwrite("soc_band", &SeriesRule::soc_band)
+        .def_readwrite("soc_gain_w", &SeriesRule::soc_gain_w)
+        .def_readwrite("min_power_w", &SeriesRule::min_power_w)
+        .def_readwrite("start_above_w", &SeriesRule::start_above_w);
+    py::class_<SeriesCar>(m, "SeriesCar", "Series hybrid: EM1 traction, engine-generator EM2, battery.")
+        .def_static("load", &SeriesCar::load, py::arg("path"))
+        .def_readonly("name", &SeriesCar::name)
+        .def_readonly("engine", &SeriesCar::engine)
+        .def_readonly("generator", &SeriesCar::generator)
+        .def_readonly("soc_start", &SeriesCar::soc_start)
+        .def_readonly("plug_in", &SeriesCar::plug_in)
+        .def("oop_options", &SeriesCar::oop_options, py::arg("target"));
+    bind_problem<SeriesProblem>(m, "SeriesProblem",
+                                "Per-cycle demand of a series hybrid and its kernel: control vectors of ω_ICE [rad/s].")
+        .def(py::init([](SeriesCar car, Cycle cycle, HybridOptions o, std::shared_ptr<OopCube> oop) {
+                 return SeriesProblem(std::move(car), std::move(cycle), o, std::move(oop));
+             }),
+             py::arg("car"), py::arg("cycle"), py::arg("options") = HybridOptions{}, py::arg("oop") = nullptr)
+        .def("evaluate_rule", &SeriesProblem::evaluate_rule, py::arg("rule") = SeriesRule{},
+             py::call_guard<py::gil_scoped_release>())
+        .def("rule_genes", [](const SeriesProblem& p, const SeriesRule& rule) {
+            History h;
+            p.simulate_rule(rule, h);
+            return array(optim::genes_from_steps(p.genome(), h.engine_speed_rad_s));
+        }, py::arg("rule") = SeriesRule{}, "The default strategy's controls as genes (a GA seed).");
+
+    py::class_<ForwardHistory>(m, "ForwardHistory", "Per-sample history of the forward mode; numpy views.")
+#define HEV_FIELD(f) \
+    .def_property_readonly(#f, [](py::object self) { return view(self.cast<const ForwardHistory&>().f, self); })
+        HEV_FIELD(time_s) HEV_FIELD(target_speed_m_s) HEV_FIELD(speed_m_s) HEV_FIELD(accelerator) HEV_FIELD(brake)
+        HEV_FIELD(engine_speed_rad_s) HEV_FIELD(engine_torque_nm) HEV_FIELD(fuel_rate_kg_s) HEV_FIELD(nox_rate_kg_s)
+        HEV_FIELD(engine_temperature_k) HEV_FIELD(gearbox_temperature_k) HEV_FIELD(fuel_kg) HEV_FIELD(gear)
+        HEV_FIELD(engine_mode)
+#undef HEV_FIELD
+        ;
+    py::class_<ForwardResult>(m, "ForwardResult", "Reference forward run: PI driver (Eq. 3.11) and CVODE.")
+        .def_readonly("totals", &ForwardResult::totals)
+        .def_readonly("fuel_chemical_j", &ForwardResult::fuel_chemical_j)
+        .def_readonly("engine_work_j", &ForwardResult::engine_work_j)
+        .def_readonly("brake_energy_j", &ForwardResult::brake_energy_j)
+        .def_readonly("max_speed_error_m_s", &ForwardResult::max_speed_error_m_s)
+        .def_readonly("rms_speed_error_m_s", &ForwardResult::rms_speed_error_m_s)
+        .def_readonly("internal_steps", &ForwardResult::internal_steps)
+        .def_readonly("history", &ForwardResult::history);
+    m.def(
+        "simulate_forward", [](const ConventionalProblem& p) { return simulate_forward(p); }, py::arg("problem"),
+        py::call_guard<py::gil_scoped_release>(),
+        "Drives the conventional car of `problem` along its cycle with the virtual driver, integrated by CVODE.");
+
+    using namespace optim;
+    py::enum_<Selection>(m, "Selection").value("tournament", Selection::tournament)
+        .value("stochastic_universal", Selection::stochastic_universal);
+    py::enum_<Crossover>(m, "Crossover").value("uniform", Crossover::uniform).value("blend", Crossover::blend)
+        .value("two_point", Crossover::two_point);
+    py::enum_<MutationSchedule>(m, "MutationSchedule").value("linear", MutationSchedule::linear)
+        .value("geometric", MutationSchedule::geometric);
+    py::enum_<GaStatus>(m, "GaStatus").value("generations", GaStatus::generations).value("stall", GaStatus::stall)
+        .value("time", GaStatus::time).value("interrupted", GaStatus::interrupted);
+    py::class_<GaSettings>(m, "GaSettings", "Settings of the genetic algorithm; see hev/optim/ga.hpp.")
+        .def(py::init<>())
+#define HEV_FIELD(f) .def_readwrite(#f, &GaSettings::f)
+        HEV_FIELD(population) HEV_FIELD(generations) HEV_FIELD(elite) HEV_FIELD(tournament_size)
+        HEV_FIELD(crossover_rate) HEV_FIELD(blend_alpha) HEV_FIELD(mutation_rate) HEV_FIELD(mutation_scale_start)
+        HEV_FIELD(mutation_scale_end) HEV_FIELD(stall_generations) HEV_FIELD(stall_tolerance) HEV_FIELD(seed)
+        HEV_FIELD(max_seconds) HEV_FIELD(checkpoint_every) HEV_FIELD(checkpoint_path) HEV_FIELD(threads)
+        HEV_FIELD(selection) HEV_FIELD(crossover) HEV_FIELD(mutation_schedule)
+#undef HEV_FIELD
+        ;
+    PYBIND11_NUMPY_DTYPE(GaGeneration, generation, evaluations, best, best_so_far, mean, worst, seconds);
+    py::class_<GaResult>(m, "GaResult")
+        .def_property_readonly("best", [](const GaResult& r) { return array(r.best); })
+        .def_readonly("best_fitness", &GaResult::best_fitness)
+        .def_readonly("generations", &GaResult::generations)
+        .def_readonly("evaluations", &GaResult::evaluations)
+        .def_property_readonly("history", [](const GaResult& r) {
+            return py::array_t<GaGeneration>(static_cast<py::ssize_t>(r.history.size()), r.history.data());
+        }, "Structured array per generation: generation, evaluations, best, best_so_far, mean, worst, seconds.")
+        .def_readonly("wall_seconds", &GaResult::wall_seconds)
+        .def_readonly("fitness_seconds", &GaResult::fitness_seconds)
+        .def_readonly("operator_seconds", &GaResult::operator_seconds)
+        .def_property_readonly("operator_share", &GaResult::operator_share)
+        .def_readonly("status", &GaResult::status);
+    auto run_ga = [](auto& problem, const GaSettings& settings, py::object seeds, py::object resume,
+                     py::object progress) {
+        const GeneticAlgorithm ga(settings, problem.lower_bounds(), problem.upper_bounds());
+        std::vector<double> seed_rows;
+        if (!seeds.is_none()) {
+            auto a = seeds.cast<py::array_t<double, py::array::c_style | py::array::forcecast>>();
+            seed_rows.assign(a.data(), a.data() + a.size());
+        }
+        std::atomic<bool> stop{false};
+        GaHooks hooks;
+        hooks.stop = &stop;
+        hooks.progress = [&](const GaGeneration& g) {
+            py::gil_scoped_acquire hold;
+            // Ctrl-C ends the run at the next generation with the best so far (and a checkpoint).
+            if (PyErr_CheckSignals() != 0) {
+                PyErr_Clear();
+                stop = true;
+            }
+            if (!progress.is_none()) progress(g.generation, g.best_so_far, g.mean);
+        };
+        const auto fitness = objective_of(problem, settings.threads);
+        py::gil_scoped_release release;
+        if (!resume.is_none()) return ga.resume(resume.cast<std::filesystem::path>(), fitness, hooks);
+        return ga.run(fitness, seed_rows, hooks);
+    };
+    m.def("run_ga", [run_ga](const ParallelProblem& p, const GaSettings& s, py::object seeds, py::object resume,
+                             py::object progress) { return run_ga(p, s, seeds, resume, progress); },
+          py::arg("problem"), py::arg("settings"), py::arg("seeds") = py::none(), py::arg("resume") = py::none(),
+          py::arg("progress") = py::none());
+    m.def("run_ga", [run_ga](const SeriesProblem& p, const GaSettings& s, py::object seeds, py::object resume,
+                             py::object progress) { return run_ga(p, s, seeds, resume, progress); },
+          py::arg("problem"), py::arg("settings"), py::arg("seeds") = py::none(), py::arg("resume") = py::none(),
+          py::arg("progress") = py::none(),
+          "The benchmark optimizer: the GA over the problem's control vector (J of Eq. 3.16 minimized).");
 }

@@ -2,6 +2,7 @@
 
 #include "hev/powertrains/conventional.hpp"
 #include "hev/powertrains/parallel.hpp"
+#include "hev/powertrains/series.hpp"
 #include "json_reader.hpp"
 
 namespace hev {
@@ -42,8 +43,15 @@ Run simulate_default(const std::filesystem::path& vehicle_file, const Cycle& cyc
             run.result = p.simulate_rule(ParallelRule{}, with_history ? run.history : scratch);
             break;
         }
-        case Architecture::series:
-            throw InputError(vehicle_file.string(), "architecture", "series hybrids are not simulated by this build");
+        case Architecture::series: {
+            HybridOptions o;
+            o.sim = options;
+            const SeriesProblem p(SeriesCar::load(vehicle_file), cycle, o);
+            run.vehicle = p.car().name;
+            History scratch;
+            run.result = p.simulate_rule(SeriesRule{}, with_history ? run.history : scratch);
+            break;
+        }
     }
     return run;
 }

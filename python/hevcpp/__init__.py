@@ -18,6 +18,8 @@ from ._core import (
     EnergyAudit,
     Engine,
     Evaluation,
+    GaResult,
+    GaSettings,
     History,
     HybridOptions,
     InputError,
@@ -25,7 +27,14 @@ from ._core import (
     ParallelCar,
     ParallelProblem,
     ParallelRule,
+    OopCube,
+    OopOptions,
+    OopTarget,
+    OopVariant,
     Result,
+    SeriesCar,
+    SeriesProblem,
+    SeriesRule,
     SimOptions,
     Totals,
     __version__,
@@ -35,7 +44,17 @@ from ._core import (
     vehicle_path,
     vehicle_presets,
 )
-from .simulation import Run, load_cycle, load_vehicle, parallel_problem, simulate
+from .simulation import (
+    Run,
+    load_cycle,
+    load_vehicle,
+    parallel_problem,
+    series_problem,
+    simulate,
+    simulate_forward,
+)
+from .optimize import BenchmarkResult, benchmark_optimize
+from .studies import oop_variant_study
 
 _packaged = Path(__file__).resolve().parent / "data"
 if (_packaged / "maps" / "vehicles").is_dir():
@@ -43,12 +62,15 @@ if (_packaged / "maps" / "vehicles").is_dir():
 
 __all__ = [
     "Architecture",
+    "BenchmarkResult",
     "ConventionalCar",
     "ConventionalProblem",
     "Cycle",
     "EnergyAudit",
     "Engine",
     "Evaluation",
+    "GaResult",
+    "GaSettings",
     "History",
     "HybridOptions",
     "InputError",
@@ -56,18 +78,29 @@ __all__ = [
     "ParallelCar",
     "ParallelProblem",
     "ParallelRule",
+    "OopCube",
+    "OopOptions",
+    "OopTarget",
+    "OopVariant",
+    "SeriesCar",
+    "SeriesProblem",
+    "SeriesRule",
     "Result",
     "Run",
     "SimOptions",
     "Totals",
     "__version__",
+    "benchmark_optimize",
     "cycle_path",
     "cycle_presets",
     "data_root",
     "load_cycle",
     "load_vehicle",
+    "oop_variant_study",
     "parallel_problem",
+    "series_problem",
     "simulate",
+    "simulate_forward",
     "vehicle_path",
     "vehicle_presets",
 ]

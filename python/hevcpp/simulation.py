@@ -11,14 +11,14 @@ from . import _core
 
 def load_vehicle(name_or_path: str | PathLike):
     """A vehicle preset (see :func:`hevcpp.vehicle_presets`) or a vehicle JSON file, as the
-    object of its architecture (:class:`ConventionalCar` or :class:`ParallelCar`)."""
+    object of its architecture (:class:`ConventionalCar`, :class:`ParallelCar` or :class:`SeriesCar`)."""
     path = _core.vehicle_path(str(name_or_path))
     arch = _core.architecture_of(path)
     if arch == _core.Architecture.parallel:
         return _core.ParallelCar.load(path)
-    if arch == _core.Architecture.conventional:
-        return _core.ConventionalCar.load(path)
-    raise ValueError(f"{path}: architecture: {arch.name} vehicles cannot be loaded by this build")
+    if arch == _core.Architecture.series:
+        return _core.SeriesCar.load(path)
+    return _core.ConventionalCar.load(path)
 
 
 def load_cycle(name_or_path: str | PathLike | np.ndarray, dt: float = 1.0) -> _core.Cycle:
@@ -68,12 +68,7 @@ def simulate(vehicle, cycle, *, hot_start: bool = False, ambient_k: float = 298.
                load_vehicle(path))
 
 
-def parallel_problem(vehicle, cycle, *, hot_start: bool = False, hold_steps: int = 1,
-                     objective: _core.Objective | None = None, soc_start: float | None = None) -> _core.ParallelProblem:
-    """The optimization problem of a parallel hybrid: evaluate vectors of P_EM [W] per gene."""
-    car = vehicle if isinstance(vehicle, _core.ParallelCar) else load_vehicle(vehicle)
-    if not isinstance(car, _core.ParallelCar):
-        raise ValueError(f"{vehicle}: architecture: a parallel hybrid is needed here")
+def _hybrid_options(hot_start, hold_steps, objective, soc_start) -> _core.HybridOptions:
     options = _core.HybridOptions()
     options.sim = _core.SimOptions(hot_start=hot_start)
     options.hold_steps = hold_steps
@@ -81,4 +76,35 @@ def parallel_problem(vehicle, cycle, *, hot_start: bool = False, hold_steps: int
         options.objective = objective
     if soc_start is not None:
         options.soc_start = soc_start
-    return _core.ParallelProblem(car, load_cycle(cycle), options)
+    return options
+
+
+def parallel_problem(vehicle, cycle, *, hot_start: bool = False, hold_steps: int = 1,
+                     objective: _core.Objective | None = None, soc_start: float | None = None) -> _core.ParallelProblem:
+    """The optimization problem of a parallel hybrid: evaluate vectors of P_EM [W] per gene."""
+    car = vehicle if isinstance(vehicle, _core.ParallelCar) else load_vehicle(vehicle)
+    if not isinstance(car, _core.ParallelCar):
+        raise ValueError(f"{vehicle}: architecture: a parallel hybrid is needed here")
+    return _core.ParallelProblem(car, load_cycle(cycle), _hybrid_options(hot_start, hold_steps, objective, soc_start))
+
+
+def series_problem(vehicle, cycle, *, hot_start: bool = False, hold_steps: int = 1,
+                   objective: _core.Objective | None = None, soc_start: float | None = None,
+                   oop: _core.OopCube | None = None) -> _core.SeriesProblem:
+    """The optimization problem of a series hybrid: evaluate vectors of engine speeds ω_ICE [rad/s]
+    per gene (below idle: engine off). ``oop`` reuses an OOP cube instead of generating one."""
+    car = vehicle if isinstance(vehicle, _core.SeriesCar) else load_vehicle(vehicle)
+    if not isinstance(car, _core.SeriesCar):
+        raise ValueError(f"{vehicle}: architecture: a series hybrid is needed here")
+    options = _hybrid_options(hot_start, hold_steps, objective, soc_start)
+    return _core.SeriesProblem(car, load_cycle(cycle), options, oop)
+
+
+def simulate_forward(vehicle, cycle, *, hot_start: bool = False, ambient_k: float = 298.15) -> _core.ForwardResult:
+    """The reference forward mode of a conventional car: the PI virtual driver (Eq. 3.11) follows
+    the trace and CVODE integrates the continuous states. Compare with :func:`simulate`."""
+    car = vehicle if isinstance(vehicle, _core.ConventionalCar) else load_vehicle(vehicle)
+    if not isinstance(car, _core.ConventionalCar):
+        raise ValueError(f"{vehicle}: architecture: the forward mode in Python takes a conventional car")
+    problem = _core.ConventionalProblem(car, load_cycle(cycle), _core.SimOptions(hot_start=hot_start, ambient_k=ambient_k))
+    return _core.simulate_forward(problem)

@@ -185,7 +185,6 @@ int cmd_table(const Options& o) {
     for (const auto& c : cycles) {
         const auto cycle = hev::Cycle::load(hev::data::cycle_path(c));
         for (const auto& v : hev::data::vehicle_presets()) {
-            if (hev::architecture_of(hev::data::vehicle_path(v)) == hev::Architecture::series) continue;
             const auto cold = simulate(v, cycle, false, false).result.totals;
             const auto hot = simulate(v, cycle, true, false).result.totals;
             const auto& t = o.hot_start ? hot : cold;

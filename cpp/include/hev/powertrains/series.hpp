@@ -1,0 +1,224 @@
+#pragma once
+// Series hybrid [3.2, Eq. 3.13–3.15], SPEC §3: engine — generator EM2 on one shaft — DC bus —
+// traction machine EM1 — fixed reduction (the final drive) — wheels. No clutch, no gearbox;
+// the battery sits on the DC bus.
+//
+// Control: the engine speed ω_k [rad/s] of each step. Below the idle speed the engine is off
+// (no fuel, no drag, the shaft stands still). Otherwise the engine–generator pair runs on its
+// Optimal Operating Points (OopCube, Eq. 3.14a fuel or 3.14b NOx target):
+//
+//   T_ICE = OOP_torque(ω_k, dω/dt, θ_ICE),  dω/dt = (ω_k − ω_{k−1})/dt  (clamped to the cube)
+//
+// with ω_{k−1} = 0 when the engine was off. The shaft's rotational energy is
+// E_k = ½·(I_ICE + I_EM2)·ω_k²; the generator takes what the engine gives beyond its change
+// (Eq. 3.13, written with the step's energy change so that the energy audit closes exactly):
+//
+//   P_EM2,mech = −(T_ICE·ω_k − (E_k − E_{k−1})/dt)                  (motoring positive)
+//   P_EM2,el   = ε_EM2(ω_k, T_EM2) · (−P_EM2,mech)                    (delivered to the bus)   // Eq. 3.13
+//
+// A start draws the spin-up ½·I·ω_k² from the engine's own work; at a stop the rotational
+// energy is dissipated (audit `speed_changes`).
+//
+// Traction machine EM1 at ω_1 = v̄·r_fd/R_wheel, its inertia lumped into M_eq as I_EM1·r_fd²/R²:
+//   traction  P_EM1,mech = P_req/ε_fd, capped at T_EM1,max(ω_1)·ω_1; P_req,el = P_EM1,mech/ε_EM1 (Eq. 3.1)
+//   braking   P_EM1,mech = max(share·P_req·ε_fd, −T_EM1,gen(ω_1)·ω_1), within the battery's
+//             charge limit; P_req,el = P_EM1,mech·ε_EM1 (Eq. 3.2); friction brakes take the rest.
+//
+// DC bus (Eq. 3.15, with the electric auxiliaries):
+//   P_batt = P_req,el − P_EM2,el + P_aux
+//
+// Limits. EM1 beyond its motoring limit (or beyond its top speed) and a battery beyond its
+// discharge limit: the shortfall is energy not supplied (ΔE_req of Eq. 3.16). A generator
+// that would push the battery beyond its charge limit is curtailed: the engine torque at
+// that speed is lowered until P_batt = −P_charge,max and the fuel is read from the engine map
+// at the lowered torque; the cut electric energy counts in `Evaluation::saturated_j`, as does
+// the rotational-energy equivalent ½·I·|ω_req² − ω²| of a control clamped into [0, ω_max].
+//
+// Fuel and NOx come from the engine maps at (ω_k, T_ICE + ΔT_fr(ω_k, θ_ICE)) with the cold
+// friction and the warm-up balance exactly as in the parallel hybrid (SPEC §2.1); battery as
+// PackKernel. Objective J of Eq. 3.16 as in ParallelProblem.
+//
+// Decisions (SPEC silent): the OOP cube's speed axis (idle to the lower of the engine's and
+// the generator's top speeds) bounds the control, ω_max = its top; the cube's acceleration and
+// temperature axes clamp what lies beyond them; a cube passed in is used as it is (its target
+// may differ from the objective's). Auxiliaries are electric, on the DC bus. The history has
+// no gearbox: gear 0, gearbox temperature and efficiency NaN.
+#include <cstdint>
+#include <filesystem>
+#include <limits>
+#include <memory>
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "hev/components/battery.hpp"
+#include "hev/components/engine.hpp"
+#include "hev/components/machine.hpp"
+#include "hev/components/vehicle.hpp"
+#include "hev/cycle.hpp"
+#include "hev/powertrains/hybrid.hpp"
+#include "hev/powertrains/oop.hpp"
+
+namespace hev {
+
+namespace detail {
+/// A generator's efficiency map solved for the shaft power that delivers a given electric power
+/// (Eq. 3.2 inverted): within a torque cell ε is linear in T, so P_el = ω·T·ε(T) is a quadratic
+/// in the cell's fraction. The cell comes from a table over P_el/ω per speed cell, refined by
+/// one comparison each way on the exact cell bounds; no division but the quadratic's.
+class GeneratorInverse {
+public:
+    GeneratorInverse() = default;
+    /// `efficiency`: a generator's map over speed × torque.
+    explicit GeneratorInverse(const Table2D& efficiency);
+    /// Shaft power [W] (< 0, generating) whose electric power is `p_el` (< 0) at speed ω = `w`,
+    /// `speed` its position on the map's speed axis.
+    double mechanical(AxisPos speed, double p_el, double w, double inv_w) const noexcept;
+
+private:
+    std::vector<double> eta_;            ///< ε [speed][torque]
+    std::vector<double> torque_;         ///< the map's torque nodes
+    std::vector<std::uint16_t> cell_;    ///< first-guess cell [speed cell][bin of P_el/ω]
+    int ny_ = 0, bins_ = 0, last_cell_ = 0;
+    double q_lo_ = 0, inv_bin_ = 0;
+};
+}  // namespace detail
+
+struct SeriesCar {
+    /// Reads an `hevcpp-vehicle` file with architecture "series".
+    static SeriesCar load(const std::filesystem::path& path);
+
+    std::string name;
+    Body body;                       ///< M_eq includes the wheels and EM1 (I_EM1·r_fd²/R²)
+    Wheel wheel;
+    int wheel_count = 4;
+    Engine engine;
+    Machine traction;                ///< EM1
+    Machine generator;               ///< EM2, on the engine shaft
+    double final_drive_ratio = 1, final_drive_efficiency = 1;
+    double auxiliary_power = 0;      ///< [W], electric, on the DC bus
+    Battery battery{Cell{}, PackLayout{}};
+    double soc_start = 0.6;
+    bool plug_in = false;
+    double regen_share = 0.9;
+    std::optional<double> oop_blend_speed;      ///< ω_b for the fuel target [rad/s]; default by fuel type
+    std::optional<double> oop_nox_blend_speed;  ///< ω_b for the NOx target [rad/s]; default by fuel type
+
+    /// OOP options for `target` with this car's blend speed.
+    OopOptions oop_options(OopTarget target) const;
+};
+
+/// The default rule-based strategy (charge sustaining). The SOC reference is lowered by the
+/// kinetic energy braking is expected to return (Eq. 3.28):
+///   SOC* = SOC_sustain − ε_reg,br·½·M_eq·v²/E_batt
+/// The engine starts when SOC < SOC* − soc_band (or the bus asks for more than
+/// `start_above_w`) and stops when SOC > SOC* + soc_band (and the demand is below it). While
+/// it runs it aims at the electric power P* = P_req,el + P_aux + soc_gain_w·(SOC* − SOC), held
+/// within [min_power_w, the line's top], at the speed of the optimal operating line
+/// (dω/dt = 0, hot) whose electric power matches P*.
+struct SeriesRule {
+    double soc_band = 0.01;          ///< hysteresis half-width around SOC*
+    double soc_gain_w = 4.0e5;       ///< power per unit SOC error [W]
+    double min_power_w = 8000;       ///< least electric power while running [W]
+    double start_above_w = 40000;    ///< bus demand that starts the engine whatever the SOC [W]
+    double regen_credit = 0.6;       ///< ε_reg,br of Eq. 3.28
+    /// SOC to sustain; NaN: the problem's target, raised for a plug-in car above its SOC
+    /// derating band (soc_min + soc_derating_band) so that the pack keeps its power.
+    double sustain_soc = std::numeric_limits<double>::quiet_NaN();
+};
+
+class SeriesProblem {
+public:
+    /// Builds the per-step demand; generates the OOP cube for the objective's target (NOx when
+    /// nox_weight > 0 and fuel_weight == 0, else fuel) unless `oop` is given.
+    SeriesProblem(SeriesCar car, Cycle cycle, HybridOptions options = {}, std::shared_ptr<const OopCube> oop = nullptr);
+
+    int steps() const { return static_cast<int>(steps_.size()); }
+    /// Genes of a control vector: every step carries one (one per `hold_steps` steps).
+    int dimension() const { return genome_.genes(); }
+    const GenomeMap& genome() const { return genome_; }
+    /// Per-gene bounds [rad/s]: 0 (engine off) to ω_max.
+    const std::vector<double>& lower_bounds() const { return lower_; }
+    const std::vector<double>& upper_bounds() const { return upper_; }
+    double soc_start() const { return soc_start_; }
+    double soc_target() const { return soc_target_; }
+    double max_engine_speed() const { return w_max_; }
+    /// True when the engine and generator maps' speed nodes lie on the kernel's speed grid
+    /// (the OOP cube's, refined up to 16×), so that resampling them onto it is exact (the
+    /// shipped maps); otherwise the kernel reads their linear interpolation at the grid's nodes.
+    bool resampling_exact() const { return resampling_exact_; }
+    double idle_speed() const { return car_.engine.idle_speed; }
+
+    /// J and its parts for one control vector; no allocation, thread-safe. Throws InputError
+    /// for a vector of the wrong length or with NaN or infinite values.
+    Evaluation evaluate(std::span<const double> controls) const;
+    /// `population` holds n × dimension() controls row-major; OpenMP over individuals, results
+    /// bit-identical for any thread count (threads ≤ 0: OpenMP's default).
+    void evaluate_batch(std::span<const double> population, std::span<Evaluation> out, int threads = 0) const;
+    /// Full result (totals, audit) and time history of one control vector.
+    Result simulate(std::span<const double> controls, History& history, Evaluation* evaluation = nullptr) const;
+
+    Evaluation evaluate_rule(const SeriesRule& rule = {}) const;
+    Result simulate_rule(const SeriesRule& rule, History& history, Evaluation* evaluation = nullptr) const;
+
+    const SeriesCar& car() const { return car_; }
+    const Cycle& cycle() const { return cycle_; }
+    const HybridOptions& options() const { return options_; }
+    const OopCube& oop() const { return *oop_; }
+    std::shared_ptr<const OopCube> oop_ptr() const { return oop_; }
+
+    enum class Kind : std::uint8_t { standstill, traction, braking };
+    /// One step of precomputed, control-independent demand.
+    struct Step {
+        Kind kind = Kind::standstill;
+        double v = 0, p_wheel = 0;       ///< mean speed [m/s], P_req at the wheels [W]
+        double p_mech = 0;               ///< EM1 shaft power as delivered (traction capped, braking the regen share) [W]
+        double p_el = 0;                 ///< EM1 electric power P_req,el [W]
+        double p_brake = 0;              ///< friction-brake power with the full regen share [W]
+        double w_m = 0, inv_w_m = 0;     ///< EM1 speed [rad/s] and its inverse
+        AxisPos machine_speed_pos;       ///< ω_1 on EM1's efficiency map
+        double kinetic_credit = 0;       ///< ½·M_eq·v² [J] (rule, Eq. 3.28)
+    };
+    const std::vector<Step>& demand() const { return steps_; }
+
+private:
+    struct Output;
+    /// Full: the energy audit and totals too; Record: the time history too.
+    template <class Control, bool Full, bool Record>
+    Output run(Control control, History* history) const;
+    void build();
+    void check(std::span<const double> controls) const;
+    double curtailed_generator(AxisPos speed, double p_el, double inv_w, double inv_eta_guess) const;
+
+    SeriesCar car_;
+    Cycle cycle_;
+    HybridOptions options_;
+    std::shared_ptr<const OopCube> oop_;
+    std::vector<Step> steps_;
+    GenomeMap genome_;
+    std::vector<double> lower_, upper_;
+    PackKernel pack_;
+    Table1D friction_factor_;
+    // The kernel's copies of the maps it reads at the control's speed, all on one speed grid so
+    // that one location serves them (resampled at build; exact where the maps' speed nodes lie
+    // on that grid, see resampling_exact()).
+    Axis speed_grid_;                      ///< the OOP cube's speed axis, refined to hold the maps' nodes
+    bool resampling_exact_ = false;
+    std::vector<double> oop_torque_;       ///< OOP torque [ω][dω/dt][θ]
+    int oop_na_ = 0, oop_nt_ = 0;
+    AxisPos oop_warm_pos_;                 ///< θ_warm on the cube's temperature axis
+    std::vector<double> speed_curves_;     ///< per node: T_max, T_mot, T_fr,extra, T_EM2,gen,max
+    Table2DSet<2> fuel_nox_;               ///< engine fuel and NOx [ω][T]
+    Table2D generator_efficiency_;         ///< EM2 ε [ω][T_EM2]
+    detail::GeneratorInverse generator_inverse_;  ///< EM2 curtailed to the battery's charge limit
+    std::vector<double> line_power_, line_speed_;  ///< optimal operating line, power rising (rule)
+    double engine_decay_ = 1;
+    double w_max_ = 0;
+    double soc_start_ = 0.6, soc_target_ = 0.6;
+    EnergyAudit fixed_audit_;        ///< road load, stored energy, and the control-independent EM1 and final-drive terms
+    double required_energy_ = 0;
+    double fixed_not_supplied_ = 0;  ///< EM1 beyond its motoring limit
+};
+
+}  // namespace hev

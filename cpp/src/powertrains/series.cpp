@@ -1,0 +1,677 @@
+#include "hev/powertrains/series.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <omp.h>
+
+#include "../vehicle_reader.hpp"
+#include "driveline.hpp"
+#include "hev/errors.hpp"
+#include "hev/units.hpp"
+
+namespace hev {
+
+namespace detail {
+
+GeneratorInverse::GeneratorInverse(const Table2D& efficiency) {
+    const Axis& sa = efficiency.x();
+    const Axis& ta = efficiency.y();
+    const int ns = sa.size();
+    ny_ = ta.size();
+    eta_ = efficiency.values();
+    torque_ = ta.points();
+    last_cell_ = 0;  // the last cell that starts below zero torque
+    while (last_cell_ + 1 < ny_ - 1 && torque_[static_cast<std::size_t>(last_cell_) + 1] < 0) ++last_cell_;
+    auto q = [&](int i, int j) {  // T·ε at a node [N·m]
+        return torque_[static_cast<std::size_t>(j)] * eta_[static_cast<std::size_t>(i) * ny_ + j];
+    };
+    q_lo_ = 0;
+    double width = std::numeric_limits<double>::infinity();
+    for (int i = 0; i < ns; ++i) {
+        q_lo_ = std::min(q_lo_, q(i, 0));
+        for (int j = 0; j <= last_cell_; ++j) width = std::min(width, q(i, j + 1) - q(i, j));
+    }
+    const double bin = std::max(0.5 * width, -q_lo_ / 4096.0);
+    inv_bin_ = 1.0 / bin;
+    bins_ = static_cast<int>(std::ceil(-q_lo_ * inv_bin_)) + 1;
+    cell_.assign(static_cast<std::size_t>(ns - 1) * bins_, 0);
+    for (int i = 0; i + 1 < ns; ++i)
+        for (int b = 0; b < bins_; ++b) {
+            const double qb = q_lo_ + (b + 0.5) * bin;
+            int j = 0;
+            while (j < last_cell_ && 0.5 * (q(i, j + 1) + q(i + 1, j + 1)) <= qb) ++j;
+            cell_[static_cast<std::size_t>(i) * bins_ + b] = static_cast<std::uint16_t>(j);
+        }
+}
+
+[[gnu::always_inline]] inline double GeneratorInverse::mechanical(AxisPos gp, double p_el, double w, double inv_w) const noexcept {
+    const double q = p_el * inv_w;  // T·ε [N·m]
+    const double bf = (q - q_lo_) * inv_bin_;
+    const int b = static_cast<int>(bf <= 0.0 ? 0.0 : (bf >= bins_ - 1 ? bins_ - 1.0 : bf));
+    int j = cell_[static_cast<std::size_t>(gp.i) * bins_ + b];  // gp.i is a cell: at most the last one
+    const double* t = torque_.data();
+    const double* e0 = eta_.data() + static_cast<std::ptrdiff_t>(gp.i) * ny_;
+    auto solve = [&](int jj) {  // the root's fraction u in cell jj; P_el/ω = T(u)·(a + u·slope)
+        const double a = e0[jj] + gp.w * (e0[jj + ny_] - e0[jj]);
+        const double slope = e0[jj + 1] + gp.w * (e0[jj + 1 + ny_] - e0[jj + 1]) - a;
+        const double tj = t[jj], dt = t[jj + 1] - tj;
+        const double a2 = dt * slope, a1 = tj * slope + dt * a, a0 = tj * a - q;
+        const double disc = a1 * a1 - 4.0 * a2 * a0;
+        return -2.0 * a0 / (a1 + std::sqrt(disc > 0.0 ? disc : 0.0));
+    };
+    double u = solve(j);
+    if (!(u >= 0.0 && u <= 1.0)) [[unlikely]] {  // the table's guess is one cell off (rare)
+        j = u < 0.0 ? (j > 0 ? j - 1 : j) : (j < last_cell_ ? j + 1 : j);
+        u = solve(j);
+        u = u < 0.0 ? 0.0 : (u > 1.0 ? 1.0 : u);
+    }
+    return (t[j] + u * (t[j + 1] - t[j])) * w;
+}
+
+}  // namespace detail
+
+SeriesCar SeriesCar::load(const std::filesystem::path& path) {
+    auto r = io::JsonReader::open(path);
+    r.expect_format("hevcpp-vehicle", 1);
+    r.choice("architecture", {"series"});
+    SeriesCar c;
+    c.name = r.has("name") ? r.text("name") : path.stem().string();
+    c.body.mass_kg = r.positive("mass_kg");
+    c.body.cw_a_m2 = r.positive("cw_a_m2");
+    c.body.rolling_resistance = r.non_negative("rolling_resistance");
+    c.body.air_density = r.positive("air_density_kg_per_m3");
+    c.engine = io::load_component<Engine>(r, "engine");
+    c.wheel = io::load_component<Wheel>(r, "wheel");
+    c.wheel_count = r.integer("wheel_count", 1);
+    c.final_drive_ratio = r.positive("final_drive_ratio");
+    c.final_drive_efficiency = r.fraction("final_drive_efficiency");
+    c.auxiliary_power = r.non_negative("auxiliary_power_w");
+    c.traction = io::load_component<Machine>(r, "traction_machine");
+    c.generator = io::load_component<Machine>(r, "generator");
+    c.battery = io::read_battery(r);
+    c.plug_in = r.boolean("plug_in");
+    // A plug-in car must store enough to drive on electricity: at least 3 kWh nominal.
+    if (c.plug_in && c.battery.nominal_energy_j() < 3.0 * 3.6e6)
+        r.fail("plug_in", "needs a battery of at least 3 kWh nominal (this one holds " +
+                              std::to_string(c.battery.nominal_energy_j() / 3.6e6) + " kWh)");
+    c.soc_start = r.fraction("soc_start");
+    const auto& l = c.battery.layout();
+    if (c.soc_start < l.soc_min || c.soc_start > l.soc_max) r.fail("soc_start", "must lie within battery.soc_min..soc_max");
+    c.regen_share = r.fraction("regenerative_braking_share");
+    auto blend = [&](const std::string& key) -> std::optional<double> {
+        if (!r.has(key)) return std::nullopt;
+        const double w = units::rpm_to_rad_s(r.positive(key));
+        if (!(w > c.engine.idle_speed) || w > std::min(c.engine.max_speed(), c.generator.max_speed()))
+            r.fail(key, "must lie above the engine's idle speed and within the engine's and the generator's speed range");
+        return w;
+    };
+    c.oop_blend_speed = blend("oop_blend_speed_rpm");
+    c.oop_nox_blend_speed = blend("oop_nox_blend_speed_rpm");
+    r.finish();
+    // The wheels and EM1 (through the reduction) always turn with the car: lumped into M_eq.
+    const double radius = c.wheel.dynamic_radius;
+    c.body.wheel_inertia_mass = (c.wheel_count * c.wheel.inertia +
+                                 c.traction.inertia * c.final_drive_ratio * c.final_drive_ratio) /
+                                (radius * radius);
+    return c;
+}
+
+OopOptions SeriesCar::oop_options(OopTarget target) const {
+    OopOptions o;
+    o.target = target;
+    o.blend_speed = target == OopTarget::fuel ? oop_blend_speed : oop_nox_blend_speed;
+    return o;
+}
+
+namespace {
+
+double co2_per_litre(FuelType f) { return f == FuelType::diesel ? 2640.0 : 2340.0; }  // SPEC §7 [g/l]
+
+/// Reads the control of a step from a control vector through the genome map.
+struct VectorControl {
+    const double* genes;
+    const GenomeMap* genome;
+    double operator()(int k, double /*soc*/, const SeriesProblem::Step& /*s*/) const {
+        return genes[genome->gene(k)];
+    }
+};
+
+/// SeriesRule with its hysteresis state; one copy per run.
+struct RuleControl {
+    SeriesRule rule;
+    double sustain = 0;          ///< SOC to sustain
+    double inv_energy = 0;       ///< 1/E_batt [1/J]
+    double p_aux = 0;
+    const double* line_p = nullptr;  ///< electric power along the line, rising [W]
+    const double* line_w = nullptr;  ///< the speeds [rad/s]
+    int line_n = 0;
+    bool on = false;
+
+    double speed_for(double p) const {
+        if (p <= line_p[0]) return line_w[0];
+        if (p >= line_p[line_n - 1]) return line_w[line_n - 1];
+        const int i = static_cast<int>(std::upper_bound(line_p, line_p + line_n, p) - line_p) - 1;
+        const double f = (p - line_p[i]) / (line_p[i + 1] - line_p[i]);
+        return line_w[i] + f * (line_w[i + 1] - line_w[i]);
+    }
+    double operator()(int /*k*/, double soc, const SeriesProblem::Step& s) {
+        const double ref = sustain - rule.regen_credit * s.kinetic_credit * inv_energy;  // Eq. 3.28
+        const double demand = s.p_el + p_aux;
+        if (on) {
+            if (soc > ref + rule.soc_band && demand < rule.start_above_w) on = false;
+        } else if (soc < ref - rule.soc_band || demand > rule.start_above_w) {
+            on = true;
+        }
+        if (!on) return 0.0;
+        const double p = std::max(demand + rule.soc_gain_w * (ref - soc), rule.min_power_w);
+        return speed_for(p);
+    }
+};
+
+}  // namespace
+
+struct SeriesProblem::Output {
+    Evaluation evaluation;
+    Result result;
+};
+
+SeriesProblem::SeriesProblem(SeriesCar car, Cycle cycle, HybridOptions options, std::shared_ptr<const OopCube> oop)
+    : car_(std::move(car)), cycle_(std::move(cycle)), options_(options), oop_(std::move(oop)),
+      pack_(car_.battery, cycle_.dt, options.sim.ambient_k) {
+    if (cycle_.steps() < 1) throw InputError(cycle_.name, "speed", "a cycle needs at least one step");
+    if (options_.hold_steps < 1) throw InputError("options", "hold_steps", "must be >= 1");
+    const auto& l = car_.battery.layout();
+    soc_start_ = std::isnan(options_.soc_start) ? car_.soc_start : options_.soc_start;
+    if (soc_start_ < l.soc_min || soc_start_ > l.soc_max)
+        throw InputError("options", "soc_start", "must lie within the battery's SOC window");
+    const double default_target = car_.plug_in ? l.soc_min : soc_start_;
+    soc_target_ = std::isnan(options_.objective.soc_target) ? default_target : options_.objective.soc_target;
+    const auto& e = car_.engine;
+    if (!oop_) {
+        const auto& obj = options_.objective;
+        const OopTarget target = obj.nox_weight > 0 && obj.fuel_weight == 0 ? OopTarget::nox : OopTarget::fuel;
+        oop_ = std::make_shared<const OopCube>(OopCube::generate(e, car_.generator, car_.oop_options(target)));
+    } else {
+        const double inertia = e.inertia + car_.generator.inertia;
+        if (std::abs(oop_->inertia() - inertia) > 1e-12 * std::max(1.0, inertia) ||
+            std::abs(oop_->idle_speed() - e.idle_speed) > 1e-9 ||
+            oop_->speed_axis().back() > std::min(e.max_speed(), car_.generator.max_speed()) + 1e-9)
+            throw InputError("oop", "cube", "was generated for another engine–generator pair than the car's");
+    }
+    w_max_ = oop_->speed_axis().back();
+    build();
+}
+
+void SeriesProblem::build() {
+    const auto& e = car_.engine;
+    const auto& m = car_.traction;
+    const auto& body = car_.body;
+    const double dt = cycle_.dt;
+    const double radius = car_.wheel.dynamic_radius;
+    const double ratio = car_.final_drive_ratio;
+    const double eps_fd = car_.final_drive_efficiency;
+    const double regen = car_.regen_share;
+    const int n = cycle_.steps();
+    steps_.assign(static_cast<std::size_t>(n), Step{});
+    friction_factor_ = detail::tabulate(std::min(150.0, options_.sim.ambient_k), e.warmup.warm_temperature_k,
+                                        [&](double th) { return e.cold_friction_factor(th); });
+    engine_decay_ = e.temperature_decay(dt);
+    fixed_audit_ = {};
+    required_energy_ = 0;
+    fixed_not_supplied_ = 0;
+
+    const Axis& machine_torque_axis = m.efficiency.y();
+    for (int k = 0; k < n; ++k) {
+        Step& s = steps_[static_cast<std::size_t>(k)];
+        const double v0 = cycle_.speed[static_cast<std::size_t>(k)];
+        const double v1 = cycle_.speed[static_cast<std::size_t>(k) + 1];
+        s.v = cycle_.step_speed(k);
+        const RoadLoad f = body.road_load(s.v, cycle_.step_acceleration(k), cycle_.step_grade(k));
+        s.p_wheel = f.total() * s.v;
+        fixed_audit_.rolling += f.rolling * s.v * dt;
+        fixed_audit_.aero += f.aero * s.v * dt;
+        fixed_audit_.potential += f.grade * s.v * dt;
+        required_energy_ += std::max(s.p_wheel, 0.0) * dt;
+        s.kinetic_credit = 0.5 * body.equivalent_mass() * s.v * s.v;
+        if (v0 == 0.0 && v1 == 0.0) continue;  // standstill
+
+        s.w_m = s.v / radius * ratio;
+        s.inv_w_m = s.w_m > 0 ? 1.0 / s.w_m : 0.0;
+        const bool in_range = s.w_m <= m.max_speed();
+        const double w_m_clamped = std::min(s.w_m, m.max_speed());
+        s.machine_speed_pos = m.efficiency.x().locate(w_m_clamped, OutOfRange::clamp);
+        const double t_motor = in_range ? m.max_motor_torque(w_m_clamped) : 0.0;
+        const double t_generator = in_range ? m.max_generator_torque(w_m_clamped) : 0.0;
+        auto electric = [&](double p) {
+            const double eta =
+                m.efficiency.at(s.machine_speed_pos, machine_torque_axis.locate(p * s.inv_w_m, OutOfRange::clamp));
+            return p >= 0 ? p / eta : p * eta;  // Eq. 3.1/3.2
+        };
+        if (s.p_wheel >= 0) {
+            s.kind = Kind::traction;
+            const double p_need = s.p_wheel / eps_fd;
+            s.p_mech = std::min(p_need, t_motor * s.w_m);
+            fixed_not_supplied_ += (p_need - s.p_mech) * dt;
+            fixed_audit_.final_drive_losses += (p_need - s.p_wheel) * dt;
+        } else {
+            s.kind = Kind::braking;
+            s.p_mech = std::max(regen * s.p_wheel * eps_fd, -t_generator * s.w_m);
+            s.p_brake = s.p_mech / eps_fd - s.p_wheel;
+            fixed_audit_.friction_brakes += s.p_brake * dt;
+            fixed_audit_.final_drive_losses += (s.p_mech - s.p_mech / eps_fd) * dt;
+        }
+        s.p_el = electric(s.p_mech);
+        fixed_audit_.machine_losses += std::abs(s.p_el - s.p_mech) * dt;
+    }
+    const double vb = cycle_.speed.back(), va = cycle_.speed.front();
+    fixed_audit_.kinetic = 0.5 * body.equivalent_mass() * (vb * vb - va * va);
+
+    // Every step carries a gene: the engine may charge the battery at standstill too.
+    genome_ = GenomeMap::from_active(std::vector<bool>(static_cast<std::size_t>(n), true), options_.hold_steps);
+    lower_.assign(static_cast<std::size_t>(genome_.genes()), 0.0);
+    upper_.assign(static_cast<std::size_t>(genome_.genes()), w_max_);
+
+    // The kernel's speed grid: the cube's speed axis, refined by the least factor (up to 16)
+    // that puts every speed node of the engine's and the generator's maps on it; the maps
+    // resampled there are then the same piecewise-linear functions of speed.
+    const OopCube& cube = *oop_;
+    const Axis& cs = cube.speed_axis();
+    const auto& m2 = car_.generator;
+    auto on_grid = [&](const std::vector<double>& nodes, double h) {
+        for (double x : nodes) {
+            if (x < cs.front() - 1e-9 || x > cs.back() + 1e-9) continue;
+            const double r = (x - cs.front()) / h;
+            if (std::abs(r - std::round(r)) > 1e-6) return false;
+        }
+        return true;
+    };
+    std::vector<double> grid = cs.points();
+    resampling_exact_ = false;
+    if (cs.uniform()) {
+        const double h = (cs.back() - cs.front()) / (cs.size() - 1);
+        for (int m = 1; m <= 16 && !resampling_exact_; ++m)
+            if (on_grid(e.fuel.x().points(), h / m) && on_grid(m2.efficiency.x().points(), h / m)) {
+                resampling_exact_ = true;
+                const int nodes = (cs.size() - 1) * m + 1;
+                grid.resize(static_cast<std::size_t>(nodes));
+                for (int k = 0; k < nodes; ++k)
+                    grid[static_cast<std::size_t>(k)] = k == nodes - 1 ? cs.back() : cs.front() + h / m * k;
+            }
+    } else {
+        auto member = [&](const std::vector<double>& nodes) {
+            return std::all_of(nodes.begin(), nodes.end(), [&](double x) {
+                return x < cs.front() - 1e-9 || x > cs.back() + 1e-9 ||
+                       std::any_of(grid.begin(), grid.end(), [&](double g) { return std::abs(g - x) <= 1e-9 * std::max(1.0, x); });
+            });
+        };
+        resampling_exact_ = member(e.fuel.x().points()) && member(m2.efficiency.x().points());
+    }
+    speed_grid_ = Axis(grid, "series kernel speed grid");
+    const int nw = speed_grid_.size();
+    oop_na_ = cube.acceleration_axis().size();
+    oop_nt_ = cube.temperature_axis().size();
+    oop_torque_.resize(static_cast<std::size_t>(nw) * oop_na_ * oop_nt_);
+    speed_curves_.resize(static_cast<std::size_t>(nw) * 4);
+    const Axis& et = e.fuel.y();
+    const Axis& gt = m2.efficiency.y();
+    std::vector<double> fuel(static_cast<std::size_t>(nw) * et.size()), nox(fuel.size());
+    std::vector<double> eta(static_cast<std::size_t>(nw) * gt.size());
+    for (int i = 0; i < nw; ++i) {
+        const double w = speed_grid_[i];
+        const AxisPos cp = cs.locate(w, OutOfRange::clamp);
+        for (int j = 0; j < oop_na_; ++j)
+            for (int t = 0; t < oop_nt_; ++t)
+                oop_torque_[(static_cast<std::size_t>(i) * oop_na_ + j) * oop_nt_ + t] =
+                    cube.torque_table().at(cp, {j, 0.0}, {t, 0.0});
+        double* c = speed_curves_.data() + static_cast<std::size_t>(i) * 4;
+        c[0] = e.max_torque(w);
+        c[1] = e.motoring_torque(w);
+        c[2] = e.warmup.cold_friction_torque(w);
+        c[3] = m2.max_generator_torque(w);
+        for (int j = 0; j < et.size(); ++j) {
+            fuel[static_cast<std::size_t>(i) * et.size() + j] = e.fuel(w, et[j]);
+            nox[static_cast<std::size_t>(i) * et.size() + j] = e.nox(w, et[j]);
+        }
+        for (int j = 0; j < gt.size(); ++j) eta[static_cast<std::size_t>(i) * gt.size() + j] = m2.efficiency(w, gt[j]);
+    }
+    const Table2D fuel_map(speed_grid_, et, std::move(fuel)), nox_map(speed_grid_, et, std::move(nox));
+    fuel_nox_ = Table2DSet<2>({&fuel_map, &nox_map});
+    generator_efficiency_ = Table2D(speed_grid_, gt, std::move(eta));
+    oop_warm_pos_ = cube.temperature_axis().locate(e.warmup.warm_temperature_k, OutOfRange::clamp);
+    generator_inverse_ = detail::GeneratorInverse(generator_efficiency_);
+
+    // The optimal operating line for the rule, kept where its electric power rises.
+    line_power_.clear();
+    line_speed_.clear();
+    for (const auto& p : oop_->line()) {
+        if (!line_power_.empty() && !(p.electric_power > line_power_.back())) continue;
+        line_power_.push_back(p.electric_power);
+        line_speed_.push_back(p.speed);
+    }
+}
+
+void SeriesProblem::check(std::span<const double> u) const {
+    if (static_cast<int>(u.size()) != dimension())
+        throw InputError("controls", "length", "expected " + std::to_string(dimension()) + " values (one per gene), got " +
+                                                   std::to_string(u.size()));
+    for (std::size_t i = 0; i < u.size(); ++i)
+        if (!std::isfinite(u[i])) throw InputError("controls", "[" + std::to_string(i) + "]", "must be finite");
+}
+
+Evaluation SeriesProblem::evaluate(std::span<const double> u) const {
+    check(u);
+    return run<VectorControl, false, false>(VectorControl{u.data(), &genome_}, nullptr).evaluation;
+}
+
+void SeriesProblem::evaluate_batch(std::span<const double> population, std::span<Evaluation> out, int threads) const {
+    const auto dim = static_cast<std::size_t>(dimension());
+    if (dim == 0 ? !population.empty() : population.size() % dim != 0)
+        throw InputError("population", "size", "must be a multiple of the dimension " + std::to_string(dim));
+    const std::size_t n = dim == 0 ? out.size() : population.size() / dim;
+    if (out.size() != n) throw InputError("population", "output", "needs one result slot per individual");
+    for (std::size_t i = 0; i < population.size(); ++i)
+        if (!std::isfinite(population[i]))
+            throw InputError("population", "[" + std::to_string(i / dim) + "][" + std::to_string(i % dim) + "]",
+                             "must be finite");
+    const int nt = threads > 0 ? threads : omp_get_max_threads();
+    const auto count = static_cast<long long>(n);
+#pragma omp parallel for schedule(static) num_threads(nt)
+    for (long long i = 0; i < count; ++i) {
+        const double* genes = population.data() + static_cast<std::size_t>(i) * dim;
+        out[static_cast<std::size_t>(i)] = run<VectorControl, false, false>(VectorControl{genes, &genome_}, nullptr).evaluation;
+    }
+}
+
+Result SeriesProblem::simulate(std::span<const double> u, History& h, Evaluation* ev) const {
+    check(u);
+    h.resize(steps_.size());
+    auto o = run<VectorControl, true, true>(VectorControl{u.data(), &genome_}, &h);
+    if (ev) *ev = o.evaluation;
+    return o.result;
+}
+
+namespace {
+RuleControl make_rule(const SeriesRule& rule, const SeriesCar& car, double soc_target, const std::vector<double>& p,
+                      const std::vector<double>& w) {
+    RuleControl c;
+    c.rule = rule;
+    const auto& l = car.battery.layout();
+    c.sustain = !std::isnan(rule.sustain_soc) ? rule.sustain_soc
+                : car.plug_in                 ? std::max(soc_target, l.soc_min + l.soc_derating_band)
+                                              : soc_target;
+    c.inv_energy = 1.0 / car.battery.nominal_energy_j();
+    c.p_aux = car.auxiliary_power;
+    c.line_p = p.data();
+    c.line_w = w.data();
+    c.line_n = static_cast<int>(p.size());
+    return c;
+}
+}  // namespace
+
+Evaluation SeriesProblem::evaluate_rule(const SeriesRule& rule) const {
+    return run<RuleControl, false, false>(make_rule(rule, car_, soc_target_, line_power_, line_speed_), nullptr).evaluation;
+}
+
+Result SeriesProblem::simulate_rule(const SeriesRule& rule, History& h, Evaluation* ev) const {
+    h.resize(steps_.size());
+    auto o = run<RuleControl, true, true>(make_rule(rule, car_, soc_target_, line_power_, line_speed_), &h);
+    if (ev) *ev = o.evaluation;
+    return o.result;
+}
+
+namespace {
+inline double lo(double a, double b) { return a < b ? a : b; }
+inline double hi(double a, double b) { return a > b ? a : b; }
+inline double lerp(double a, double b, double w) { return a + w * (b - a); }
+
+/// Axis::locate with the clamp policy, branch-free on a uniform axis (the kernel's controls are
+/// random to the branch predictor); other axes take Axis::locate.
+class Grid {
+public:
+    explicit Grid(const Axis& a)
+        : axis_(&a), x0_(a.front()), inv_step_(1.0 / ((a.back() - a.front()) / static_cast<double>(a.size() - 1))),
+          last_cell_(static_cast<double>(a.size() - 2)), uniform_(a.uniform()) {}
+    [[gnu::always_inline]] AxisPos operator()(double x) const noexcept {
+        if (!uniform_) [[unlikely]]
+            return axis_->locate(x, OutOfRange::clamp);
+        const double s = (x - x0_) * inv_step_;
+        const int i = static_cast<int>(lo(hi(s, 0.0), last_cell_));
+        return {i, lo(hi(s - i, 0.0), 1.0)};
+    }
+
+private:
+    const Axis* axis_;
+    double x0_, inv_step_, last_cell_;
+    bool uniform_;
+};
+
+}  // namespace
+
+template <class Control, bool Full, bool Record>
+SeriesProblem::Output SeriesProblem::run(Control control, History* h) const {
+    const auto& e = car_.engine;
+    const auto& m1 = car_.traction;
+    const auto& m2 = car_.generator;
+    const OopCube& cube = *oop_;
+    const double dt = cycle_.dt;
+    const double inv_dt = 1.0 / dt;
+    const double inv_eps_fd = 1.0 / car_.final_drive_efficiency;
+    const double lhv = e.lhv_j_per_kg;
+    const double amb = options_.sim.ambient_k;
+    const double x_heat = e.warmup.heat_fraction;
+    const double h_ice = e.warmup.heat_loss_w_per_k;
+    const double inv_h_ice = h_ice > 0 ? 1.0 / h_ice : 0.0;
+    const double dt_over_c = dt / e.warmup.thermal_capacity_j_per_k;
+    const double th_warm = e.warmup.warm_temperature_k;
+    const double p_aux = car_.auxiliary_power;
+    const double idle = e.idle_speed;
+    const double w_max = w_max_;
+    const double half_inertia = 0.5 * (e.inertia + m2.inertia);
+    const Grid m1_torque_axis(m1.efficiency.y()), m2_torque_axis(m2.efficiency.y());
+    const Grid speed_axis(speed_grid_), engine_torque_axis(e.fuel.y());
+    const Grid oop_acc_axis(cube.acceleration_axis()), oop_temp_axis(cube.temperature_axis());
+    const Grid friction_axis(friction_factor_.axis());
+    const double* oop_t = oop_torque_.data();
+    const double* curves = speed_curves_.data();
+    const std::ptrdiff_t oop_sj = oop_nt_, oop_si = static_cast<std::ptrdiff_t>(oop_na_) * oop_nt_;
+
+    double th_e = options_.sim.hot_start ? th_warm : amb;
+    Battery::State batt;
+    batt.soc = soc_start_;
+    batt.temperature = amb;
+    bool was_on = false;
+    double w_prev = 0, e_prev = 0;  // shaft speed and rotational energy at the end of the last step (0 when off)
+    double fuel_kg = 0, nox_kg = 0, not_supplied = 0, saturated = 0;
+    // audit only
+    double fuel_j = 0, work_j = 0, speed_j = 0, gen_loss_j = 0, batt_chem_j = 0, batt_loss_j = 0;
+    double em1_loss_delta = 0, brake_delta = 0, fd_delta = 0;  // regeneration cut by the charge limit
+    Battery::Step bs;
+
+    const int n = steps();
+    for (int k = 0; k < n; ++k) {
+        const Step& s = steps_[static_cast<std::size_t>(k)];
+        const auto lim = pack_.at(batt);  // the circuit and its limits, once per step
+
+        // EM1: the precomputed demand; regeneration within the battery's charge limit.
+        double p_m1 = s.p_mech, p_el1 = s.p_el, p_brake = s.p_brake;
+        if (s.kind == Kind::braking && p_el1 + p_aux < -lim.charge) [[unlikely]] {
+            // The battery takes exactly its limit; EM1's shaft power follows from its efficiency
+            // there (a fixed point on ε_EM1, off the SOC's dependency chain).
+            const double el_new = lo(-lim.charge - p_aux, 0.0);
+            double eta = p_el1 / p_m1;
+            for (int it = 0; it < 2; ++it)
+                eta = m1.efficiency.at(s.machine_speed_pos,
+                                       m1_torque_axis(el_new / eta * s.inv_w_m));
+            const double p_new = el_new / eta;
+            const double dp = p_new - p_m1;
+            if constexpr (Full) {
+                em1_loss_delta += (std::abs(el_new - p_new) - std::abs(p_el1 - p_m1)) * dt;
+                brake_delta += dp * inv_eps_fd * dt;
+                fd_delta += dp * (1.0 - inv_eps_fd) * dt;
+            }
+            p_brake += dp * inv_eps_fd;
+            p_m1 = p_new;
+            p_el1 = el_new;
+        }
+
+        // The engine–generator pair at the requested speed.
+        const double w_req = control(k, batt.soc, s);
+        const double w = lo(hi(w_req, 0.0), w_max);
+        if (w != w_req) [[unlikely]]
+            saturated += half_inertia * std::abs(w_req * w_req - w * w);
+        const bool on = w >= idle;
+        double torque = 0, p2m = 0, p2e = 0, fuel = 0, nox = 0, e_now = 0;
+        if (on) {
+            const double inv_w = 1.0 / w;
+            e_now = half_inertia * w * w;
+            const double p_rot = (e_now - e_prev) * inv_dt;  // spin-up from rest after a start
+            // One location on the kernel's speed grid serves every map read at ω.
+            const AxisPos pw = speed_axis(w);
+            const double* sc = curves + static_cast<std::ptrdiff_t>(pw.i) * 4;  // T_max, T_mot, T_fr,extra, T_gen,max
+            // Once warm the cube's temperature and the cold friction are constants.
+            AxisPos pt = oop_warm_pos_;
+            double fr = 0.0;
+            if (th_e < th_warm) {
+                pt = oop_temp_axis(th_e);
+                fr = lerp(sc[2], sc[6], pw.w) * friction_factor_.at(friction_axis(th_e));
+            }
+            // OOP torque (trilinear over ω, dω/dt, θ; clamped at the cube's edges), within full load.
+            const AxisPos pa = oop_acc_axis((w - w_prev) * inv_dt);
+            const double* c = oop_t + pw.i * oop_si + pa.i * oop_sj + pt.i;
+            const double c0 = lerp(lerp(c[0], c[oop_si], pw.w), lerp(c[oop_sj], c[oop_si + oop_sj], pw.w), pa.w);
+            const double c1 = lerp(lerp(c[1], c[oop_si + 1], pw.w), lerp(c[oop_sj + 1], c[oop_si + oop_sj + 1], pw.w), pa.w);
+            torque = lo(lerp(c0, c1, pt.w), lerp(sc[0], sc[4], pw.w));
+            // The generator's torque limit: −T_EM2 = T − p_rot/ω ≤ T_gen,max(ω).
+            const double t_cap = lerp(sc[3], sc[7], pw.w) + p_rot * inv_w;
+            if (torque > t_cap) [[unlikely]] {
+                const double cut = hi(t_cap, 0.0);
+                saturated += (torque - cut) * w * dt;
+                torque = cut;
+            }
+            auto efficiency = [&](double mech) {
+                return generator_efficiency_.at(pw, m2_torque_axis(mech * inv_w));
+            };
+            p2m = p_rot - torque * w;
+            const double eta = efficiency(p2m);
+            const double p2e_motor = p2m / eta, p2e_gen = p2m * eta;
+            p2e = p2m >= 0 ? p2e_motor : p2e_gen;  // EM2 electric, motoring positive (Eq. 3.13)
+            const double t_overrun = lerp(sc[1], sc[5], pw.w) - fr;  // at or below: fuel cut off
+            // Curtail the generator to the battery's charge limit: the bus takes exactly the limit
+            // and the engine torque at this speed follows from EM2's map, down to the engine's
+            // drag in overrun; rotational energy released beyond what the drag and the battery
+            // take is dissipated.
+            const double p2e_floor = lo(-lim.charge - p_aux - p_el1, 0.0);
+            if (p2e < p2e_floor) [[unlikely]] {
+                const double p2m_c = generator_inverse_.mechanical(pw, p2e_floor, w, inv_w);
+                torque = hi((p_rot - p2m_c) * inv_w, t_overrun);
+                if constexpr (Full) speed_j += hi(p2m_c - (p_rot - torque * w), 0.0) * dt;
+                saturated += (p2e_floor - p2e) * dt;
+                p2m = p2m_c;
+                p2e = p2e_floor;
+            }
+            const auto fn = fuel_nox_.at(pw, engine_torque_axis(torque + fr));
+            const bool firing = torque > t_overrun;
+            fuel = firing ? hi(fn[0], 0.0) : 0.0;
+            nox = firing ? hi(fn[1], 0.0) : 0.0;
+        }
+        if constexpr (Full)
+            if (!on && was_on) speed_j += e_prev;  // the stopping engine's rotational energy is dissipated
+        e_prev = on ? e_now : 0.0;
+        w_prev = on ? w : 0.0;
+        was_on = on;
+        const double p_ice = torque * w;
+
+        // DC bus (Eq. 3.15): traction machine, generator, auxiliaries; the battery within its limit.
+        double p_batt = p_el1 + p2e + p_aux;
+        const double short_w = hi(p_batt - lim.discharge, 0.0);
+        not_supplied += short_w * dt;
+        p_batt -= short_w;
+        pack_.advance(batt, lim, p_batt, bs);
+        if (!bs.feasible) [[unlikely]]
+            not_supplied += (p_batt - bs.voltage * bs.current) * dt;
+        fuel_kg += fuel * dt;
+        nox_kg += nox * dt;
+        if constexpr (Full) {
+            batt_chem_j += bs.chemical_power * dt;
+            batt_loss_j += (bs.ocv - bs.voltage) * bs.current * dt;
+            gen_loss_j += (p2e - p2m) * dt;
+            fuel_j += fuel * lhv * dt;
+            work_j += p_ice * dt;
+        }
+
+        if constexpr (Record) {
+            const auto i = static_cast<std::size_t>(k);
+            constexpr double nan = std::numeric_limits<double>::quiet_NaN();
+            h->time_s[i] = k * dt;
+            h->speed_m_s[i] = s.v;
+            h->wheel_power_w[i] = s.p_wheel;
+            h->brake_power_w[i] = p_brake;
+            h->engine_speed_rad_s[i] = on ? w : 0.0;
+            h->engine_torque_nm[i] = torque;
+            h->fuel_rate_kg_s[i] = fuel;
+            h->nox_rate_kg_s[i] = nox;
+            h->engine_temperature_k[i] = th_e;
+            h->gearbox_temperature_k[i] = nan;
+            h->gearbox_efficiency[i] = nan;
+            h->gear[i] = 0;
+            h->engine_mode[i] = static_cast<int>(on ? EngineMode::drive : EngineMode::off);
+            h->machine_power_w[i] = p_m1;
+            h->machine_electric_power_w[i] = p_el1;
+            h->battery_power_w[i] = p_batt;
+            h->soc[i] = batt.soc;
+            h->battery_temperature_k[i] = batt.temperature;
+        }
+
+        // Warm-up balance, exact over the step, held at θ_warm by the thermostat (SPEC §2.1).
+        const double heat = x_heat * (fuel * lhv - p_ice);
+        const double th_e_next = h_ice > 0 ? (amb + heat * inv_h_ice) + (th_e - (amb + heat * inv_h_ice)) * engine_decay_
+                                           : th_e + heat * dt_over_c;
+        th_e = lo(th_e_next, hi(th_e, th_warm));
+    }
+
+    Output o;
+    auto& ev = o.evaluation;
+    const double ns_total = fixed_not_supplied_ + not_supplied;
+    if constexpr (Full) {
+        auto& a = o.result.audit;
+        a = fixed_audit_;
+        a.fuel_chemical = fuel_j;
+        a.battery_chemical = batt_chem_j;
+        a.not_supplied = ns_total;
+        a.engine_losses = fuel_j - work_j;
+        a.auxiliaries = p_aux * dt * n;
+        a.speed_changes = speed_j;
+        a.rotational = e_prev;  // the shaft at the end, against a stopped engine at the start
+        a.machine_losses += em1_loss_delta + gen_loss_j;
+        a.battery_losses = batt_loss_j;
+        a.friction_brakes += brake_delta;
+        a.final_drive_losses += fd_delta;
+        auto& t = o.result.totals;
+        t.fuel_kg = fuel_kg;
+        t.nox_kg = nox_kg;
+        t.distance_m = cycle_.distance();
+        t.duration_s = cycle_.duration();
+        t.required_energy_j = required_energy_;
+        t.not_supplied_j = ns_total;
+        t.final_soc = batt.soc;
+        t.final_engine_temperature_k = th_e;
+        t.final_gearbox_temperature_k = std::numeric_limits<double>::quiet_NaN();  // no gearbox
+        finish_totals(t, e.density_kg_per_m3, co2_per_litre(e.fuel_type));
+        if (car_.plug_in && t.distance_km > 0)  // Eq. 4.4: net battery energy from the grid
+            t.co2_wtw_g_per_km += std::max(batt_chem_j, 0.0) / 3.6e6 * 400.0 / (0.93 * t.distance_km);
+    }
+    const auto& obj = options_.objective;
+    ev.fuel_kg = fuel_kg;
+    ev.nox_kg = nox_kg;
+    ev.final_soc = batt.soc;
+    ev.not_supplied_share = required_energy_ > 0 ? ns_total / required_energy_ : 0.0;
+    ev.saturated_j = saturated;
+    const double dsoc = std::max(0.0, std::abs(batt.soc - soc_target_) - obj.soc_tolerance);
+    const bool depleting_ok = car_.plug_in && batt.soc >= soc_target_;  // plug-in: ending above the floor is fine
+    ev.objective = obj.fuel_weight * fuel_kg * 1e3 + obj.nox_weight * nox_kg * 1e3 +
+                   (depleting_ok ? 0.0 : obj.soc_weight * dsoc) + obj.not_supplied_weight * ev.not_supplied_share;
+    return o;
+}
+
+}  // namespace hev

@@ -1,0 +1,68 @@
+"""The benchmark optimizer (SPEC §6.1) from Python: the GA over a hybrid problem's controls,
+with a progress bar, checkpoints, and Ctrl-C returning the best so far."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from os import PathLike
+
+import numpy as np
+
+from . import _core
+
+
+@dataclass(frozen=True)
+class BenchmarkResult:
+    """Best controls, GA history (per generation), and the best controls simulated."""
+
+    controls: np.ndarray
+    objective: float
+    evaluation: _core.Evaluation
+    result: _core.Result
+    history: _core.History
+    ga: _core.GaResult
+
+    @property
+    def convergence(self) -> np.ndarray:
+        """Structured array per generation: generation, evaluations, best, best_so_far, mean, worst, seconds."""
+        return self.ga.history
+
+
+def benchmark_optimize(problem, *, population: int = 200, generations: int = 500, seed: int = 0,
+                       seed_with_rule: bool = True, checkpoint: str | PathLike | None = None,
+                       checkpoint_every: int = 25, resume: bool = False, max_seconds: float | None = None,
+                       progress: bool = True, settings: _core.GaSettings | None = None) -> BenchmarkResult:
+    """Minimizes J (Eq. 3.16) over the whole control vector of ``problem`` with the GA.
+
+    ``seed_with_rule`` adds the default rule-based strategy as one individual of the first
+    generation. With ``checkpoint`` the state is written every ``checkpoint_every`` generations
+    (atomically) and ``resume`` continues from it. Ctrl-C stops at the end of a generation and
+    returns the best individual so far, leaving a valid checkpoint.
+    """
+    s = settings or _core.GaSettings()
+    if settings is None:
+        s.population, s.generations, s.seed = population, generations, seed
+    if max_seconds is not None:
+        s.max_seconds = max_seconds
+    if checkpoint is not None:
+        s.checkpoint_path = str(checkpoint)
+        s.checkpoint_every = checkpoint_every
+    seeds = problem.rule_genes()[None, :] if seed_with_rule else None
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=s.generations + 1, desc="benchmark optimizer", unit="gen")
+
+    def report(generation, best, mean):
+        if bar is not None:
+            bar.n = generation + 1
+            bar.set_postfix(best=f"{best:.2f}", mean=f"{mean:.2f}", refresh=False)
+            bar.refresh()
+
+    try:
+        ga = _core.run_ga(problem, s, seeds, str(checkpoint) if resume else None, report)
+    finally:
+        if bar is not None:
+            bar.close()
+    result, history, evaluation = problem.simulate(ga.best)
+    return BenchmarkResult(ga.best, ga.best_fitness, evaluation, result, history, ga)
