@@ -42,7 +42,8 @@ def conventional(vehicle: str, cycle: str, repeats: int) -> dict:
 
 def hybrid(vehicle: str, cycle: str, repeats: int, population: int) -> dict:
     t0 = time.perf_counter()
-    problem = hevcpp.parallel_problem(vehicle, cycle)
+    make = hevcpp.series_problem if vehicle.startswith("series") else hevcpp.parallel_problem
+    problem = make(vehicle, cycle)
     setup_ms = (time.perf_counter() - t0) * 1e3
     lo, hi = problem.bounds()
     rng = np.random.default_rng(2026)
@@ -70,7 +71,7 @@ def main() -> None:
     for cycle in args.cycles.split(","):
         for vehicle in ("conventional-ci", "conventional-si", "conventional-ci-ss", "conventional-si-ss"):
             out[f"{vehicle}/{cycle}"] = conventional(vehicle, cycle, args.repeats)
-        for vehicle in ("parallel-ci", "parallel-si"):
+        for vehicle in ("parallel-ci", "parallel-si", "series-ci", "series-si"):
             out[f"{vehicle}/{cycle}"] = hybrid(vehicle, cycle, args.repeats, args.population)
     print(json.dumps(out, indent=2))
 

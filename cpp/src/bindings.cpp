@@ -503,8 +503,10 @@ PYBIND11_MODULE(_core, m) {
             if (!progress.is_none()) progress(g.generation, g.best_so_far, g.mean);
         };
         const auto fitness = objective_of(problem, settings.threads);
-        py::gil_scoped_release release;
-        if (!resume.is_none()) return ga.resume(resume.cast<std::filesystem::path>(), fitness, hooks);
+        const bool resuming = !resume.is_none();
+        const auto checkpoint = resuming ? resume.cast<std::filesystem::path>() : std::filesystem::path{};
+        py::gil_scoped_release release;  // no Python object is touched below, but in `progress` under the GIL
+        if (resuming) return ga.resume(checkpoint, fitness, hooks);
         return ga.run(fitness, seed_rows, hooks);
     };
     m.def("run_ga", [run_ga](const ParallelProblem& p, const GaSettings& s, py::object seeds, py::object resume,

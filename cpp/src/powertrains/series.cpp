@@ -17,15 +17,22 @@ namespace detail {
 GeneratorInverse::GeneratorInverse(const Table2D& efficiency) {
     const Axis& sa = efficiency.x();
     const Axis& ta = efficiency.y();
-    const int ns = sa.size();
-    ny_ = ta.size();
-    eta_ = efficiency.values();
+    const int ns = sa.size(), ny = ta.size();
+    const std::vector<double>& eta = efficiency.values();
     torque_ = ta.points();
     last_cell_ = 0;  // the last cell that starts below zero torque
-    while (last_cell_ + 1 < ny_ - 1 && torque_[static_cast<std::size_t>(last_cell_) + 1] < 0) ++last_cell_;
-    auto q = [&](int i, int j) {  // T·ε at a node [N·m]
-        return torque_[static_cast<std::size_t>(j)] * eta_[static_cast<std::size_t>(i) * ny_ + j];
-    };
+    while (last_cell_ + 1 < ny - 1 && torque_[static_cast<std::size_t>(last_cell_) + 1] < 0) ++last_cell_;
+    cells_ = last_cell_ + 1;
+    auto at = [&](int i, int j) { return eta[static_cast<std::size_t>(i) * ny + j]; };
+    auto q = [&](int i, int j) { return torque_[static_cast<std::size_t>(j)] * at(i, j); };  // T·ε at a node [N·m]
+    coef_.resize(static_cast<std::size_t>(ns) * cells_ * 2);
+    for (int i = 0; i < ns; ++i)
+        for (int j = 0; j < cells_; ++j) {
+            const double t0 = torque_[static_cast<std::size_t>(j)], t1 = torque_[static_cast<std::size_t>(j) + 1];
+            const double beta = (at(i, j + 1) - at(i, j)) / (t1 - t0);
+            coef_[(static_cast<std::size_t>(i) * cells_ + j) * 2] = at(i, j) - beta * t0;
+            coef_[(static_cast<std::size_t>(i) * cells_ + j) * 2 + 1] = beta;
+        }
     q_lo_ = 0;
     double width = std::numeric_limits<double>::infinity();
     for (int i = 0; i < ns; ++i) {
@@ -45,28 +52,28 @@ GeneratorInverse::GeneratorInverse(const Table2D& efficiency) {
         }
 }
 
-[[gnu::always_inline]] inline double GeneratorInverse::mechanical(AxisPos gp, double p_el, double w, double inv_w) const noexcept {
+[[gnu::always_inline]] inline double GeneratorInverse::torque(AxisPos gp, double p_el, double inv_w) const noexcept {
     const double q = p_el * inv_w;  // T·ε [N·m]
     const double bf = (q - q_lo_) * inv_bin_;
     const int b = static_cast<int>(bf <= 0.0 ? 0.0 : (bf >= bins_ - 1 ? bins_ - 1.0 : bf));
     int j = cell_[static_cast<std::size_t>(gp.i) * bins_ + b];  // gp.i is a cell: at most the last one
-    const double* t = torque_.data();
-    const double* e0 = eta_.data() + static_cast<std::ptrdiff_t>(gp.i) * ny_;
-    auto solve = [&](int jj) {  // the root's fraction u in cell jj; P_el/ω = T(u)·(a + u·slope)
-        const double a = e0[jj] + gp.w * (e0[jj + ny_] - e0[jj]);
-        const double slope = e0[jj + 1] + gp.w * (e0[jj + 1 + ny_] - e0[jj + 1]) - a;
-        const double tj = t[jj], dt = t[jj + 1] - tj;
-        const double a2 = dt * slope, a1 = tj * slope + dt * a, a0 = tj * a - q;
-        const double disc = a1 * a1 - 4.0 * a2 * a0;
-        return -2.0 * a0 / (a1 + std::sqrt(disc > 0.0 ? disc : 0.0));
+    const double* c0 = coef_.data() + static_cast<std::ptrdiff_t>(gp.i) * cells_ * 2;
+    const std::ptrdiff_t next = static_cast<std::ptrdiff_t>(cells_) * 2;
+    auto solve = [&](int jj) {  // ε = α + β·T over cell jj: β·T² + α·T − q = 0, the root near q/α
+        const double* c = c0 + jj * 2;
+        const double alpha = c[0] + gp.w * (c[next] - c[0]);
+        const double beta = c[1] + gp.w * (c[next + 1] - c[1]);
+        const double disc = alpha * alpha + 4.0 * beta * q;
+        return 2.0 * q / (alpha + std::sqrt(disc > 0.0 ? disc : 0.0));
     };
-    double u = solve(j);
-    if (!(u >= 0.0 && u <= 1.0)) [[unlikely]] {  // the table's guess is one cell off (rare)
-        j = u < 0.0 ? (j > 0 ? j - 1 : j) : (j < last_cell_ ? j + 1 : j);
-        u = solve(j);
-        u = u < 0.0 ? 0.0 : (u > 1.0 ? 1.0 : u);
+    const double* t = torque_.data();
+    double tq = solve(j);
+    if (!(tq >= t[j] && tq <= t[j + 1])) [[unlikely]] {  // the table's guess is one cell off (rare)
+        j = tq < t[j] ? (j > 0 ? j - 1 : j) : (j < last_cell_ ? j + 1 : j);
+        tq = solve(j);
+        tq = tq < t[j] ? t[j] : (tq > t[j + 1] ? t[j + 1] : tq);
     }
-    return (t[j] + u * (t[j + 1] - t[j])) * w;
+    return tq;
 }
 
 }  // namespace detail
@@ -338,7 +345,12 @@ void SeriesProblem::build() {
     const Table2D fuel_map(speed_grid_, et, std::move(fuel)), nox_map(speed_grid_, et, std::move(nox));
     fuel_nox_ = Table2DSet<2>({&fuel_map, &nox_map});
     generator_efficiency_ = Table2D(speed_grid_, gt, std::move(eta));
-    oop_warm_pos_ = cube.temperature_axis().locate(e.warmup.warm_temperature_k, OutOfRange::clamp);
+    const AxisPos warm = cube.temperature_axis().locate(e.warmup.warm_temperature_k, OutOfRange::clamp);
+    oop_warm_.resize(static_cast<std::size_t>(nw) * oop_na_);
+    for (int i = 0; i < nw; ++i)
+        for (int j = 0; j < oop_na_; ++j)
+            oop_warm_[static_cast<std::size_t>(i) * oop_na_ + j] =
+                cube.torque_table().at(cs.locate(speed_grid_[i], OutOfRange::clamp), {j, 0.0}, warm);
     generator_inverse_ = detail::GeneratorInverse(generator_efficiency_);
 
     // The optimal operating line for the rule, kept where its electric power rises.
@@ -473,6 +485,7 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h) const {
     const Grid oop_acc_axis(cube.acceleration_axis()), oop_temp_axis(cube.temperature_axis());
     const Grid friction_axis(friction_factor_.axis());
     const double* oop_t = oop_torque_.data();
+    const double* oop_warm = oop_warm_.data();
     const double* curves = speed_curves_.data();
     const std::ptrdiff_t oop_sj = oop_nt_, oop_si = static_cast<std::ptrdiff_t>(oop_na_) * oop_nt_;
 
@@ -529,19 +542,23 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h) const {
             // One location on the kernel's speed grid serves every map read at ω.
             const AxisPos pw = speed_axis(w);
             const double* sc = curves + static_cast<std::ptrdiff_t>(pw.i) * 4;  // T_max, T_mot, T_fr,extra, T_gen,max
-            // Once warm the cube's temperature and the cold friction are constants.
-            AxisPos pt = oop_warm_pos_;
-            double fr = 0.0;
-            if (th_e < th_warm) {
-                pt = oop_temp_axis(th_e);
-                fr = lerp(sc[2], sc[6], pw.w) * friction_factor_.at(friction_axis(th_e));
-            }
-            // OOP torque (trilinear over ω, dω/dt, θ; clamped at the cube's edges), within full load.
+            // OOP torque (trilinear over ω, dω/dt, θ; clamped at the cube's edges), within full
+            // load. Once warm the cube's warm slice (bilinear) serves, and there is no cold friction.
             const AxisPos pa = oop_acc_axis((w - w_prev) * inv_dt);
-            const double* c = oop_t + pw.i * oop_si + pa.i * oop_sj + pt.i;
-            const double c0 = lerp(lerp(c[0], c[oop_si], pw.w), lerp(c[oop_sj], c[oop_si + oop_sj], pw.w), pa.w);
-            const double c1 = lerp(lerp(c[1], c[oop_si + 1], pw.w), lerp(c[oop_sj + 1], c[oop_si + oop_sj + 1], pw.w), pa.w);
-            torque = lo(lerp(c0, c1, pt.w), lerp(sc[0], sc[4], pw.w));
+            double t_oop, fr = 0.0;
+            if (th_e < th_warm) {
+                const AxisPos pt = oop_temp_axis(th_e);
+                fr = lerp(sc[2], sc[6], pw.w) * friction_factor_.at(friction_axis(th_e));
+                const double* c = oop_t + pw.i * oop_si + pa.i * oop_sj + pt.i;
+                const double c0 = lerp(lerp(c[0], c[oop_si], pw.w), lerp(c[oop_sj], c[oop_si + oop_sj], pw.w), pa.w);
+                const double c1 =
+                    lerp(lerp(c[1], c[oop_si + 1], pw.w), lerp(c[oop_sj + 1], c[oop_si + oop_sj + 1], pw.w), pa.w);
+                t_oop = lerp(c0, c1, pt.w);
+            } else {
+                const double* c = oop_warm + pw.i * oop_na_ + pa.i;
+                t_oop = lerp(lerp(c[0], c[oop_na_], pw.w), lerp(c[1], c[oop_na_ + 1], pw.w), pa.w);
+            }
+            torque = lo(t_oop, lerp(sc[0], sc[4], pw.w));
             // The generator's torque limit: −T_EM2 = T − p_rot/ω ≤ T_gen,max(ω).
             const double t_cap = lerp(sc[3], sc[7], pw.w) + p_rot * inv_w;
             if (torque > t_cap) [[unlikely]] {
@@ -554,8 +571,9 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h) const {
             };
             p2m = p_rot - torque * w;
             const double eta = efficiency(p2m);
-            const double p2e_motor = p2m / eta, p2e_gen = p2m * eta;
-            p2e = p2m >= 0 ? p2e_motor : p2e_gen;  // EM2 electric, motoring positive (Eq. 3.13)
+            p2e = p2m * eta;  // EM2 electric, motoring positive (Eq. 3.13, generating: Eq. 3.2)
+            if (p2m > 0) [[unlikely]]
+                p2e = p2m / eta;  // the spin-up beyond the engine's work: EM2 motors (Eq. 3.1)
             const double t_overrun = lerp(sc[1], sc[5], pw.w) - fr;  // at or below: fuel cut off
             // Curtail the generator to the battery's charge limit: the bus takes exactly the limit
             // and the engine torque at this speed follows from EM2's map, down to the engine's
@@ -563,7 +581,7 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h) const {
             // take is dissipated.
             const double p2e_floor = lo(-lim.charge - p_aux - p_el1, 0.0);
             if (p2e < p2e_floor) [[unlikely]] {
-                const double p2m_c = generator_inverse_.mechanical(pw, p2e_floor, w, inv_w);
+                const double p2m_c = generator_inverse_.torque(pw, p2e_floor, inv_w) * w;
                 torque = hi((p_rot - p2m_c) * inv_w, t_overrun);
                 if constexpr (Full) speed_j += hi(p2m_c - (p_rot - torque * w), 0.0) * dt;
                 saturated += (p2e_floor - p2e) * dt;

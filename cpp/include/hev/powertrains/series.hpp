@@ -63,24 +63,24 @@
 namespace hev {
 
 namespace detail {
-/// A generator's efficiency map solved for the shaft power that delivers a given electric power
-/// (Eq. 3.2 inverted): within a torque cell ε is linear in T, so P_el = ω·T·ε(T) is a quadratic
-/// in the cell's fraction. The cell comes from a table over P_el/ω per speed cell, refined by
-/// one comparison each way on the exact cell bounds; no division but the quadratic's.
+/// A generator's efficiency map solved for the torque that delivers a given electric power
+/// (Eq. 3.2 inverted): within a torque cell ε = α + β·T at a speed, so P_el/ω = T·ε(T) is a
+/// quadratic in T. The cell comes from a table over P_el/ω per speed cell; a root outside it
+/// (rare) moves one cell. Exact on the map's bilinear interpolation.
 class GeneratorInverse {
 public:
     GeneratorInverse() = default;
     /// `efficiency`: a generator's map over speed × torque.
     explicit GeneratorInverse(const Table2D& efficiency);
-    /// Shaft power [W] (< 0, generating) whose electric power is `p_el` (< 0) at speed ω = `w`,
-    /// `speed` its position on the map's speed axis.
-    double mechanical(AxisPos speed, double p_el, double w, double inv_w) const noexcept;
+    /// Torque [N·m] (< 0, generating) whose electric power is `p_el` (< 0) at the speed whose
+    /// position on the map's speed axis is `speed`, 1/ω = `inv_w`.
+    double torque(AxisPos speed, double p_el, double inv_w) const noexcept;
 
 private:
-    std::vector<double> eta_;            ///< ε [speed][torque]
+    std::vector<double> coef_;           ///< α, β per speed node and generating cell
     std::vector<double> torque_;         ///< the map's torque nodes
     std::vector<std::uint16_t> cell_;    ///< first-guess cell [speed cell][bin of P_el/ω]
-    int ny_ = 0, bins_ = 0, last_cell_ = 0;
+    int cells_ = 0, bins_ = 0, last_cell_ = 0;
     double q_lo_ = 0, inv_bin_ = 0;
 };
 }  // namespace detail
@@ -207,7 +207,7 @@ private:
     bool resampling_exact_ = false;
     std::vector<double> oop_torque_;       ///< OOP torque [ω][dω/dt][θ]
     int oop_na_ = 0, oop_nt_ = 0;
-    AxisPos oop_warm_pos_;                 ///< θ_warm on the cube's temperature axis
+    std::vector<double> oop_warm_;         ///< its slice at θ_warm [ω][dω/dt]
     std::vector<double> speed_curves_;     ///< per node: T_max, T_mot, T_fr,extra, T_EM2,gen,max
     Table2DSet<2> fuel_nox_;               ///< engine fuel and NOx [ω][T]
     Table2D generator_efficiency_;         ///< EM2 ε [ω][T_EM2]

@@ -1,0 +1,86 @@
+"""The benchmark optimizer from Python: improvement, determinism, checkpoint and resume."""
+import numpy as np
+import pytest
+
+import hevcpp
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return hevcpp.parallel_problem("parallel-ci", "nedc", hot_start=True, hold_steps=4)
+
+
+def test_bo_never_loses_to_its_rule_seed_and_converges(problem):
+    r = hevcpp.benchmark_optimize(problem, population=40, generations=30, progress=False)
+    assert r.objective <= problem.evaluate(problem.rule_genes()).objective
+    conv = r.convergence
+    assert conv["generation"][-1] == r.ga.generations
+    assert np.all(np.diff(conv["best_so_far"]) <= 0)
+    assert r.evaluation.objective == pytest.approx(r.objective)
+    assert r.result.audit.closure_rel < 1e-9
+
+
+def test_same_seed_same_result(problem):
+    a = hevcpp.benchmark_optimize(problem, population=20, generations=10, seed=5, progress=False)
+    b = hevcpp.benchmark_optimize(problem, population=20, generations=10, seed=5, progress=False)
+    np.testing.assert_array_equal(a.controls, b.controls)
+
+
+def test_checkpoint_and_resume_reproduce_the_uninterrupted_run(problem, tmp_path):
+    full = hevcpp.benchmark_optimize(problem, population=20, generations=12, seed=3, progress=False)
+    path = tmp_path / "bo.ckpt"
+    s = hevcpp.GaSettings()
+    s.population, s.generations, s.seed = 20, 12, 3
+    s.max_seconds = 1e9
+    part = hevcpp.GaSettings()
+    part.population, part.generations, part.seed = 20, 12, 3
+    # Stop after a few generations through the time limit is not deterministic; instead run the
+    # same settings with a checkpoint and resume from the file written at the end.
+    first = hevcpp.benchmark_optimize(problem, settings=s, checkpoint=path, checkpoint_every=4, progress=False)
+    assert path.exists() and not (tmp_path / "bo.ckpt.tmp").exists()
+    resumed = hevcpp.benchmark_optimize(problem, settings=s, checkpoint=path, resume=True, progress=False)
+    np.testing.assert_array_equal(first.controls, full.controls)
+    np.testing.assert_array_equal(resumed.controls, full.controls)
+
+
+def test_mismatched_checkpoint_is_rejected(problem, tmp_path):
+    path = tmp_path / "bo.ckpt"
+    hevcpp.benchmark_optimize(problem, population=10, generations=2, checkpoint=path, progress=False)
+    other = hevcpp.parallel_problem("parallel-ci", "nedc", hot_start=True, hold_steps=8)
+    with pytest.raises(ValueError, match="bo.ckpt"):
+        hevcpp.benchmark_optimize(other, population=10, generations=2, checkpoint=path, resume=True, progress=False)
+    path.write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError):
+        hevcpp.benchmark_optimize(problem, population=10, generations=2, checkpoint=path, resume=True, progress=False)
+
+
+def test_bad_settings_are_value_errors(problem):
+    with pytest.raises(ValueError, match="population"):
+        hevcpp.benchmark_optimize(problem, population=1, generations=2, progress=False)
+    with pytest.raises(ValueError, match="generations"):
+        hevcpp.benchmark_optimize(problem, population=10, generations=0, progress=False)
+
+
+def test_ctrl_c_returns_the_best_so_far_and_leaves_a_checkpoint(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import textwrap
+    import time
+
+    script = textwrap.dedent(f"""
+        import hevcpp
+        p = hevcpp.parallel_problem("parallel-ci", "nedc", hot_start=True, hold_steps=4)
+        s = hevcpp.GaSettings(); s.population = 50; s.generations = 10**7; s.stall_generations = 0
+        r = hevcpp.benchmark_optimize(p, settings=s, progress=False, checkpoint=r"{tmp_path / 'run.ckpt'}",
+                                      checkpoint_every=10**6)
+        print(r.ga.status.name, r.ga.generations, r.objective)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    time.sleep(3.0)
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 0
+    status, generations, objective = out.split()
+    assert status == "interrupted" and int(generations) > 0 and float(objective) > 0
+    assert (tmp_path / "run.ckpt").exists()
