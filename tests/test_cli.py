@@ -44,7 +44,7 @@ def test_history_csv(tmp_path):
 def test_list_and_help():
     listing = hevsim("list")
     assert "conventional-ci-ss" in listing.stdout and "artemis-motorway-130" in listing.stdout
-    for cmd in ([], ["run"], ["table"], ["list"]):
+    for cmd in ([], ["run"], ["table"], ["list"], ["optimize"]):
         out = hevsim(*cmd, "--help")
         assert out.returncode == 0 and "usage: hevsim" in out.stdout
 
@@ -72,3 +72,33 @@ def test_bad_cycle_file_names_file_and_line(tmp_path):
     out = hevsim("run", "--vehicle", "conventional-ci", "--cycle", str(bad))
     assert out.returncode == 1
     assert f"{bad}: line 4, speed_kmh: must be >= 0" in out.stderr
+
+
+def test_optimize_bo_json_and_controls(tmp_path):
+    controls = tmp_path / "u.csv"
+    out = hevsim("optimize", "bo", "--vehicle", "parallel-ci", "--cycle", "nedc", "--hot-start", "--population", "20",
+                 "--generations", "5", "--hold", "4", "--json", "--controls", str(controls))
+    assert out.returncode == 0, out.stderr
+    j = json.loads(out.stdout)
+    assert j["status"] == "generations" and j["generations"] == 5
+    assert j["evaluations"] == 20 + 5 * 18  # elites are not evaluated again
+    assert abs(j["final_soc"] - j["soc_start"]) < 0.05
+    assert controls.read_text().splitlines()[0] == "time_s,machine_power_w,engine_speed_rpm,soc"
+    assert "generation" in out.stderr  # the progress line
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["optimize", "bo", "--vehicle", "conventional-ci", "--cycle", "nedc"], "needs a hybrid"),
+        (["optimize", "bo", "--vehicle", "parallel-ci", "--cycle", "nedc", "--resume"], "--resume needs --checkpoint"),
+        (["optimize", "bo", "--vehicle", "parallel-ci", "--cycle", "nedc", "--population", "x"], "whole number"),
+        (["optimize", "bo", "--vehicle", "parallel-ci", "--cycle", "nedc", "--population", "1"], "population"),
+        (["optimize", "sa", "--vehicle", "parallel-ci", "--cycle", "nedc"], "unknown optimizer"),
+        (["optimize", "bo", "--vehicle", "parallel-ci", "--cycle", "nedc", "--target", "co"], "--target"),
+    ],
+)
+def test_optimize_errors(args, message):
+    out = hevsim(*args)
+    assert out.returncode != 0
+    assert message in out.stderr

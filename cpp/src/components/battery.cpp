@@ -123,13 +123,7 @@ PackKernel::PackKernel(const Battery& b, double dt, double ambient_k) : dt_(dt),
     std::vector<double> decay(c.r_ct.values().size());
     for (std::size_t i = 0; i < decay.size(); ++i) decay[i] = std::exp(-dt / (c.r_ct.values()[i] * c.c_dl.values()[i]));
     const Table2D decay_table(c.r_ct.x(), c.r_ct.y(), std::move(decay));
-    auto reciprocal = [](const Table2D& t, double k) {
-        std::vector<double> v = t.values();
-        for (double& x : v) x = k / x;
-        return Table2D(t.x(), t.y(), std::move(v));
-    };
-    const Table2D inv_2r = reciprocal(r_ohm, 0.5), g_ct = reciprocal(r_ct, 1.0);
-    circuit_ = Table2DSet<6>({&ocv, &r_ohm, &r_ct, &decay_table, &inv_2r, &g_ct});
+    circuit_ = Table2DSet<4>({&ocv, &r_ohm, &r_ct, &decay_table});
     inv_capacity_ = 1.0 / b.capacity_c();
     rated_discharge_ = c.max_discharge_power * b.cells();
     rated_charge_ = c.max_charge_power * b.cells();
@@ -145,8 +139,10 @@ PackKernel::PackKernel(const Battery& b, double dt, double ambient_k) : dt_(dt),
     inv_passive_h_ = passive_h_ > 0 ? 1.0 / passive_h_ : 0.0;
     soc_min_ = l.soc_min;
     soc_max_ = l.soc_max;
+    band_soc_ = l.soc_derating_band;
     inv_soc_band_ = l.soc_derating_band > 0 ? 1.0 / l.soc_derating_band : 1e12;
     temp_max_ = l.temperature_max_k;
+    band_temp_ = l.temperature_derating_k;
     inv_temp_band_ = l.temperature_derating_k > 0 ? 1.0 / l.temperature_derating_k : 1e12;
 }
 

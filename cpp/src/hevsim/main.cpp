@@ -3,7 +3,10 @@
 //   hevsim run --vehicle NAME|FILE --cycle NAME|FILE [--hot-start] [--json] [--history FILE.csv]
 //   hevsim table [--cycle NAME|FILE]... [--hot-start]
 //   hevsim list
+#include <atomic>
+#include <charconv>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <fstream>
 #include <iostream>
@@ -13,6 +16,10 @@
 
 #include "hev/data.hpp"
 #include "hev/errors.hpp"
+#include "hev/optim/benchmark.hpp"
+#include "hev/optim/ga.hpp"
+#include "hev/powertrains/parallel.hpp"
+#include "hev/powertrains/series.hpp"
 #include "hev/simulation.hpp"
 #include "hev/units.hpp"
 
@@ -26,6 +33,13 @@ struct Options {
     bool hot_start = false;
     bool json = false;
     bool help = false;
+    // optimize
+    std::string method;              ///< "bo"
+    std::string target = "fuel";     ///< fuel | nox
+    int population = 200, generations = 500, hold = 1;
+    std::uint64_t seed = 0;
+    std::string checkpoint, controls;
+    bool resume = false;
 };
 
 const char* usage_main =
@@ -37,6 +51,7 @@ const char* usage_main =
     "  run     simulate one vehicle over one cycle\n"
     "  table   simulate every vehicle preset over cycles and print a table\n"
     "  list    list the vehicle and cycle presets\n"
+    "  optimize bo   find the best operating strategy of a hybrid with the benchmark optimizer\n"
     "\n"
     "  hevsim COMMAND --help   options of a command\n"
     "  hevsim --version        print the version\n";
@@ -55,6 +70,25 @@ const char* usage_table =
     "\n"
     "  --cycle NAME|FILE     cycle to run (repeatable; default: nedc)\n"
     "  --hot-start           start warm (default: cold) -- the table always shows the cold-start penalty too\n";
+
+const char* usage_optimize =
+    "usage: hevsim optimize bo --vehicle NAME|FILE --cycle NAME|FILE [options]\n"
+    "\n"
+    "The benchmark optimizer: a genetic algorithm over the hybrid's whole control vector.\n"
+    "\n"
+    "  --vehicle NAME|FILE   a parallel or series hybrid (see `hevsim list`)\n"
+    "  --cycle NAME|FILE     cycle preset or cycle CSV\n"
+    "  --target fuel|nox     what to minimize (default fuel; final SOC held at its start)\n"
+    "  --hot-start           start with a warm engine and gearbox\n"
+    "  --population N        individuals per generation (default 200)\n"
+    "  --generations N       generations (default 500)\n"
+    "  --hold K              one gene per K steps (default 1)\n"
+    "  --seed S              random seed (default 0)\n"
+    "  --checkpoint FILE     write the optimizer's state every 25 generations and at the end\n"
+    "  --resume              continue from --checkpoint\n"
+    "  --controls FILE.csv   write the best control per step\n"
+    "  --json                print the result as one JSON object\n"
+    "Ctrl-C stops after the current generation and reports the best so far.\n";
 
 const char* usage_list = "usage: hevsim list\n\nLists the vehicle and cycle presets.\n";
 
@@ -80,23 +114,47 @@ Options parse(int argc, char** argv) {
         return o;
     }
     o.command = args[0];
-    if (o.command != "run" && o.command != "table" && o.command != "list")
-        throw UsageError("unknown command '" + o.command + "' (valid: run, table, list)");
-    for (i = 1; i < args.size(); ++i) {
+    if (o.command != "run" && o.command != "table" && o.command != "list" && o.command != "optimize")
+        throw UsageError("unknown command '" + o.command + "' (valid: run, table, list, optimize)");
+    i = 1;
+    if (o.command == "optimize" && args.size() > 1 && args[1].rfind("--", 0) != 0) {
+        o.method = args[1];
+        if (o.method != "bo") throw UsageError("unknown optimizer '" + o.method + "' (valid: bo)");
+        i = 2;
+    }
+    auto number = [&](const std::string& flag, auto& out) {
+        const std::string v = value(flag);
+        auto [p, ec] = std::from_chars(v.data(), v.data() + v.size(), out);
+        if (ec != std::errc() || p != v.data() + v.size()) throw UsageError(flag + " needs a whole number (got '" + v + "')");
+    };
+    const bool opt = o.command == "optimize";
+    for (; i < args.size(); ++i) {
         const auto& a = args[i];
         if (a == "--help" || a == "-h") o.help = true;
-        else if (a == "--vehicle" && o.command == "run") o.vehicle = value(a);
+        else if (a == "--vehicle" && (o.command == "run" || opt)) o.vehicle = value(a);
+        else if (a == "--target" && opt) o.target = value(a);
+        else if (a == "--population" && opt) number(a, o.population);
+        else if (a == "--generations" && opt) number(a, o.generations);
+        else if (a == "--hold" && opt) number(a, o.hold);
+        else if (a == "--seed" && opt) number(a, o.seed);
+        else if (a == "--checkpoint" && opt) o.checkpoint = value(a);
+        else if (a == "--resume" && opt) o.resume = true;
+        else if (a == "--controls" && opt) o.controls = value(a);
         else if (a == "--cycle" && o.command != "list") o.cycles.push_back(value(a));
         else if (a == "--hot-start" && o.command != "list") o.hot_start = true;
-        else if (a == "--json" && o.command == "run") o.json = true;
+        else if (a == "--json" && (o.command == "run" || opt)) o.json = true;
         else if (a == "--history" && o.command == "run") o.history = value(a);
         else throw UsageError("unknown option '" + a + "' for `hevsim " + o.command + "`");
     }
     if (o.help) return o;
-    if (o.command == "run") {
-        if (o.vehicle.empty()) throw UsageError("run needs --vehicle");
-        if (o.cycles.size() != 1) throw UsageError("run needs exactly one --cycle");
+    if (o.command == "run" || opt) {
+        if (opt && o.method.empty()) throw UsageError("optimize needs a method (valid: bo)");
+        if (o.vehicle.empty()) throw UsageError(o.command + " needs --vehicle");
+        if (o.cycles.size() != 1) throw UsageError(o.command + " needs exactly one --cycle");
     }
+    if (opt && o.target != "fuel" && o.target != "nox")
+        throw UsageError("--target must be fuel or nox (got '" + o.target + "')");
+    if (o.resume && o.checkpoint.empty()) throw UsageError("--resume needs --checkpoint FILE");
     return o;
 }
 
@@ -198,6 +256,94 @@ int cmd_table(const Options& o) {
     return 0;
 }
 
+std::atomic<bool> interrupted{false};
+extern "C" void on_interrupt(int) { interrupted = true; }
+
+/// The benchmark optimizer over any hybrid problem: progress on stderr, result on stdout.
+template <class Problem>
+int optimize_bo(const Options& o, const Problem& problem) {
+    hev::optim::GaSettings s;
+    s.population = o.population;
+    s.generations = o.generations;
+    s.seed = o.seed;
+    if (!o.checkpoint.empty()) {
+        s.checkpoint_path = o.checkpoint;
+        s.checkpoint_every = 25;
+    }
+    const hev::optim::GeneticAlgorithm ga(s, problem.lower_bounds(), problem.upper_bounds());
+    hev::History seed_history;
+    problem.simulate_rule({}, seed_history);
+    const auto seed = hev::optim::genes_from_steps(
+        problem.genome(), std::is_same_v<Problem, hev::ParallelProblem> ? seed_history.machine_power_w
+                                                                       : seed_history.engine_speed_rad_s);
+    hev::optim::GaHooks hooks;
+    hooks.stop = &interrupted;
+    hooks.progress = [&](const hev::optim::GaGeneration& g) {
+        std::fprintf(stderr, "\rgeneration %6d/%d  best J %12.4f  mean %12.4f  %7.1f s", g.generation, s.generations,
+                     g.best_so_far, g.mean, g.seconds);
+        std::fflush(stderr);
+    };
+    std::signal(SIGINT, on_interrupt);
+    const auto fitness = hev::optim::objective_of(problem);
+    const auto r = o.resume ? ga.resume(o.checkpoint, fitness, hooks) : ga.run(fitness, seed, hooks);
+    std::fprintf(stderr, "\n");
+    hev::History h;
+    hev::Evaluation ev;
+    const auto result = problem.simulate(r.best, h, &ev);
+    if (!o.controls.empty()) {
+        std::ofstream out(o.controls);
+        if (!out) throw hev::InputError(o.controls, "(file)", "cannot be written");
+        out << "time_s,machine_power_w,engine_speed_rpm,soc\n";
+        for (std::size_t k = 0; k < h.time_s.size(); ++k)
+            out << h.time_s[k] << ',' << h.machine_power_w[k] << ',' << hev::units::rad_s_to_rpm(h.engine_speed_rad_s[k])
+                << ',' << h.soc[k] << '\n';
+    }
+    nlohmann::json j;
+    j["status"] = hev::optim::to_string(r.status);
+    j["generations"] = r.generations;
+    j["evaluations"] = r.evaluations;
+    j["objective"] = r.best_fitness;
+    j["fuel_g"] = ev.fuel_kg * 1e3;
+    j["nox_mg"] = ev.nox_kg * 1e6;
+    j["final_soc"] = ev.final_soc;
+    j["soc_start"] = problem.soc_start();
+    j["energy_not_supplied_pct"] = 100.0 * ev.not_supplied_share;
+    j["co2_wtw_g_per_km"] = result.totals.co2_wtw_g_per_km;
+    j["wall_s"] = r.wall_seconds;
+    j["evals_per_s"] = r.evaluations / std::max(r.wall_seconds, 1e-9);
+    j["operator_share"] = r.operator_share();
+    if (o.json) {
+        std::cout << j.dump(2) << '\n';
+    } else {
+        std::printf("%s: stopped on %s after %d generations (%lld evaluations, %.1f s)\n", problem.cycle().name.c_str(),
+                    j["status"].get<std::string>().c_str(), r.generations, static_cast<long long>(r.evaluations),
+                    r.wall_seconds);
+        std::printf("  J %.4f  fuel %.1f g  NOx %.1f mg  SOC %.4f -> %.4f\n", r.best_fitness, ev.fuel_kg * 1e3,
+                    ev.nox_kg * 1e6, problem.soc_start(), ev.final_soc);
+    }
+    return 0;
+}
+
+int cmd_optimize(const Options& o) {
+    const auto path = hev::data::vehicle_path(o.vehicle);
+    const auto cycle = hev::Cycle::load(hev::data::cycle_path(o.cycles.front()));
+    hev::HybridOptions opt;
+    opt.sim.hot_start = o.hot_start;
+    opt.hold_steps = o.hold;
+    if (o.target == "nox") {
+        opt.objective.fuel_weight = 0.0;
+        opt.objective.nox_weight = 1.0;
+    }
+    switch (hev::architecture_of(path)) {
+        case hev::Architecture::parallel:
+            return optimize_bo(o, hev::ParallelProblem(hev::ParallelCar::load(path), cycle, opt));
+        case hev::Architecture::series:
+            return optimize_bo(o, hev::SeriesProblem(hev::SeriesCar::load(path), cycle, opt));
+        case hev::Architecture::conventional: break;
+    }
+    throw hev::InputError(path.string(), "architecture", "the benchmark optimizer needs a hybrid (parallel or series)");
+}
+
 int cmd_list() {
     std::cout << "vehicles:\n";
     for (const auto& v : hev::data::vehicle_presets()) std::cout << "  " << v << '\n';
@@ -222,12 +368,13 @@ int main(int argc, char** argv) {
     }
     if (o.help) {
         std::cout << (o.command == "run" ? usage_run : o.command == "table" ? usage_table
-                      : o.command == "list" ? usage_list : usage_main);
+                      : o.command == "list" ? usage_list : o.command == "optimize" ? usage_optimize : usage_main);
         return 0;
     }
     try {
         if (o.command == "run") return cmd_run(o);
         if (o.command == "table") return cmd_table(o);
+        if (o.command == "optimize") return cmd_optimize(o);
         return cmd_list();
     } catch (const hev::InputError& e) {
         std::cerr << "hevsim: error: " << e.what() << '\n';

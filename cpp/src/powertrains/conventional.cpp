@@ -195,12 +195,12 @@ Result ConventionalProblem::run(History* h) const {
         }
         if (s.mode != EngineMode::off) {
             // Once warm the thermostat holds θ_warm and the cold-friction term vanishes.
-            const double fr = th_e < th_warm ? s.t_fr_extra * friction_factor_(th_e) : 0.0;
+            const double fr = th_e < th_warm ? s.t_fr_extra * friction_factor_.at(friction_factor_.axis().locate(th_e, OutOfRange::clamp)) : 0.0;
             double p_mesh = 0, t_req;
             if (s.mode == EngineMode::idle) {
                 t_req = s.p_engine_fixed * s.inv_w_e;
             } else {
-                eps = Gearbox::blend(s.eps_1, s.eps_2, gearbox_weight_(th_gb, OutOfRange::linear));
+                eps = Gearbox::blend(s.eps_1, s.eps_2, gearbox_weight_.at(gearbox_weight_.axis().locate(th_gb, OutOfRange::linear)));
                 p_mesh = s.p_gear >= 0 ? s.p_gear / eps : s.p_gear * eps;
                 t_req = ((p_mesh + s.p_in_inertia) * s.slip + s.p_engine_fixed) * s.inv_w_e;
             }

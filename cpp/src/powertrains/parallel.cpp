@@ -293,7 +293,7 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h)
         double p_em = 0, p_el = 0, p_brake = 0, eps = 1, p_gb_loss = 0, p_ice = 0, torque = 0, fuel = 0, nox = 0;
         bool on = false;
         if (s.kind != Kind::standstill) {
-            eps = Gearbox::blend(s.eps_1, s.eps_2, gearbox_weight_(th_gb, OutOfRange::linear));
+            eps = Gearbox::blend(s.eps_1, s.eps_2, gearbox_weight_.at(gearbox_weight_.axis().locate(th_gb, OutOfRange::linear)));
             const double p_mesh_req = s.p_gear >= 0 ? s.p_gear / eps : s.p_gear * eps;
             const double p_need = p_mesh_req + s.p_in_inertia;  // power at the machine's shaft
             // The machine's power as asked, then its torque and the battery's limits.
@@ -344,7 +344,7 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h)
                             not_supplied += (torque - s.t_max) * s.w_e * dt;
                             torque = s.t_max;
                         }
-                        const double fr = th_e < th_warm ? s.t_fr_extra * friction_factor_(th_e) : 0.0;
+                        const double fr = th_e < th_warm ? s.t_fr_extra * friction_factor_.at(friction_factor_.axis().locate(th_e, OutOfRange::clamp)) : 0.0;
                         if (torque > s.t_mot - fr) {
                             const AxisPos tp = engine_torque_axis.locate(torque + fr, OutOfRange::clamp);
                             const auto fn = e.fuel_nox.at(s.engine_speed_pos, tp);

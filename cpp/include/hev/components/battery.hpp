@@ -99,7 +99,7 @@ public:
     /// The pack's circuit at a state: looked up once per step, used for the limits and the step.
     struct Point {
         AxisPos temperature, soc;
-        double ocv = 0, r_ohm = 0, r_ct = 0, decay = 0, inv_2r_ohm = 0, g_ct = 0;
+        double ocv = 0, r_ohm = 0, r_ct = 0, decay = 0;
         double discharge = 0;  ///< largest terminal power now [W]: ratings × derating, and e²/(4R)
         double charge = 0;     ///< largest charging power magnitude now [W]
     };
@@ -111,19 +111,16 @@ public:
 
 private:
     double dt_, ambient_;
-    // Over temperature × SOC, pack level: V_oc, R_ohm, R_ct, exp(−dt/τ), 1/(2·R_ohm), 1/R_ct
-    // (the reciprocals serve the limits and the heat, where an interpolated conductance is as good).
-    Table2DSet<6> circuit_;
+    Table2DSet<4> circuit_;                // V_oc, R_ohm, R_ct, exp(−dt/τ) over temperature × SOC, pack level
     double inv_capacity_ = 0;              // 1/Q [1/C]
     double rated_discharge_ = 0, rated_charge_ = 0;
     double inv_heat_capacity_ = 0;
     double fan_on_k_ = 0, fan_h_ = 0, passive_h_ = 0, fan_decay_ = 1, passive_decay_ = 1, inv_fan_h_ = 0, inv_passive_h_ = 0;
-    double soc_min_ = 0, soc_max_ = 1, inv_soc_band_ = 0, temp_max_ = 0, inv_temp_band_ = 0;
+    double soc_min_ = 0, soc_max_ = 1, band_soc_ = 0, inv_soc_band_ = 0, temp_max_ = 0, band_temp_ = 0, inv_temp_band_ = 0;
 };
 
 // The kernels' per-step calls: defined here so that they inline.
 inline PackKernel::Point PackKernel::at(const Battery::State& s) const noexcept {
-    auto ramp = [](double x) { return x <= 0 ? 0.0 : (x >= 1 ? 1.0 : x); };
     Point p;
     p.temperature = circuit_.x().locate(s.temperature, OutOfRange::clamp);
     p.soc = circuit_.y().locate(s.soc, OutOfRange::clamp);
@@ -132,12 +129,20 @@ inline PackKernel::Point PackKernel::at(const Battery::State& s) const noexcept 
     p.r_ohm = c[1];
     p.r_ct = c[2];
     p.decay = c[3];
-    p.inv_2r_ohm = c[4];
-    p.g_ct = c[5];
-    const double temp = ramp((temp_max_ - s.temperature) * inv_temp_band_);
     const double e = p.ocv - s.v_ct;
-    p.discharge = std::min(e * e * 0.5 * p.inv_2r_ohm, rated_discharge_ * temp * ramp((s.soc - soc_min_) * inv_soc_band_));
-    p.charge = rated_charge_ * temp * ramp((soc_max_ - s.soc) * inv_soc_band_);
+    // Derating (Fig. 3.5): full power away from the SOC bounds and below the temperature band.
+    double discharge = rated_discharge_, charge = rated_charge_;
+    if (s.soc < soc_min_ + band_soc_) [[unlikely]]
+        discharge *= std::clamp((s.soc - soc_min_) * inv_soc_band_, 0.0, 1.0);
+    if (s.soc > soc_max_ - band_soc_) [[unlikely]]
+        charge *= std::clamp((soc_max_ - s.soc) * inv_soc_band_, 0.0, 1.0);
+    if (s.temperature > temp_max_ - band_temp_) [[unlikely]] {
+        const double t = std::clamp((temp_max_ - s.temperature) * inv_temp_band_, 0.0, 1.0);
+        discharge *= t;
+        charge *= t;
+    }
+    p.discharge = std::min(e * e / (4.0 * p.r_ohm), discharge);
+    p.charge = charge;
     return p;
 }
 
@@ -158,7 +163,7 @@ inline void PackKernel::advance(Battery::State& s, const Point& p, double power,
     out.ocv = p.ocv;
     out.voltage = e - p.r_ohm * i;
     out.chemical_power = p.ocv * i;
-    out.heat = p.r_ohm * i * i + v_mean * v_mean * p.g_ct;  // R_ct·i_ct² with i_ct = v_ct/R_ct
+    out.heat = p.r_ohm * i * i + v_mean * v_mean / p.r_ct;  // R_ct·i_ct² with i_ct = v_ct/R_ct
     s.v_ct = v_end;
     s.soc -= i * dt_ * inv_capacity_;
     if (s.temperature > fan_on_k_ ? fan_h_ > 0 : passive_h_ > 0) {
