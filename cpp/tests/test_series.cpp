@@ -97,6 +97,8 @@ TEST_CASE("loader: four presets, EM1 lumped into M_eq, OOP blend speeds") {
     CHECK(*car("series-ci").oop_nox_blend_speed == Approx(units::rpm_to_rad_s(1100)));
     CHECK(*car("series-si").oop_blend_speed == Approx(units::rpm_to_rad_s(1700)));
     CHECK(cube(car("series-ci"))->blend_speed() == Approx(units::rpm_to_rad_s(1500)));
+    // The shipped maps' speed nodes lie on the kernel's speed grid: resampling them is exact.
+    for (const auto& name : kPresets) CHECK(problem(car(name), constant(10, 3)).resampling_exact());
 }
 
 TEST_CASE("standstill, engine off: the battery supplies exactly the auxiliaries") {
@@ -224,6 +226,17 @@ TEST_CASE("battery limits: a full battery curtails the generator, an empty one l
     const auto r = full.simulate(u, h, &ev);
     CHECK(ev.saturated_j > 1e4);
     CHECK(ev.final_soc <= 0.8 + 1e-6);
+    {
+        // A steady curtailed step: the generator delivers what the bus takes, and EM2's map at
+        // the engine's lowered torque gives exactly that electric power (Eq. 3.2).
+        const double w = units::rpm_to_rad_s(2400);
+        const double t = h.engine_torque_nm[10];
+        CHECK(t < cube(c)->torque(w, 0.0, c.engine.warmup.warm_temperature_k) - 10);
+        const double p2el = h.machine_electric_power_w[10] + 250.0 - h.battery_power_w[10];
+        CHECK(p2el > 0);
+        CHECK(-c.generator.electric_power(w, -t) == Approx(p2el).epsilon(1e-9));
+        CHECK(h.fuel_rate_kg_s[10] == Approx(c.engine.fuel_rate(w, t, c.engine.warmup.warm_temperature_k)).epsilon(1e-9));
+    }
     double fuel_full = 0;
     for (double f : h.fuel_rate_kg_s) fuel_full += f;
     CHECK(fuel_full == Approx(ev.fuel_kg));
@@ -386,6 +399,20 @@ TEST_CASE("bad input: wrong length, NaN, no generator, small plug-in battery, fo
     // A cube of the SI pair does not fit the CI car.
     CHECK_THROWS_WITH_AS(SeriesProblem(car("series-ci"), constant(30, 11), hot(), cube(car("series-si"))),
                          doctest::Contains("oop: cube"), InputError);
+}
+
+TEST_CASE("a cube on a speed grid the maps do not share: resampled, and the audit still closes") {
+    const auto& c = car("series-ci");
+    OopOptions o = c.oop_options(OopTarget::fuel);
+    o.speed_step = units::rpm_to_rad_s(70);  // 850 rpm + k·(about 70 rpm): the maps' 50 rpm nodes miss it
+    o.acceleration_points = 3;
+    o.temperature_points = 2;
+    const auto coarse = std::make_shared<const OopCube>(OopCube::generate(c.engine, c.generator, o));
+    const SeriesProblem p(c, nedc(), {}, coarse);
+    CHECK_FALSE(p.resampling_exact());
+    History h;
+    CHECK(p.simulate(random_controls(p, 5), h).audit.closure_rel() < 1e-9);
+    CHECK(p.simulate_rule({}, h).audit.closure_rel() < 1e-9);
 }
 
 TEST_CASE("the objective's target picks the cube: NOx when only NOx is weighted") {

@@ -437,8 +437,8 @@ inline double lo(double a, double b) { return a < b ? a : b; }
 inline double hi(double a, double b) { return a > b ? a : b; }
 inline double lerp(double a, double b, double w) { return a + w * (b - a); }
 
-/// Axis::locate with the clamp policy, branch-free on a uniform axis (the kernel's controls are
-/// random to the branch predictor); other axes take Axis::locate.
+/// Axis::locate with the clamp policy, inlined into the kernel: arithmetic on a uniform axis (the
+/// same constants and rounding as Axis), Axis::locate on any other.
 class Grid {
 public:
     explicit Grid(const Axis& a)
@@ -504,6 +504,50 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h) const {
     const int n = steps();
     for (int k = 0; k < n; ++k) {
         const Step& s = steps_[static_cast<std::size_t>(k)];
+        // The engine–generator pair at the requested speed.
+        const double w_req = control(k, batt.soc, s);
+        const double w = lo(hi(w_req, 0.0), w_max);
+        if (w != w_req) [[unlikely]]
+            saturated += half_inertia * std::abs(w_req * w_req - w * w);
+        const bool on = w >= idle;
+        double torque = 0, p2m = 0, p2e = 0, fuel = 0, nox = 0, e_now = 0;
+        double inv_w = 0, p_rot = 0, fr = 0, t_overrun = 0;
+        AxisPos pw;
+        if (on) {  // the operating point the OOP asks for: independent of the battery's state
+            inv_w = 1.0 / w;
+            e_now = half_inertia * w * w;
+            p_rot = (e_now - e_prev) * inv_dt;  // spin-up from rest after a start
+            // One location on the kernel's speed grid serves every map read at ω.
+            pw = speed_axis(w);
+            const double* sc = curves + static_cast<std::ptrdiff_t>(pw.i) * 4;  // T_max, T_mot, T_fr,extra, T_gen,max
+            // OOP torque (trilinear over ω, dω/dt, θ; clamped at the cube's edges), within full
+            // load. Once warm the cube's warm slice (bilinear) serves, and there is no cold friction.
+            const AxisPos pa = oop_acc_axis((w - w_prev) * inv_dt);
+            double t_oop;
+            if (th_e < th_warm) {
+                const AxisPos pt = oop_temp_axis(th_e);
+                fr = lerp(sc[2], sc[6], pw.w) * friction_factor_.at(friction_axis(th_e));
+                const double* c = oop_t + pw.i * oop_si + pa.i * oop_sj + pt.i;
+                const double c0 = lerp(lerp(c[0], c[oop_si], pw.w), lerp(c[oop_sj], c[oop_si + oop_sj], pw.w), pa.w);
+                const double c1 =
+                    lerp(lerp(c[1], c[oop_si + 1], pw.w), lerp(c[oop_sj + 1], c[oop_si + oop_sj + 1], pw.w), pa.w);
+                t_oop = lerp(c0, c1, pt.w);
+            } else {
+                const double* c = oop_warm + pw.i * oop_na_ + pa.i;
+                t_oop = lerp(lerp(c[0], c[oop_na_], pw.w), lerp(c[1], c[oop_na_ + 1], pw.w), pa.w);
+            }
+            torque = lo(t_oop, lerp(sc[0], sc[4], pw.w));
+            // The generator's torque limit: −T_EM2 = T − p_rot/ω ≤ T_gen,max(ω).
+            const double t_cap = lerp(sc[3], sc[7], pw.w) + p_rot * inv_w;
+            if (torque > t_cap) [[unlikely]] {
+                const double cut = hi(t_cap, 0.0);
+                saturated += (torque - cut) * w * dt;
+                torque = cut;
+            }
+            p2m = p_rot - torque * w;
+            t_overrun = lerp(sc[1], sc[5], pw.w) - fr;  // at or below: fuel cut off
+        }
+
         const auto lim = pack_.at(batt);  // the circuit and its limits, once per step
 
         // EM1: the precomputed demand; regeneration within the battery's charge limit.
@@ -528,65 +572,32 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h) const {
             p_el1 = el_new;
         }
 
-        // The engine–generator pair at the requested speed.
-        const double w_req = control(k, batt.soc, s);
-        const double w = lo(hi(w_req, 0.0), w_max);
-        if (w != w_req) [[unlikely]]
-            saturated += half_inertia * std::abs(w_req * w_req - w * w);
-        const bool on = w >= idle;
-        double torque = 0, p2m = 0, p2e = 0, fuel = 0, nox = 0, e_now = 0;
-        if (on) {
-            const double inv_w = 1.0 / w;
-            e_now = half_inertia * w * w;
-            const double p_rot = (e_now - e_prev) * inv_dt;  // spin-up from rest after a start
-            // One location on the kernel's speed grid serves every map read at ω.
-            const AxisPos pw = speed_axis(w);
-            const double* sc = curves + static_cast<std::ptrdiff_t>(pw.i) * 4;  // T_max, T_mot, T_fr,extra, T_gen,max
-            // OOP torque (trilinear over ω, dω/dt, θ; clamped at the cube's edges), within full
-            // load. Once warm the cube's warm slice (bilinear) serves, and there is no cold friction.
-            const AxisPos pa = oop_acc_axis((w - w_prev) * inv_dt);
-            double t_oop, fr = 0.0;
-            if (th_e < th_warm) {
-                const AxisPos pt = oop_temp_axis(th_e);
-                fr = lerp(sc[2], sc[6], pw.w) * friction_factor_.at(friction_axis(th_e));
-                const double* c = oop_t + pw.i * oop_si + pa.i * oop_sj + pt.i;
-                const double c0 = lerp(lerp(c[0], c[oop_si], pw.w), lerp(c[oop_sj], c[oop_si + oop_sj], pw.w), pa.w);
-                const double c1 =
-                    lerp(lerp(c[1], c[oop_si + 1], pw.w), lerp(c[oop_sj + 1], c[oop_si + oop_sj + 1], pw.w), pa.w);
-                t_oop = lerp(c0, c1, pt.w);
-            } else {
-                const double* c = oop_warm + pw.i * oop_na_ + pa.i;
-                t_oop = lerp(lerp(c[0], c[oop_na_], pw.w), lerp(c[1], c[oop_na_ + 1], pw.w), pa.w);
-            }
-            torque = lo(t_oop, lerp(sc[0], sc[4], pw.w));
-            // The generator's torque limit: −T_EM2 = T − p_rot/ω ≤ T_gen,max(ω).
-            const double t_cap = lerp(sc[3], sc[7], pw.w) + p_rot * inv_w;
-            if (torque > t_cap) [[unlikely]] {
-                const double cut = hi(t_cap, 0.0);
-                saturated += (torque - cut) * w * dt;
-                torque = cut;
-            }
-            auto efficiency = [&](double mech) {
-                return generator_efficiency_.at(pw, m2_torque_axis(mech * inv_w));
-            };
-            p2m = p_rot - torque * w;
-            const double eta = efficiency(p2m);
-            p2e = p2m * eta;  // EM2 electric, motoring positive (Eq. 3.13, generating: Eq. 3.2)
-            if (p2m > 0) [[unlikely]]
-                p2e = p2m / eta;  // the spin-up beyond the engine's work: EM2 motors (Eq. 3.1)
-            const double t_overrun = lerp(sc[1], sc[5], pw.w) - fr;  // at or below: fuel cut off
+        if (on) {  // the battery's charge limit, then the fuel
             // Curtail the generator to the battery's charge limit: the bus takes exactly the limit
-            // and the engine torque at this speed follows from EM2's map, down to the engine's
-            // drag in overrun; rotational energy released beyond what the drag and the battery
-            // take is dissipated.
+            // (EM2's torque for it from its map), the engine torque at this speed follows, down
+            // to the engine's drag in overrun; rotational energy released beyond what the drag
+            // and the battery take is dissipated. The engine power cut counts as saturated.
+            // (P_EM2,mech ≥ P_floor already keeps P_EM2,el = ε·P_EM2,mech ≥ P_floor.)
             const double p2e_floor = lo(-lim.charge - p_aux - p_el1, 0.0);
-            if (p2e < p2e_floor) [[unlikely]] {
-                const double p2m_c = generator_inverse_.torque(pw, p2e_floor, inv_w) * w;
-                torque = hi((p_rot - p2m_c) * inv_w, t_overrun);
-                if constexpr (Full) speed_j += hi(p2m_c - (p_rot - torque * w), 0.0) * dt;
-                saturated += (p2e_floor - p2e) * dt;
-                p2m = p2m_c;
-                p2e = p2e_floor;
+            bool curtailed = false;
+            if (p2m < p2e_floor) [[unlikely]] {
+                const double t2 = generator_inverse_.torque(pw, p2e_floor, inv_w);
+                if (p2m * inv_w < t2) {
+                    curtailed = true;
+                    const double t_cut = hi(p_rot * inv_w - t2, t_overrun);
+                    saturated += (torque - t_cut) * w * dt;
+                    torque = t_cut;
+                    const double p2m_c = t2 * w;
+                    if constexpr (Full) speed_j += hi(p2m_c - (p_rot - torque * w), 0.0) * dt;
+                    p2m = p2m_c;
+                    p2e = p2e_floor;
+                }
+            }
+            if (!curtailed) {
+                const double eta = generator_efficiency_.at(pw, m2_torque_axis(p2m * inv_w));
+                p2e = p2m * eta;  // EM2 electric, motoring positive (Eq. 3.13, generating: Eq. 3.2)
+                if (p2m > 0) [[unlikely]]
+                    p2e = p2m / eta;  // the spin-up beyond the engine's work: EM2 motors (Eq. 3.1)
             }
             const auto fn = fuel_nox_.at(pw, engine_torque_axis(torque + fr));
             const bool firing = torque > t_overrun;

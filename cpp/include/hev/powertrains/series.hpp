@@ -28,21 +28,37 @@
 //   P_batt = P_req,el − P_EM2,el + P_aux
 //
 // Limits. EM1 beyond its motoring limit (or beyond its top speed) and a battery beyond its
-// discharge limit: the shortfall is energy not supplied (ΔE_req of Eq. 3.16). A generator
-// that would push the battery beyond its charge limit is curtailed: the engine torque at
-// that speed is lowered until P_batt = −P_charge,max and the fuel is read from the engine map
-// at the lowered torque; the cut electric energy counts in `Evaluation::saturated_j`, as does
-// the rotational-energy equivalent ½·I·|ω_req² − ω²| of a control clamped into [0, ω_max].
+// discharge limit: the shortfall is energy not supplied (ΔE_req of Eq. 3.16). Regeneration
+// beyond the battery's charge limit is cut to it (the friction brakes take the rest). A
+// generator that would push the battery beyond its charge limit is curtailed: the bus takes
+// exactly P_batt = −P_charge,max, EM2's torque for that electric power comes from its map
+// (Eq. 3.2 solved exactly on the bilinear map, detail::GeneratorInverse), the engine torque
+// at that speed follows, T_ICE = (E_k − E_{k−1})/(dt·ω_k) − T_EM2, no lower than the engine's
+// drag (fuel cut off); rotational energy released beyond what the drag and the battery take
+// is dissipated (`speed_changes`). Fuel and NOx are read from the engine maps at the lowered
+// torque. `Evaluation::saturated_j` counts the cut engine work (T_OOP − T_ICE)·ω·dt, the same
+// for a torque cut to EM2's generating limit, and ½·I·|ω_req² − ω²| for a control clamped
+// into [0, ω_max].
 //
 // Fuel and NOx come from the engine maps at (ω_k, T_ICE + ΔT_fr(ω_k, θ_ICE)) with the cold
 // friction and the warm-up balance exactly as in the parallel hybrid (SPEC §2.1); battery as
 // PackKernel. Objective J of Eq. 3.16 as in ParallelProblem.
 //
+// Fast kernel (SPEC §4): everything that does not depend on the control is precomputed per
+// step (road load, EM1's mechanical and electric power, its map position). Everything read at
+// the engine speed (OOP torque, full-load, motoring and cold-friction curves, EM2's map and
+// generating limit, fuel and NOx maps) is resampled at construction onto one speed grid, the
+// cube's speed axis refined (up to 16×) until the maps' own speed nodes lie on it, so that one
+// location per step serves all of them and the resampled tables are the same piecewise-linear
+// functions of speed (resampling_exact(); true for the shipped maps).
+//
 // Decisions (SPEC silent): the OOP cube's speed axis (idle to the lower of the engine's and
 // the generator's top speeds) bounds the control, ω_max = its top; the cube's acceleration and
-// temperature axes clamp what lies beyond them; a cube passed in is used as it is (its target
-// may differ from the objective's). Auxiliaries are electric, on the DC bus. The history has
-// no gearbox: gear 0, gearbox temperature and efficiency NaN.
+// temperature axes clamp what lies beyond them (after a start dω/dt = ω_k/dt, clamped); a cube
+// passed in is used as it is (its target may differ from the objective's). The OOP torque is
+// held within full load and EM2's generating limit at the step's actual inertia power.
+// Auxiliaries are electric, on the DC bus. The history has no gearbox: gear 0, gearbox
+// temperature and efficiency NaN.
 #include <cstdint>
 #include <filesystem>
 #include <limits>
