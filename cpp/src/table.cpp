@@ -35,6 +35,15 @@ Axis::Axis(std::vector<double> points, const std::string& what) : x_(std::move(p
     last_cell_ = static_cast<double>(x_.size() - 2);
 }
 
+AxisPos Axis::search(double x, OutOfRange policy) const noexcept {
+    auto it = std::upper_bound(x_.begin() + 1, x_.end() - 1, x);
+    const int i = static_cast<int>(it - x_.begin()) - 1;
+    const double x0 = x_[static_cast<std::size_t>(i)];
+    double w = (x - x0) / (x_[static_cast<std::size_t>(i) + 1] - x0);
+    if (policy == OutOfRange::clamp) w = std::clamp(w, 0.0, 1.0);
+    return {i, w};
+}
+
 Table1D::Table1D(Axis x, std::vector<double> values, const std::string& what)
     : x_(std::move(x)), v_(std::move(values)) {
     check_values(v_, static_cast<std::size_t>(x_.size()), what);

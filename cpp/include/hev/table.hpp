@@ -40,6 +40,7 @@ public:
     bool uniform() const noexcept { return uniform_; }
 
 private:
+    AxisPos search(double x, OutOfRange policy) const noexcept;  ///< non-uniform axes
     std::vector<double> x_;
     bool uniform_ = false;
     double x0_ = 0.0, inv_step_ = 0.0, last_cell_ = 0.0;  // the uniform fast path's constants
@@ -144,23 +145,17 @@ private:
     std::vector<double> v_;
 };
 
-// Hot in every kernel: defined here so that it inlines.
-inline AxisPos Axis::locate(double x, OutOfRange policy) const noexcept {
-    int i;
-    double w;
-    if (uniform_) [[likely]] {
-        // Arithmetic location; clamp in floating point so that a huge or NaN argument never
-        // overflows int. The cell fraction needs no division on a uniform axis.
-        const double s = (x - x0_) * inv_step_;
-        const double cell = s <= 0.0 ? 0.0 : (s >= last_cell_ ? last_cell_ : s);
-        i = static_cast<int>(cell);
-        w = s - i;
-    } else {
-        auto it = std::upper_bound(x_.begin() + 1, x_.end() - 1, x);
-        i = static_cast<int>(it - x_.begin()) - 1;
-        const double x0 = x_[static_cast<std::size_t>(i)];
-        w = (x - x0) / (x_[static_cast<std::size_t>(i) + 1] - x0);
-    }
+// Hot in every kernel: the uniform path is defined here so that it inlines; the binary
+// search for other axes stays out of line.
+[[gnu::always_inline]] inline AxisPos Axis::locate(double x, OutOfRange policy) const noexcept {
+    if (!uniform_) [[unlikely]]
+        return search(x, policy);
+    // Arithmetic location; clamp in floating point so that a huge or NaN argument never
+    // overflows int. The cell fraction needs no division on a uniform axis.
+    const double s = (x - x0_) * inv_step_;
+    const double cell = s <= 0.0 ? 0.0 : (s >= last_cell_ ? last_cell_ : s);
+    const int i = static_cast<int>(cell);
+    double w = s - i;
     if (policy == OutOfRange::clamp) w = std::clamp(w, 0.0, 1.0);
     return {i, w};
 }
