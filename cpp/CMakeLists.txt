@@ -22,6 +22,7 @@ add_library(hevcore STATIC
   src/forward/cvode.cpp
   src/forward/hybrid.cpp
   src/optim/ga.cpp
+  src/optim/dp.cpp
 )
 target_include_directories(hevcore PUBLIC include)
 target_compile_options(hevcore PRIVATE ${HEV_WARNINGS})

@@ -84,3 +84,18 @@ def test_ctrl_c_returns_the_best_so_far_and_leaves_a_checkpoint(tmp_path):
     status, generations, objective = out.split()
     assert status == "interrupted" and int(generations) > 0 and float(objective) > 0
     assert (tmp_path / "run.ckpt").exists()
+
+
+def test_dp_beats_the_optimizer_and_the_rule_on_the_same_problem():
+    problem = hevcpp.parallel_problem("parallel-ci", "artemis-urban", hot_start=True, quasi_static=True)
+    s = hevcpp.DpSettings()
+    s.soc_points, s.control_points = 201, 21
+    dp = hevcpp.solve_dp(problem, s)
+    ev = problem.evaluate(dp.genes)
+    assert dp.soc.shape == (problem.steps + 1,)
+    assert abs(ev.final_soc - problem.soc_start) < 0.005
+    bo = hevcpp.benchmark_optimize(problem, population=30, generations=10, progress=False)
+    assert ev.objective < bo.objective
+    assert ev.objective < problem.evaluate_rule().objective
+    with pytest.raises(ValueError, match="quasi_static"):
+        hevcpp.solve_dp(hevcpp.parallel_problem("parallel-ci", "artemis-urban"))

@@ -21,6 +21,7 @@
 #include "hev/simulation.hpp"
 #include "hev/forward/cvode.hpp"
 #include "hev/optim/benchmark.hpp"
+#include "hev/optim/dp.hpp"
 #include "hev/optim/ga.hpp"
 
 namespace py = pybind11;
@@ -312,7 +313,8 @@ PYBIND11_MODULE(_core, m) {
         .def_readwrite("sim", &HybridOptions::sim)
         .def_readwrite("objective", &HybridOptions::objective)
         .def_readwrite("soc_start", &HybridOptions::soc_start)
-        .def_readwrite("hold_steps", &HybridOptions::hold_steps);
+        .def_readwrite("hold_steps", &HybridOptions::hold_steps)
+        .def_readwrite("quasi_static", &HybridOptions::quasi_static);
 
     PYBIND11_NUMPY_DTYPE(Evaluation, objective, fuel_kg, nox_kg, final_soc, not_supplied_share, saturated_j);
     py::class_<Evaluation>(m, "Evaluation", "J and its parts for one control vector.")
@@ -518,4 +520,20 @@ PYBIND11_MODULE(_core, m) {
           py::arg("problem"), py::arg("settings"), py::arg("seeds") = py::none(), py::arg("resume") = py::none(),
           py::arg("progress") = py::none(),
           "The benchmark optimizer: the GA over the problem's control vector (J of Eq. 3.16 minimized).");
+
+    py::class_<DpSettings>(m, "DpSettings", "Dynamic programming grid; see hev/optim/dp.hpp.")
+        .def(py::init<>())
+        .def_readwrite("soc_points", &DpSettings::soc_points)
+        .def_readwrite("control_points", &DpSettings::control_points)
+        .def_readwrite("infeasible_penalty", &DpSettings::infeasible_penalty)
+        .def_readwrite("threads", &DpSettings::threads);
+    py::class_<DpResult>(m, "DpResult")
+        .def_property_readonly("genes", [](const DpResult& r) { return array(r.genes); })
+        .def_property_readonly("soc", [](const DpResult& r) { return array(r.soc); })
+        .def_readonly("value", &DpResult::value)
+        .def_readonly("wall_seconds", &DpResult::wall_seconds)
+        .def_readonly("stage_evaluations", &DpResult::stage_evaluations);
+    m.def("solve_dp", &solve_dp, py::arg("problem"), py::arg("settings") = DpSettings{},
+          py::call_guard<py::gil_scoped_release>(),
+          "The global optimum of a quasi-static parallel-hybrid problem by dynamic programming over SOC.");
 }

@@ -68,8 +68,9 @@ def simulate(vehicle, cycle, *, hot_start: bool = False, ambient_k: float = 298.
                load_vehicle(path))
 
 
-def _hybrid_options(hot_start, hold_steps, objective, soc_start) -> _core.HybridOptions:
+def _hybrid_options(hot_start, hold_steps, objective, soc_start, quasi_static=False) -> _core.HybridOptions:
     options = _core.HybridOptions()
+    options.quasi_static = quasi_static
     options.sim = _core.SimOptions(hot_start=hot_start)
     options.hold_steps = hold_steps
     if objective is not None:
@@ -80,12 +81,16 @@ def _hybrid_options(hot_start, hold_steps, objective, soc_start) -> _core.Hybrid
 
 
 def parallel_problem(vehicle, cycle, *, hot_start: bool = False, hold_steps: int = 1,
-                     objective: _core.Objective | None = None, soc_start: float | None = None) -> _core.ParallelProblem:
-    """The optimization problem of a parallel hybrid: evaluate vectors of P_EM [W] per gene."""
+                     objective: _core.Objective | None = None, soc_start: float | None = None,
+                     quasi_static: bool = False) -> _core.ParallelProblem:
+    """The optimization problem of a parallel hybrid: evaluate vectors of P_EM [W] per gene.
+    ``quasi_static`` holds the thermal and RC states (SOC the only state): the model
+    :func:`hevcpp.solve_dp` solves, so that DP and the benchmark optimizer are comparable."""
     car = vehicle if isinstance(vehicle, _core.ParallelCar) else load_vehicle(vehicle)
     if not isinstance(car, _core.ParallelCar):
         raise ValueError(f"{vehicle}: architecture: a parallel hybrid is needed here")
-    return _core.ParallelProblem(car, load_cycle(cycle), _hybrid_options(hot_start, hold_steps, objective, soc_start))
+    options = _hybrid_options(hot_start, hold_steps, objective, soc_start, quasi_static)
+    return _core.ParallelProblem(car, load_cycle(cycle), options)
 
 
 def series_problem(vehicle, cycle, *, hot_start: bool = False, hold_steps: int = 1,

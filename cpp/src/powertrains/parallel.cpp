@@ -244,6 +244,28 @@ RuleControl make_rule(const ParallelRule& rule, double soc_target, const Paralle
 }
 }  // namespace
 
+double ParallelProblem::stage(int k, double soc, double control, double& soc_next) const {
+    if (!options_.quasi_static) throw InputError("options", "quasi_static", "stages need the quasi-static model");
+    RunState st{car_.drivetrain.engine.warmup.warm_temperature_k, car_.drivetrain.gearbox.theta_2, {}, false, 0.0};
+    st.battery.soc = soc;
+    st.battery.temperature = options_.sim.ambient_k;
+    struct Constant {
+        double u;
+        double operator()(int, double, double) const { return u; }
+    };
+    const auto o = run<Constant, false, false>(Constant{control}, nullptr, &st, k, k + 1);
+    soc_next = st.battery.soc;
+    const auto& obj = options_.objective;
+    return obj.fuel_weight * o.evaluation.fuel_kg * 1e3 + obj.nox_weight * o.evaluation.nox_kg * 1e3 +
+           obj.not_supplied_weight * o.evaluation.not_supplied_share;
+}
+
+double ParallelProblem::terminal_cost(double soc) const {
+    const auto& obj = options_.objective;
+    if (car_.plug_in && soc >= soc_target_) return 0.0;
+    return obj.soc_weight * std::max(0.0, std::abs(soc - soc_target_) - obj.soc_tolerance);
+}
+
 Evaluation ParallelProblem::evaluate_rule(const ParallelRule& rule) const {
     return run<RuleControl, false, false>(make_rule(rule, soc_target_, car_, steps_), nullptr).evaluation;
 }
@@ -256,7 +278,7 @@ Result ParallelProblem::simulate_rule(const ParallelRule& rule, History& h, Eval
 }
 
 template <class Control, bool Full, bool Record>
-ParallelProblem::Output ParallelProblem::run(const Control& control, History* h) const {
+ParallelProblem::Output ParallelProblem::run(const Control& control, History* h, RunState* from, int k0, int k1) const {
     const auto& d = car_.drivetrain;
     const auto& e = d.engine;
     const auto& m = car_.machine;
@@ -274,20 +296,31 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h)
     const Axis& engine_torque_axis = e.fuel.y();
     const Axis& machine_torque_axis = m.efficiency.y();
 
-    double th_e = options_.sim.hot_start ? th_warm : amb;
-    double th_gb = options_.sim.hot_start ? d.gearbox.theta_2 : amb;
+    // Quasi-static: hot engine and gearbox held, battery at ambient with the RC pair at rest, no
+    // engine inertia: the model dynamic programming solves, with SOC the only state.
+    const bool qs = options_.quasi_static;
+    const bool hot = options_.sim.hot_start || qs;
+    double th_e = hot ? th_warm : amb;
+    double th_gb = hot ? d.gearbox.theta_2 : amb;
     Battery::State batt;
     batt.soc = soc_start_;
     batt.temperature = amb;
     bool was_on = false;
     double e_prev_end = 0;
+    if (from) {
+        th_e = from->engine_temperature;
+        th_gb = from->gearbox_temperature;
+        batt = from->battery;
+        was_on = from->engine_on;
+        e_prev_end = from->engine_energy;
+    }
     double fuel_kg = 0, nox_kg = 0, fuel_j = 0, work_j = 0, not_supplied = 0, saturated = 0;
     double gb_j = 0, fd_j = 0, slip_j = 0, brake_j = 0, machine_j = 0, batt_chem_j = 0, batt_loss_j = 0,
            engine_speed_j = 0;
     Battery::Step bs;
 
-    const int n = steps();
-    for (int k = 0; k < n; ++k) {
+    const int n = k1 < 0 ? steps() : k1;
+    for (int k = k0; k < n; ++k) {
         const Step& s = steps_[static_cast<std::size_t>(k)];
         const auto lim = pack_.at(batt);
         double p_em = 0, p_el = 0, p_brake = 0, eps = 1, p_gb_loss = 0, p_ice = 0, torque = 0, fuel = 0, nox = 0;
@@ -333,10 +366,11 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h)
                 if (p_clutch > 1e-9 * std::abs(p_need) + 1e-12) {
                     if (s.engine_allowed) {
                         on = true;
-                        const double spin = was_on ? std::max(0.0, s.e_start - e_prev_end) : s.e_start;
-                        if constexpr (Full) engine_speed_j += was_on ? std::max(0.0, e_prev_end - s.e_start) : 0.0;
+                        const double spin = qs ? 0.0 : was_on ? std::max(0.0, s.e_start - e_prev_end) : s.e_start;
+                        if constexpr (Full)
+                            if (!qs) engine_speed_j += was_on ? std::max(0.0, e_prev_end - s.e_start) : 0.0;
                         const double p_slip = s.slip ? p_clutch * (s.slip_ratio - 1.0) : 0.0;
-                        p_ice = p_clutch + p_slip + s.p_engine_inertia + spin * inv_dt;
+                        p_ice = p_clutch + p_slip + (qs ? 0.0 : s.p_engine_inertia) + spin * inv_dt;
                         if constexpr (Full) slip_j += p_slip * dt;
                         const double t_req = p_ice * s.inv_w_e;
                         torque = t_req;
@@ -376,12 +410,16 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h)
         }
         if constexpr (Full)
             if (!on && was_on) engine_speed_j += e_prev_end;
-        e_prev_end = on ? s.e_end : 0.0;
+        e_prev_end = on && !qs ? s.e_end : 0.0;
         was_on = on;
 
         // Battery: machine plus auxiliaries.
         const double p_batt = p_el + p_aux;
         pack_.advance(batt, lim, p_batt, bs);
+        if (qs) {
+            batt.v_ct = 0;
+            batt.temperature = amb;
+        }
         if (!bs.feasible) not_supplied += (p_batt - bs.voltage * bs.current) * dt;
         fuel_kg += fuel * dt;
         nox_kg += nox * dt;
@@ -422,10 +460,13 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h)
                                      : th_e + heat * dt / e.warmup.thermal_capacity_j_per_k;
         th_e_next = std::min(th_e_next, std::max(th_e, th_warm));
         const double eq_gb = s.gb_engine_share * th_e + s.gb_air_share * amb + p_gb_loss * s.inv_gb_conductance;
-        th_gb = eq_gb + (th_gb - eq_gb) * s.gb_decay;
-        th_e = th_e_next;
+        if (!qs) {
+            th_gb = eq_gb + (th_gb - eq_gb) * s.gb_decay;
+            th_e = th_e_next;
+        }
     }
 
+    if (from) *from = RunState{th_e, th_gb, batt, was_on, e_prev_end};
     Output o;
     auto& a = o.result.audit;
     a = fixed_audit_;
@@ -463,10 +504,8 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h)
     ev.final_soc = batt.soc;
     ev.not_supplied_share = required_energy_ > 0 ? not_supplied / required_energy_ : 0.0;
     ev.saturated_j = saturated;
-    const double dsoc = std::max(0.0, std::abs(batt.soc - soc_target_) - obj.soc_tolerance);
-    const bool depleting_ok = car_.plug_in && batt.soc >= soc_target_;  // plug-in: ending above the floor is fine
-    ev.objective = obj.fuel_weight * fuel_kg * 1e3 + obj.nox_weight * nox_kg * 1e3 +
-                   (depleting_ok ? 0.0 : obj.soc_weight * dsoc) + obj.not_supplied_weight * ev.not_supplied_share;
+    ev.objective = obj.fuel_weight * fuel_kg * 1e3 + obj.nox_weight * nox_kg * 1e3 + terminal_cost(batt.soc) +
+                   obj.not_supplied_weight * ev.not_supplied_share;
     return o;
 }
 

@@ -27,6 +27,9 @@ struct HybridOptions {
     Objective objective;
     double soc_start = std::numeric_limits<double>::quiet_NaN();   ///< NaN: the vehicle's default
     int hold_steps = 1;                  ///< each gene holds the control over this many active steps
+    /// Hot engine and gearbox held at θ_warm and θ_2, battery at ambient with its RC pair at rest,
+    /// no engine inertia: SOC is the only state, the model dynamic programming solves.
+    bool quasi_static = false;
 };
 
 /// The result of one evaluation of a control vector.

@@ -69,6 +69,13 @@ public:
     /// Full result (totals, audit) and time history of one control vector.
     Result simulate(std::span<const double> controls, History& history, Evaluation* evaluation = nullptr) const;
 
+    /// One step of the quasi-static model (options.quasi_static): the stage cost of Eq. 3.16
+    /// (fuel, NOx, energy not supplied) of `control` at step k from `soc`, and the SOC after it.
+    /// Dynamic programming's model: the same kernel code, one step at a time.
+    double stage(int k, double soc, double control, double& soc_next) const;
+    /// The SOC term of Eq. 3.16 at the end of the cycle.
+    double terminal_cost(double soc) const;
+
     Evaluation evaluate_rule(const ParallelRule& rule = {}) const;
     Result simulate_rule(const ParallelRule& rule, History& history, Evaluation* evaluation = nullptr) const;
 
@@ -105,9 +112,17 @@ public:
 
 private:
     struct Output;
-    /// Full: the energy audit too; Record: the time history too.
+    /// The states carried from step to step.
+    struct RunState {
+        double engine_temperature, gearbox_temperature;
+        Battery::State battery;
+        bool engine_on;
+        double engine_energy;
+    };
+    /// Full: the energy audit too; Record: the time history too. With `from`, steps [k0, k1)
+    /// start from that state and leave the final state in it.
     template <class Control, bool Full, bool Record>
-    Output run(const Control& control, History* history) const;
+    Output run(const Control& control, History* history, RunState* from = nullptr, int k0 = 0, int k1 = -1) const;
     void build();
     void check(std::span<const double> controls) const;
 

@@ -1,0 +1,38 @@
+#pragma once
+// Dynamic programming (SPEC §6.6): the global optimum of the parallel hybrid's control problem
+// on a SOC grid, with the quasi-static model (HybridOptions::quasi_static) so that SOC is the
+// only state and DP, the kernel and the benchmark optimizer solve the same problem.
+//
+//   J_N(s) = terminal SOC cost (Eq. 3.16, w_3 term)
+//   J_k(s) = min_u [ stage_k(s, u) + J_{k+1}(s'(s, u)) ],  s' from the kernel's own step
+//
+// Controls: `control_points` values spread evenly over each traction step's bounds; steps
+// without a gene (standstill, braking) follow their fixed rule. Cost-to-go between grid nodes
+// is interpolated linearly. A SOC beyond the grid is held at the grid's edge and charged
+// `infeasible_penalty` per unit of SOC beyond it (the penalty treatment of infeasible states).
+// The forward pass re-optimizes each step at the actual SOC against the stored cost-to-go.
+#include <vector>
+
+#include "hev/powertrains/parallel.hpp"
+
+namespace hev::optim {
+
+struct DpSettings {
+    int soc_points = 1001;              ///< SOC grid nodes over the battery's window, ≥ 2
+    int control_points = 101;           ///< control candidates per traction step, ≥ 2
+    double infeasible_penalty = 1.0e5;  ///< J per unit SOC beyond the grid
+    int threads = 0;                    ///< OpenMP threads over the SOC grid (≤ 0: default)
+};
+
+struct DpResult {
+    std::vector<double> genes;          ///< the optimal control vector, ready for evaluate()
+    std::vector<double> soc;            ///< SOC at each step start of the optimal path (steps + 1)
+    double value = 0;                   ///< J_0(SOC_start), DP's optimal objective
+    double wall_seconds = 0;
+    long long stage_evaluations = 0;
+};
+
+/// Needs options.quasi_static and hold_steps = 1; throws InputError otherwise.
+DpResult solve_dp(const ParallelProblem& problem, const DpSettings& settings = {});
+
+}  // namespace hev::optim

@@ -1,0 +1,103 @@
+#include "hev/optim/dp.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <omp.h>
+
+#include "hev/errors.hpp"
+
+namespace hev::optim {
+
+namespace {
+
+struct Grid {
+    double lo, hi, step;
+    int n;
+    /// Linear interpolation of `values` at s, with the penalty beyond the grid.
+    double cost_to_go(const double* values, double s, double penalty) const {
+        double extra = 0;
+        if (s < lo) extra = (lo - s) * penalty, s = lo;
+        if (s > hi) extra = (s - hi) * penalty, s = hi;
+        const double x = (s - lo) / step;
+        const int i = std::min(static_cast<int>(x), n - 2);
+        const double w = x - i;
+        return values[i] + w * (values[i + 1] - values[i]) + extra;
+    }
+};
+
+}  // namespace
+
+DpResult solve_dp(const ParallelProblem& p, const DpSettings& s) {
+    if (!p.options().quasi_static) throw InputError("DP", "options.quasi_static", "must be true (SOC is DP's only state)");
+    if (p.options().hold_steps != 1) throw InputError("DP", "options.hold_steps", "must be 1");
+    if (s.soc_points < 2) throw InputError("DpSettings", "soc_points", "must be >= 2 (got " + std::to_string(s.soc_points) + ")");
+    if (s.control_points < 2)
+        throw InputError("DpSettings", "control_points", "must be >= 2 (got " + std::to_string(s.control_points) + ")");
+    const auto t0 = std::chrono::steady_clock::now();
+    const auto& layout = p.car().battery.layout();
+    const Grid grid{layout.soc_min, layout.soc_max, (layout.soc_max - layout.soc_min) / (s.soc_points - 1), s.soc_points};
+    const int n = p.steps();
+    const auto m = static_cast<std::size_t>(grid.n);
+    std::vector<double> cost(static_cast<std::size_t>(n + 1) * m);  // J_k at every node, k = 0..n
+    for (std::size_t i = 0; i < m; ++i) cost[static_cast<std::size_t>(n) * m + i] = p.terminal_cost(grid.lo + grid.step * i);
+
+    auto candidates = [&](int k, std::vector<double>& u) {
+        u.clear();
+        const auto& st = p.demand()[static_cast<std::size_t>(k)];
+        if (p.genome().gene(k) < 0) {
+            u.push_back(0.0);  // the step's fixed rule ignores it
+            return;
+        }
+        const double hi = std::max(st.hi, st.lo);
+        const int c = hi > st.lo ? s.control_points : 1;
+        for (int j = 0; j < c; ++j) u.push_back(c == 1 ? st.lo : st.lo + (hi - st.lo) * j / (c - 1));
+    };
+    // min over the candidates at SOC s against J_{k+1}; returns the best value and control.
+    auto best_at = [&](int k, double soc, const std::vector<double>& u, double& best_u) {
+        const double* next = cost.data() + static_cast<std::size_t>(k + 1) * m;
+        double best = std::numeric_limits<double>::infinity();
+        for (double uj : u) {
+            double soc_next;
+            const double v = p.stage(k, soc, uj, soc_next) + grid.cost_to_go(next, soc_next, s.infeasible_penalty);
+            if (v < best) best = v, best_u = uj;
+        }
+        return best;
+    };
+
+    long long evaluations = 0;
+    const int threads = s.threads > 0 ? s.threads : omp_get_max_threads();
+    std::vector<double> u;
+    for (int k = n - 1; k >= 0; --k) {
+        candidates(k, u);
+        double* here = cost.data() + static_cast<std::size_t>(k) * m;
+#pragma omp parallel for schedule(static) num_threads(threads)
+        for (long long i = 0; i < static_cast<long long>(m); ++i) {
+            double ignored;
+            here[i] = best_at(k, grid.lo + grid.step * static_cast<double>(i), u, ignored);
+        }
+        evaluations += static_cast<long long>(u.size() * m);
+    }
+
+    DpResult r;
+    r.genes.assign(static_cast<std::size_t>(p.dimension()), 0.0);
+    r.soc.push_back(p.soc_start());
+    double soc = p.soc_start();
+    for (int k = 0; k < n; ++k) {
+        candidates(k, u);
+        double best_u = u.front();
+        best_at(k, soc, u, best_u);
+        if (p.genome().gene(k) >= 0) r.genes[static_cast<std::size_t>(p.genome().gene(k))] = best_u;
+        double soc_next;
+        p.stage(k, soc, best_u, soc_next);
+        soc = soc_next;
+        r.soc.push_back(soc);
+    }
+    r.value = grid.cost_to_go(cost.data(), p.soc_start(), s.infeasible_penalty);
+    r.stage_evaluations = evaluations;
+    r.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return r;
+}
+
+}  // namespace hev::optim
