@@ -30,4 +30,29 @@ std::vector<double> GenomeMap::expand(std::span<const double> genes) const {
     return out;
 }
 
+namespace detail {
+
+void check_controls(std::span<const double> u, int dimension) {
+    if (static_cast<int>(u.size()) != dimension)
+        throw InputError("controls", "length", "expected " + std::to_string(dimension) + " values (one per gene), got " +
+                                                   std::to_string(u.size()));
+    for (std::size_t i = 0; i < u.size(); ++i)
+        if (!std::isfinite(u[i])) throw InputError("controls", "[" + std::to_string(i) + "]", "must be finite");
+}
+
+std::size_t check_population(std::span<const double> population, std::size_t out_size, int dimension) {
+    const auto dim = static_cast<std::size_t>(dimension);
+    if (dim == 0 ? !population.empty() : population.size() % dim != 0)
+        throw InputError("population", "size", "must be a multiple of the dimension " + std::to_string(dim));
+    const std::size_t n = dim == 0 ? out_size : population.size() / dim;
+    if (out_size != n) throw InputError("population", "output", "needs one result slot per individual");
+    for (std::size_t i = 0; i < population.size(); ++i)
+        if (!std::isfinite(population[i]))
+            throw InputError("population", "[" + std::to_string(i / dim) + "][" + std::to_string(i % dim) + "]",
+                             "must be finite");
+    return n;
+}
+
+}  // namespace detail
+
 }  // namespace hev

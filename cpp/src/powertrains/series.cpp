@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <omp.h>
 
 #include "../vehicle_reader.hpp"
 #include "driveline.hpp"
@@ -363,13 +362,7 @@ void SeriesProblem::build() {
     }
 }
 
-void SeriesProblem::check(std::span<const double> u) const {
-    if (static_cast<int>(u.size()) != dimension())
-        throw InputError("controls", "length", "expected " + std::to_string(dimension()) + " values (one per gene), got " +
-                                                   std::to_string(u.size()));
-    for (std::size_t i = 0; i < u.size(); ++i)
-        if (!std::isfinite(u[i])) throw InputError("controls", "[" + std::to_string(i) + "]", "must be finite");
-}
+void SeriesProblem::check(std::span<const double> u) const { detail::check_controls(u, dimension()); }
 
 Evaluation SeriesProblem::evaluate(std::span<const double> u) const {
     check(u);
@@ -377,22 +370,9 @@ Evaluation SeriesProblem::evaluate(std::span<const double> u) const {
 }
 
 void SeriesProblem::evaluate_batch(std::span<const double> population, std::span<Evaluation> out, int threads) const {
-    const auto dim = static_cast<std::size_t>(dimension());
-    if (dim == 0 ? !population.empty() : population.size() % dim != 0)
-        throw InputError("population", "size", "must be a multiple of the dimension " + std::to_string(dim));
-    const std::size_t n = dim == 0 ? out.size() : population.size() / dim;
-    if (out.size() != n) throw InputError("population", "output", "needs one result slot per individual");
-    for (std::size_t i = 0; i < population.size(); ++i)
-        if (!std::isfinite(population[i]))
-            throw InputError("population", "[" + std::to_string(i / dim) + "][" + std::to_string(i % dim) + "]",
-                             "must be finite");
-    const int nt = threads > 0 ? threads : omp_get_max_threads();
-    const auto count = static_cast<long long>(n);
-#pragma omp parallel for schedule(static) num_threads(nt)
-    for (long long i = 0; i < count; ++i) {
-        const double* genes = population.data() + static_cast<std::size_t>(i) * dim;
-        out[static_cast<std::size_t>(i)] = run<VectorControl, false, false>(VectorControl{genes, &genome_}, nullptr).evaluation;
-    }
+    detail::evaluate_rows(population, out, dimension(), threads, [&](const double* genes) {
+        return run<VectorControl, false, false>(VectorControl{genes, &genome_}, nullptr).evaluation;
+    });
 }
 
 Result SeriesProblem::simulate(std::span<const double> u, History& h, Evaluation* ev) const {
