@@ -23,13 +23,14 @@ add_library(hevcore STATIC
   src/forward/hybrid.cpp
   src/optim/ga.cpp
   src/optim/dp.cpp
+  src/optim/nlopt.cpp
 )
 target_include_directories(hevcore PUBLIC include)
 target_compile_options(hevcore PRIVATE ${HEV_WARNINGS})
 target_compile_definitions(hevcore PRIVATE HEV_SOURCE_DATA_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(hevcore
   PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX
-  PRIVATE nlohmann_json::nlohmann_json SUNDIALS::cvode_shared SUNDIALS::nvecserial_shared)
+  PRIVATE nlohmann_json::nlohmann_json SUNDIALS::cvode_shared SUNDIALS::nvecserial_shared ${NLOPT_LIBRARIES})
 
 add_executable(hevsim src/hevsim/main.cpp)
 target_compile_options(hevsim PRIVATE ${HEV_WARNINGS})

@@ -99,3 +99,23 @@ def test_dp_beats_the_optimizer_and_the_rule_on_the_same_problem():
     assert ev.objective < problem.evaluate_rule().objective
     with pytest.raises(ValueError, match="quasi_static"):
         hevcpp.solve_dp(hevcpp.parallel_problem("parallel-ci", "artemis-urban"))
+
+
+@pytest.mark.parametrize("algorithm", ["LN_BOBYQA", "LN_COBYLA"])
+def test_nlopt_refinement_improves_the_rule(algorithm):
+    problem = hevcpp.parallel_problem("parallel-ci", "artemis-urban", hot_start=True, hold_steps=10)
+    start = problem.rule_genes()
+    controls, evaluation, r = hevcpp.nlopt_optimize(problem, start, algorithm=algorithm, max_evaluations=3000,
+                                                   max_seconds=20)
+    assert evaluation.objective <= problem.evaluate(start).objective
+    assert r.evaluations > 0 and r.algorithm
+    lo, hi = problem.bounds()
+    assert np.all(controls >= lo - 1e-9) and np.all(controls <= hi + 1e-9)
+
+
+def test_nlopt_global_method_and_bad_name():
+    problem = hevcpp.parallel_problem("parallel-ci", "artemis-urban", hot_start=True, hold_steps=20)
+    _, evaluation, r = hevcpp.nlopt_optimize(problem, algorithm="GN_CRS2_LM", max_evaluations=2000, seed=1)
+    assert np.isfinite(evaluation.objective) and r.evaluations <= 2001
+    with pytest.raises(ValueError, match="unknown NLopt algorithm"):
+        hevcpp.nlopt_optimize(problem, algorithm="LN_NOPE")

@@ -23,6 +23,7 @@
 #include "hev/optim/benchmark.hpp"
 #include "hev/optim/dp.hpp"
 #include "hev/optim/ga.hpp"
+#include "hev/optim/nlopt.hpp"
 
 namespace py = pybind11;
 using namespace hev;
@@ -536,4 +537,44 @@ PYBIND11_MODULE(_core, m) {
     m.def("solve_dp", &solve_dp, py::arg("problem"), py::arg("settings") = DpSettings{},
           py::call_guard<py::gil_scoped_release>(),
           "The global optimum of a quasi-static parallel-hybrid problem by dynamic programming over SOC.");
+
+    py::class_<NloptSettings>(m, "NloptSettings", "NLopt alternative on the same genome; see hev/optim/nlopt.hpp.")
+        .def(py::init<>())
+        .def_readwrite("algorithm", &NloptSettings::algorithm)
+        .def_readwrite("max_evaluations", &NloptSettings::max_evaluations)
+        .def_readwrite("max_seconds", &NloptSettings::max_seconds)
+        .def_readwrite("relative_tolerance", &NloptSettings::relative_tolerance)
+        .def_readwrite("population", &NloptSettings::population)
+        .def_readwrite("seed", &NloptSettings::seed);
+    py::class_<NloptResult>(m, "NloptResult")
+        .def_property_readonly("best", [](const NloptResult& r) { return array(r.best); })
+        .def_readonly("best_fitness", &NloptResult::best_fitness)
+        .def_readonly("evaluations", &NloptResult::evaluations)
+        .def_readonly("wall_seconds", &NloptResult::wall_seconds)
+        .def_readonly("algorithm", &NloptResult::algorithm)
+        .def_readonly("status", &NloptResult::status);
+    auto run_nlopt = [](auto& problem, const NloptSettings& settings, const Controls& start) {
+        std::vector<double> x0(start.data(), start.data() + start.size());
+        std::atomic<bool> stop{false};
+        long count = 0;
+        const Fitness fitness = [&](std::span<const double> x) {
+            if (++count % 2000 == 0) {  // Ctrl-C ends the run with the best point so far
+                py::gil_scoped_acquire hold;
+                if (PyErr_CheckSignals() != 0) {
+                    PyErr_Clear();
+                    stop = true;
+                }
+            }
+            return problem.evaluate(x).objective;
+        };
+        py::gil_scoped_release release;
+        return nlopt_minimize(fitness, problem.lower_bounds(), problem.upper_bounds(), x0, settings, &stop);
+    };
+    m.def("run_nlopt", [run_nlopt](const ParallelProblem& p, const NloptSettings& s, const Controls& x0) {
+        return run_nlopt(p, s, x0);
+    }, py::arg("problem"), py::arg("settings"), py::arg("start"));
+    m.def("run_nlopt", [run_nlopt](const SeriesProblem& p, const NloptSettings& s, const Controls& x0) {
+        return run_nlopt(p, s, x0);
+    }, py::arg("problem"), py::arg("settings"), py::arg("start"),
+       "An NLopt algorithm on the problem's genome, from `start` (J of Eq. 3.16 minimized).");
 }

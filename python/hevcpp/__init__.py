@@ -56,7 +56,7 @@ from .simulation import (
     simulate,
     simulate_forward,
 )
-from .optimize import BenchmarkResult, benchmark_optimize
+from .optimize import BenchmarkResult, benchmark_optimize, nlopt_optimize
 from .studies import oop_variant_study
 
 _packaged = Path(__file__).resolve().parent / "data"
@@ -102,6 +102,7 @@ __all__ = [
     "data_root",
     "load_cycle",
     "load_vehicle",
+    "nlopt_optimize",
     "oop_variant_study",
     "parallel_problem",
     "series_problem",

@@ -66,3 +66,17 @@ def benchmark_optimize(problem, *, population: int = 200, generations: int = 500
             bar.close()
     result, history, evaluation = problem.simulate(ga.best)
     return BenchmarkResult(ga.best, ga.best_fitness, evaluation, result, history, ga)
+
+
+def nlopt_optimize(problem, start=None, *, algorithm: str = "LN_BOBYQA", max_evaluations: int = 20000,
+                   max_seconds: float = 60.0, population: int = 0, seed: int = 0):
+    """An NLopt algorithm on the same genome as the benchmark optimizer: a local refinement
+    (``LN_BOBYQA``, ``LN_COBYLA``) from ``start`` (e.g. the GA's best; default: the rule-based
+    strategy) or a global method (``GN_CRS2_LM``, ``GN_ESCH``). Returns (controls, evaluation,
+    NloptResult)."""
+    s = _core.NloptSettings()
+    s.algorithm, s.max_evaluations, s.max_seconds = algorithm, max_evaluations, max_seconds
+    s.population, s.seed = population, seed
+    x0 = problem.rule_genes() if start is None else np.asarray(start, dtype=float)
+    r = _core.run_nlopt(problem, s, x0)
+    return r.best, problem.evaluate(r.best), r
