@@ -22,3 +22,21 @@ def test_operating_points_over_bsfc_map(tmp_path):
     assert len(points) == int((run.history.engine_mode != 0).sum())
     fig.savefig(tmp_path / "points.png")
     assert (tmp_path / "points.png").stat().st_size > 10_000
+
+
+def test_convergence_hybrid_trace_and_time_independence_plots(tmp_path):
+    problem = hevcpp.parallel_problem("parallel-ci", "artemis-urban", hot_start=True, hold_steps=8)
+    bo = hevcpp.benchmark_optimize(problem, population=20, generations=6, progress=False)
+    fig = plots.convergence(bo)
+    np.testing.assert_allclose(fig.axes[0].lines[0].get_ydata(), bo.convergence["best_so_far"])
+    fig.savefig(tmp_path / "conv.png")
+    fig = plots.hybrid_trace(bo.history, "BO on AUC")
+    np.testing.assert_allclose(fig.axes[2].lines[0].get_ydata(), bo.history.soc)
+    fig.savefig(tmp_path / "trace.png")
+    table = hevcpp.time_independence("parallel-ci", "artemis-urban", holds=(4, 16), seconds_each=0.5, population=20)
+    assert [row["hold"] for row in table] == [4, 16]
+    assert table[0]["genes"] > table[1]["genes"]
+    fig = plots.time_independence(table)
+    assert list(fig.axes[0].lines[0].get_xdata()) == [row["genes"] for row in table]
+    fig.savefig(tmp_path / "ti.png")
+    assert all((tmp_path / f).stat().st_size > 10_000 for f in ("conv.png", "trace.png", "ti.png"))

@@ -56,7 +56,7 @@ from .simulation import (
     simulate,
     simulate_forward,
 )
-from .optimize import BenchmarkResult, benchmark_optimize, nlopt_optimize
+from .optimize import BenchmarkResult, benchmark_optimize, nlopt_optimize, time_independence
 from .studies import oop_variant_study
 
 _packaged = Path(__file__).resolve().parent / "data"
@@ -108,6 +108,7 @@ __all__ = [
     "series_problem",
     "simulate",
     "simulate_forward",
+    "time_independence",
     "vehicle_path",
     "vehicle_presets",
 ]

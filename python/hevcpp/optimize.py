@@ -80,3 +80,23 @@ def nlopt_optimize(problem, start=None, *, algorithm: str = "LN_BOBYQA", max_eva
     x0 = problem.rule_genes() if start is None else np.asarray(start, dtype=float)
     r = _core.run_nlopt(problem, s, x0)
     return r.best, problem.evaluate(r.best), r
+
+
+def time_independence(vehicle: str, cycle: str, holds=(1, 2, 4, 8, 16), *, seconds_each: float = 30.0,
+                      population: int = 200, seed: int = 0, hot_start: bool = True) -> list[dict]:
+    """Results against the number of genes (thesis Fig. 3.17): the benchmark optimizer with each
+    gene holding the control over ``hold`` traction steps, each run given the same wall time."""
+    from .simulation import parallel_problem, series_problem
+
+    make = series_problem if vehicle.startswith("series") else parallel_problem
+    rows = []
+    for hold in holds:
+        problem = make(vehicle, cycle, hot_start=hot_start, hold_steps=hold)
+        s = _core.GaSettings()
+        s.population, s.generations, s.seed, s.max_seconds = population, 10**7, seed, seconds_each
+        s.stall_generations = 0
+        r = benchmark_optimize(problem, settings=s, progress=False)
+        rows.append({"hold": hold, "genes": problem.dimension, "objective": r.objective,
+                     "fuel_g": r.evaluation.fuel_kg * 1e3, "final_soc": r.evaluation.final_soc,
+                     "generations": r.ga.generations})
+    return rows

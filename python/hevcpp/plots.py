@@ -73,3 +73,53 @@ def operating_points(run: Run, levels: int = 12):
     ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
     return fig
+
+
+def convergence(result):
+    """Best-so-far, mean and worst J per generation of a benchmark-optimizer run (thesis Fig. 4.2)."""
+    h = result.convergence
+    fig = _figure(figsize=(8, 4.5))
+    ax = fig.add_subplot()
+    ax.plot(h["generation"], h["best_so_far"], color="tab:green", lw=1.5, label="best so far")
+    ax.plot(h["generation"], h["mean"], color="tab:blue", lw=1.0, label="population mean")
+    ax.set_yscale("log")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("objective J (Eq. 3.16)")
+    ax.legend()
+    ax.set_title(f"benchmark optimizer: {result.ga.evaluations} evaluations in {result.ga.wall_seconds:.1f} s")
+    fig.tight_layout()
+    return fig
+
+
+def hybrid_trace(history, title: str = ""):
+    """Speed, machine and battery power, and SOC over time for a hybrid run's history."""
+    fig = _figure(figsize=(10, 7))
+    ax_v, ax_p, ax_s = fig.subplots(3, 1, sharex=True)
+    ax_v.plot(history.time_s, history.speed_m_s * 3.6, color="black", lw=1.0)
+    ax_v.set_ylabel("speed [km/h]")
+    ax_v.set_title(title)
+    ax_p.plot(history.time_s, history.machine_power_w / 1e3, color="tab:orange", lw=0.9, label="machine (mech.)")
+    ax_p.plot(history.time_s, history.battery_power_w / 1e3, color="tab:purple", lw=0.9, label="battery")
+    ax_p.axhline(0, color="gray", lw=0.5)
+    ax_p.set_ylabel("power [kW]")
+    ax_p.legend(loc="upper left", fontsize=8)
+    ax_s.plot(history.time_s, history.soc, color="tab:green", lw=1.2)
+    ax_s.set_ylabel("SOC [-]")
+    ax_s.set_xlabel("time [s]")
+    fig.tight_layout()
+    return fig
+
+
+def time_independence(table):
+    """Objective and fuel against the number of genes (thesis Fig. 3.17) from
+    :func:`hevcpp.time_independence`."""
+    fig = _figure(figsize=(7, 4.5))
+    ax = fig.add_subplot()
+    genes = [row["genes"] for row in table]
+    ax.plot(genes, [row["fuel_g"] for row in table], marker="o", color="tab:red", label="fuel [g]")
+    ax.set_xscale("log")
+    ax.set_xlabel("genes (control held over `hold` steps)")
+    ax.set_ylabel("fuel [g]")
+    ax.legend()
+    fig.tight_layout()
+    return fig
