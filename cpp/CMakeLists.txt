@@ -19,6 +19,7 @@ add_library(hevcore STATIC
   src/powertrains/series.cpp
   src/powertrains/oop.cpp
   src/forward/driver.cpp
+  src/forward/integrator.cpp
   src/forward/cvode.cpp
   src/forward/hybrid.cpp
   src/optim/ga.cpp

@@ -1,5 +1,7 @@
 #include "hev/forward/cvode.hpp"
 
+#include "integrator.hpp"
+
 #include <cvode/cvode.h>
 #include <nvector/nvector_serial.h>
 #include <sundials/sundials_context.h>
@@ -334,79 +336,6 @@ Point ForwardModel::evaluate(const StepSetup& s, double t, const Vector& y) cons
     return p;
 }
 
-// ---------------------------------------------------------------------------------------------
-// SUNDIALS plumbing: every call checked, every object owned.
-// ---------------------------------------------------------------------------------------------
-
-/// What the right-hand side callback sees.
-struct Session {
-    const ForwardModel* model = nullptr;
-    StepSetup step;
-    std::exception_ptr failure;
-    std::string last_message;
-};
-
-/// Throws std::runtime_error naming the call, its flag (with CVODE's name for it), the cycle step
-/// and CVODE's own message.
-[[noreturn]] void fail(const std::string& call, int flag, const Session& s) {
-    std::string code = "flag " + std::to_string(flag);
-    if (call.starts_with("CVode")) {
-        char* name = CVodeGetReturnFlagName(flag);
-        if (name) code = std::string(name) + ", " + code;
-        std::free(name);
-    }
-    std::string msg = "simulate_forward: " + call + " failed (" + code + ") in cycle step " + std::to_string(s.step.k);
-    if (!s.last_message.empty()) msg += ": " + s.last_message;
-    throw std::runtime_error(msg);
-}
-
-void check(int flag, const std::string& call, const Session& s) {
-    if (flag < 0) fail(call, flag, s);
-}
-
-template <class T>
-T* check_ptr(T* p, const char* call) {
-    if (!p) throw std::runtime_error(std::string("simulate_forward: ") + call + " returned null");
-    return p;
-}
-
-/// Keeps CVODE's message for the exception instead of printing it.
-void store_message(int, const char* module, const char* function, char* msg, void* data) {
-    static_cast<Session*>(data)->last_message =
-        std::string(module ? module : "") + "::" + (function ? function : "") + ": " + (msg ? msg : "");
-}
-
-int right_hand_side(sunrealtype t, N_Vector y, N_Vector ydot, void* data) {
-    auto& s = *static_cast<Session*>(data);
-    try {
-        Vector state;
-        std::copy_n(N_VGetArrayPointer(y), kStates, state.begin());
-        const Point p = s.model->evaluate(s.step, t, state);
-        std::copy(p.rate.begin(), p.rate.end(), N_VGetArrayPointer(ydot));
-        const bool finite = std::all_of(p.rate.begin(), p.rate.end(), [](double x) { return std::isfinite(x); });
-        return finite ? 0 : 1;  // recoverable: CVODE retries with a smaller step
-    } catch (...) {
-        s.failure = std::current_exception();
-        return -1;
-    }
-}
-
-struct FreeContext {
-    void operator()(SUNContext c) const { SUNContext_Free(&c); }
-};
-struct FreeVector {
-    void operator()(N_Vector v) const { N_VDestroy(v); }
-};
-struct FreeMatrix {
-    void operator()(SUNMatrix m) const { SUNMatDestroy(m); }
-};
-struct FreeSolver {
-    void operator()(SUNLinearSolver s) const { SUNLinSolFree(s); }
-};
-struct FreeCvode {
-    void operator()(void* m) const { CVodeFree(&m); }
-};
-
 /// Absolute tolerance per state = ForwardOptions::absolute_tolerance × this: the states' natural
 /// units (m/s, m, K, K, g, mg, m, kJ, kJ, kJ), so that one number means the same for all of them.
 Vector tolerance_scale() {
@@ -418,99 +347,11 @@ Vector tolerance_scale() {
     return s;
 }
 
-template <class P, class D>
-using Owned = std::unique_ptr<std::remove_pointer_t<P>, D>;
-
-/// SUNContext, state vector, dense matrix and solver, CVODE memory: created in this order,
-/// freed in reverse, also when a later call fails.
-class Integrator {
-public:
-    Integrator(Session& s, const ForwardOptions& o, const Vector& y0);
-
-    /// CVodeReInit at t0 from the current state (a new smooth piece of the right-hand side).
-    void restart(double t0);
-    /// Integrates to t1 exactly (stop time), accumulating the solver statistics.
-    void advance(double t1);
-    Vector state() const;
-    long steps = 0, rhs_evaluations = 0;
-
-private:
-    SUNContext create_context();
-
-    Session& s_;
-    Owned<SUNContext, FreeContext> ctx_;
-    Owned<N_Vector, FreeVector> y_;
-    Owned<SUNMatrix, FreeMatrix> a_;
-    Owned<SUNLinearSolver, FreeSolver> ls_;
-    Owned<void*, FreeCvode> mem_;
-};
-
-SUNContext Integrator::create_context() {
-    SUNContext c = nullptr;
-    const int flag = SUNContext_Create(nullptr, &c);
-    if (flag != 0) fail("SUNContext_Create", flag, s_);
-    return check_ptr(c, "SUNContext_Create");
-}
-
-Integrator::Integrator(Session& s, const ForwardOptions& o, const Vector& y0)
-    : s_(s), ctx_(create_context()),
-      y_(check_ptr(N_VNew_Serial(kStates, ctx_.get()), "N_VNew_Serial")),
-      a_(check_ptr(SUNDenseMatrix(kStates, kStates, ctx_.get()), "SUNDenseMatrix")),
-      ls_(check_ptr(SUNLinSol_Dense(y_.get(), a_.get(), ctx_.get()), "SUNLinSol_Dense")),
-      mem_(check_ptr(CVodeCreate(CV_BDF, ctx_.get()), "CVodeCreate")) {
-    void* mem = mem_.get();
-    std::copy(y0.begin(), y0.end(), N_VGetArrayPointer(y_.get()));
-    check(CVodeSetErrHandlerFn(mem, store_message, &s_), "CVodeSetErrHandlerFn", s_);
-    check(CVodeInit(mem, right_hand_side, 0.0, y_.get()), "CVodeInit", s_);
-    check(CVodeSetUserData(mem, &s_), "CVodeSetUserData", s_);
-    const Owned<N_Vector, FreeVector> atol(check_ptr(N_VClone(y_.get()), "N_VClone"));
-    const Vector scale = tolerance_scale();
-    for (int i = 0; i < kStates; ++i) N_VGetArrayPointer(atol.get())[i] = o.absolute_tolerance * scale[i];
-    check(CVodeSVtolerances(mem, o.relative_tolerance, atol.get()), "CVodeSVtolerances", s_);
-    check(CVodeSetLinearSolver(mem, ls_.get(), a_.get()), "CVodeSetLinearSolver", s_);
-    check(CVodeSetMaxStep(mem, o.max_step_s), "CVodeSetMaxStep", s_);
-    check(CVodeSetMaxNumSteps(mem, o.max_steps_per_sample), "CVodeSetMaxNumSteps", s_);
-}
-
-void Integrator::restart(double t0) { check(CVodeReInit(mem_.get(), t0, y_.get()), "CVodeReInit", s_); }
-
-void Integrator::advance(double t1) {
-    check(CVodeSetStopTime(mem_.get(), t1), "CVodeSetStopTime", s_);
-    sunrealtype t = 0;
-    const int flag = CVode(mem_.get(), t1, y_.get(), &t, CV_NORMAL);
-    if (s_.failure) std::rethrow_exception(s_.failure);
-    check(flag, "CVode", s_);
-    long n = 0, f = 0;
-    check(CVodeGetNumSteps(mem_.get(), &n), "CVodeGetNumSteps", s_);
-    check(CVodeGetNumRhsEvals(mem_.get(), &f), "CVodeGetNumRhsEvals", s_);
-    steps += n;
-    rhs_evaluations += f;
-}
-
-Vector Integrator::state() const {
-    Vector y;
-    std::copy_n(N_VGetArrayPointer(y_.get()), kStates, y.begin());
-    return y;
-}
-
 // ---------------------------------------------------------------------------------------------
 // The cycle loop and the result.
 // ---------------------------------------------------------------------------------------------
 
-void validate(const ForwardOptions& o) {
-    auto positive = [](double x) { return std::isfinite(x) && x > 0; };
-    if (!positive(o.max_step_s)) throw std::invalid_argument("ForwardOptions: max_step_s must be > 0");
-    if (!positive(o.standstill_speed_m_s))
-        throw std::invalid_argument("ForwardOptions: standstill_speed_m_s must be > 0");
-    if (!positive(o.max_brake_deceleration))
-        throw std::invalid_argument("ForwardOptions: max_brake_deceleration must be > 0");
-    if (o.max_steps_per_sample < 1) throw std::invalid_argument("ForwardOptions: max_steps_per_sample must be >= 1");
-    if (o.fixed_pedals) {
-        const auto& f = *o.fixed_pedals;
-        if (!(f.accelerator >= 0 && f.accelerator <= 1 && f.brake >= 0 && f.brake <= 1))
-            throw std::invalid_argument("ForwardOptions: fixed pedal positions must lie in [0, 1]");
-    }
-}
+void validate(const ForwardOptions& o) { detail::validate_forward_options(o); }
 
 void record(ForwardHistory& h, std::size_t i, const StepSetup& s, double t, const Vector& y, const Point& p) {
     h.time_s[i] = t;
@@ -559,24 +400,32 @@ ForwardResult simulate_forward(const ConventionalProblem& problem, const Forward
     const ForwardModel model(problem, options);
     const int n = problem.steps();
     const double dt = problem.cycle().dt;
-    Session session;
-    session.model = &model;
-    Integrator cv(session, options, model.initial_state());
+    StepSetup step;
+    detail::CvodeSession session;
+    session.rhs = [&](double t, const double* state, double* dy) {
+        Vector v;
+        std::copy_n(state, kStates, v.begin());
+        const Point p = model.evaluate(step, t, v);
+        std::copy(p.rate.begin(), p.rate.end(), dy);
+    };
+    const Vector y0 = model.initial_state(), scale = tolerance_scale();
+    detail::CvodeIntegrator cv(session, options, y0, scale);
 
     ForwardResult r;
     r.history.resize(static_cast<std::size_t>(n) + 1);
-    Vector y = cv.state();
+    Vector y = y0;
     auto sample = [&](int k) {
         const double t = k * dt;
-        record(r.history, static_cast<std::size_t>(k), session.step, t, y, model.evaluate(session.step, t, y));
+        record(r.history, static_cast<std::size_t>(k), step, t, y, model.evaluate(step, t, y));
     };
     for (int k = 0; k < n; ++k) {
-        const StepSetup previous = session.step;
-        session.step = model.setup(k, y[kSpeed], k > 0 ? &previous : nullptr);
+        const StepSetup previous = step;
+        step = model.setup(k, y[kSpeed], k > 0 ? &previous : nullptr);
+        session.step = k;
         sample(k);
         if (k > 0) cv.restart(k * dt);
         cv.advance((k + 1) * dt);
-        y = cv.state();
+        std::copy_n(cv.state(), kStates, y.begin());
     }
     sample(n);  // the end of the last step
     r.internal_steps = cv.steps;

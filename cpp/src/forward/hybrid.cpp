@@ -1,5 +1,7 @@
 #include "hev/forward/hybrid.hpp"
 
+#include "integrator.hpp"
+
 #include <cvode/cvode.h>
 #include <nvector/nvector_serial.h>
 #include <sundials/sundials_context.h>
@@ -68,164 +70,12 @@ BatteryOde::Point BatteryOde::at_power(const Battery::State& s, double power, bo
 
 namespace {
 
-// ---------------------------------------------------------------------------------------------
-// SUNDIALS plumbing: every call checked, every object owned; any number of states.
-// ---------------------------------------------------------------------------------------------
-
-/// What the right-hand side callback sees.
-struct Session {
-    std::function<void(double, const double*, double*)> rhs;
-    int size = 0;
-    int step = 0;  ///< the cycle step being integrated (for messages)
-    std::exception_ptr failure;
-    std::string last_message;
-};
-
-[[noreturn]] void fail(const std::string& call, int flag, const Session& s) {
-    std::string code = "flag " + std::to_string(flag);
-    if (call.starts_with("CVode")) {
-        char* name = CVodeGetReturnFlagName(flag);
-        if (name) code = std::string(name) + ", " + code;
-        std::free(name);
-    }
-    std::string msg = "simulate_forward: " + call + " failed (" + code + ") in cycle step " + std::to_string(s.step);
-    if (!s.last_message.empty()) msg += ": " + s.last_message;
-    throw std::runtime_error(msg);
-}
-
-void check(int flag, const std::string& call, const Session& s) {
-    if (flag < 0) fail(call, flag, s);
-}
-
-template <class T>
-T* check_ptr(T* p, const char* call) {
-    if (!p) throw std::runtime_error(std::string("simulate_forward: ") + call + " returned null");
-    return p;
-}
-
-void store_message(int, const char* module, const char* function, char* msg, void* data) {
-    static_cast<Session*>(data)->last_message =
-        std::string(module ? module : "") + "::" + (function ? function : "") + ": " + (msg ? msg : "");
-}
-
-int right_hand_side(sunrealtype t, N_Vector y, N_Vector ydot, void* data) {
-    auto& s = *static_cast<Session*>(data);
-    try {
-        double* dy = N_VGetArrayPointer(ydot);
-        s.rhs(t, N_VGetArrayPointer(y), dy);
-        const bool finite = std::all_of(dy, dy + s.size, [](double x) { return std::isfinite(x); });
-        return finite ? 0 : 1;  // recoverable: CVODE retries with a smaller step
-    } catch (...) {
-        s.failure = std::current_exception();
-        return -1;
-    }
-}
-
-struct FreeContext {
-    void operator()(SUNContext c) const { SUNContext_Free(&c); }
-};
-struct FreeVector {
-    void operator()(N_Vector v) const { N_VDestroy(v); }
-};
-struct FreeMatrix {
-    void operator()(SUNMatrix m) const { SUNMatDestroy(m); }
-};
-struct FreeSolver {
-    void operator()(SUNLinearSolver s) const { SUNLinSolFree(s); }
-};
-struct FreeCvode {
-    void operator()(void* m) const { CVodeFree(&m); }
-};
-template <class P, class D>
-using Owned = std::unique_ptr<std::remove_pointer_t<P>, D>;
-
-/// CVODE (BDF, dense Newton) over `y0.size()` states with absolute tolerances
-/// ForwardOptions::absolute_tolerance × `scale` per state.
-class Integrator {
-public:
-    Integrator(Session& s, const ForwardOptions& o, std::span<const double> y0, std::span<const double> scale);
-    void restart(double t0) { check(CVodeReInit(mem_.get(), t0, y_.get()), "CVodeReInit", s_); }
-    void advance(double t1);
-    const double* state() const { return N_VGetArrayPointer(y_.get()); }
-    long steps = 0, rhs_evaluations = 0;
-
-private:
-    SUNContext create_context();
-    Session& s_;
-    Owned<SUNContext, FreeContext> ctx_;
-    Owned<N_Vector, FreeVector> y_;
-    Owned<SUNMatrix, FreeMatrix> a_;
-    Owned<SUNLinearSolver, FreeSolver> ls_;
-    Owned<void*, FreeCvode> mem_;
-};
-
-SUNContext Integrator::create_context() {
-    SUNContext c = nullptr;
-    const int flag = SUNContext_Create(nullptr, &c);
-    if (flag != 0) fail("SUNContext_Create", flag, s_);
-    return check_ptr(c, "SUNContext_Create");
-}
-
-Integrator::Integrator(Session& s, const ForwardOptions& o, std::span<const double> y0, std::span<const double> scale)
-    : s_(s), ctx_(create_context()),
-      y_(check_ptr(N_VNew_Serial(static_cast<sunindextype>(y0.size()), ctx_.get()), "N_VNew_Serial")),
-      a_(check_ptr(SUNDenseMatrix(static_cast<sunindextype>(y0.size()), static_cast<sunindextype>(y0.size()),
-                                  ctx_.get()),
-                   "SUNDenseMatrix")),
-      ls_(check_ptr(SUNLinSol_Dense(y_.get(), a_.get(), ctx_.get()), "SUNLinSol_Dense")),
-      mem_(check_ptr(CVodeCreate(CV_BDF, ctx_.get()), "CVodeCreate")) {
-    s_.size = static_cast<int>(y0.size());
-    void* mem = mem_.get();
-    std::copy(y0.begin(), y0.end(), N_VGetArrayPointer(y_.get()));
-    check(CVodeSetErrHandlerFn(mem, store_message, &s_), "CVodeSetErrHandlerFn", s_);
-    check(CVodeInit(mem, right_hand_side, 0.0, y_.get()), "CVodeInit", s_);
-    check(CVodeSetUserData(mem, &s_), "CVodeSetUserData", s_);
-    const Owned<N_Vector, FreeVector> atol(check_ptr(N_VClone(y_.get()), "N_VClone"));
-    for (std::size_t i = 0; i < y0.size(); ++i) N_VGetArrayPointer(atol.get())[i] = o.absolute_tolerance * scale[i];
-    check(CVodeSVtolerances(mem, o.relative_tolerance, atol.get()), "CVodeSVtolerances", s_);
-    check(CVodeSetLinearSolver(mem, ls_.get(), a_.get()), "CVodeSetLinearSolver", s_);
-    check(CVodeSetMaxStep(mem, o.max_step_s), "CVodeSetMaxStep", s_);
-    check(CVodeSetMaxNumSteps(mem, o.max_steps_per_sample), "CVodeSetMaxNumSteps", s_);
-}
-
-void Integrator::advance(double t1) {
-    check(CVodeSetStopTime(mem_.get(), t1), "CVodeSetStopTime", s_);
-    sunrealtype t = 0;
-    const int flag = CVode(mem_.get(), t1, y_.get(), &t, CV_NORMAL);
-    if (s_.failure) std::rethrow_exception(s_.failure);
-    check(flag, "CVode", s_);
-    long n = 0, f = 0;
-    check(CVodeGetNumSteps(mem_.get(), &n), "CVodeGetNumSteps", s_);
-    check(CVodeGetNumRhsEvals(mem_.get(), &f), "CVodeGetNumRhsEvals", s_);
-    steps += n;
-    rhs_evaluations += f;
-}
-
 void validate(const ForwardOptions& o) {
-    auto positive = [](double x) { return std::isfinite(x) && x > 0; };
-    if (!positive(o.max_step_s)) throw std::invalid_argument("ForwardOptions: max_step_s must be > 0");
-    if (!positive(o.standstill_speed_m_s))
-        throw std::invalid_argument("ForwardOptions: standstill_speed_m_s must be > 0");
-    if (!positive(o.max_brake_deceleration))
-        throw std::invalid_argument("ForwardOptions: max_brake_deceleration must be > 0");
-    if (o.max_steps_per_sample < 1) throw std::invalid_argument("ForwardOptions: max_steps_per_sample must be >= 1");
+    detail::validate_forward_options(o);
     if (o.clutch_open)
         throw std::invalid_argument("ForwardOptions: clutch_open applies to the conventional car only");
-    if (o.fixed_pedals) {
-        const auto& f = *o.fixed_pedals;
-        if (!(f.accelerator >= 0 && f.accelerator <= 1 && f.brake >= 0 && f.brake <= 1))
-            throw std::invalid_argument("ForwardOptions: fixed pedal positions must lie in [0, 1]");
-    }
 }
 
-void check_controls(std::span<const double> u, int dimension) {
-    if (static_cast<int>(u.size()) != dimension)
-        throw InputError("controls", "length",
-                         "expected " + std::to_string(dimension) + " values (one per gene), got " +
-                             std::to_string(u.size()));
-    for (std::size_t i = 0; i < u.size(); ++i)
-        if (!std::isfinite(u[i])) throw InputError("controls", "[" + std::to_string(i) + "]", "must be finite");
-}
 
 // ---------------------------------------------------------------------------------------------
 // The models: right-hand sides of the forward hybrids, free of SUNDIALS.
@@ -426,7 +276,7 @@ public:
         : p_(p), car_(p.car()), d_(p.car().drivetrain), m_(p.car().machine),
           c_(d_.body, d_.engine, p.car().battery, d_.auxiliary_power, p.options().sim, o),
           j_map_(d_.gearbox.input_inertia + p.car().machine.inertia) {
-        check_controls(controls, p.dimension());
+        detail::check_controls(controls, p.dimension());
         u_ = p.genome().expand(controls);
         // The engine's on/off decisions: the kernel's, for the same controls.
         History h;
@@ -705,7 +555,7 @@ public:
     SeriesModel(const SeriesProblem& p, std::span<const double> controls, const ForwardOptions& o)
         : p_(p), car_(p.car()), c_(car_.body, car_.engine, car_.battery, car_.auxiliary_power, p.options().sim, o),
           k1_(car_.final_drive_ratio / car_.wheel.dynamic_radius) {
-        check_controls(controls, p.dimension());
+        detail::check_controls(controls, p.dimension());
         u_ = p.genome().expand(controls);
     }
 
@@ -886,7 +736,7 @@ ForwardResult drive(const Model& model, const Problem& problem, const Engine& e,
     using Step = typename Model::Step;
     const int n = problem.steps();
     const double dt = problem.cycle().dt;
-    Session session;
+    detail::CvodeSession session;
     Step step;
     Vector y = model.initial_state();
     session.rhs = [&](double t, const double* state, double* dy) {
@@ -896,7 +746,7 @@ ForwardResult drive(const Model& model, const Problem& problem, const Engine& e,
         std::copy(p.rate.begin(), p.rate.end(), dy);
     };
     const Vector scale = tolerance_scale();
-    Integrator cv(session, options, y, scale);
+    detail::CvodeIntegrator cv(session, options, y, scale);
 
     ForwardResult r;
     const auto samples = static_cast<std::size_t>(n) + 1;
@@ -963,7 +813,7 @@ std::vector<Battery::State> integrate_battery(const BatteryOde& ode, Battery::St
     if (!(std::isfinite(dt) && dt > 0) || steps < 0)
         throw std::invalid_argument("integrate_battery: dt must be > 0 and steps >= 0");
     if (!std::isfinite(current_a)) throw std::invalid_argument("integrate_battery: the current must be finite");
-    Session session;
+    detail::CvodeSession session;
     bool fan = ode.fan(start);
     session.rhs = [&](double, const double* y, double* dy) {
         const BatteryOde::Point p = ode.at_current(Battery::State{y[0], y[1], y[2]}, current_a, fan);
@@ -972,7 +822,7 @@ std::vector<Battery::State> integrate_battery(const BatteryOde& ode, Battery::St
         dy[2] = p.d_temperature;
     };
     const std::array<double, 3> y0{start.soc, start.v_ct, start.temperature}, scale{1.0, 1.0, 1.0};
-    Integrator cv(session, options, y0, scale);
+    detail::CvodeIntegrator cv(session, options, y0, scale);
     std::vector<Battery::State> out{start};
     for (int k = 0; k < steps; ++k) {
         session.step = k;
