@@ -102,3 +102,18 @@ def test_optimize_errors(args, message):
     out = hevsim(*args)
     assert out.returncode != 0
     assert message in out.stderr
+
+
+def test_optimize_dp_json():
+    out = hevsim("optimize", "dp", "--vehicle", "parallel-ci", "--cycle", "artemis-urban", "--hot-start",
+                 "--soc-points", "201", "--control-points", "21", "--json")
+    assert out.returncode == 0, out.stderr
+    j = json.loads(out.stdout)
+    assert j["grid"] == [201, 21]
+    assert abs(j["final_soc"] - j["soc_start"]) < 0.005
+    assert j["objective"] <= j["value"]
+    bo = json.loads(hevsim("optimize", "bo", "--vehicle", "parallel-ci", "--cycle", "artemis-urban", "--hot-start",
+                           "--quasi-static", "--population", "20", "--generations", "5", "--json").stdout)
+    assert j["objective"] < bo["objective"]
+    series = hevsim("optimize", "dp", "--vehicle", "series-ci", "--cycle", "nedc")
+    assert series.returncode == 1 and "parallel hybrid" in series.stderr

@@ -17,6 +17,7 @@
 #include "hev/data.hpp"
 #include "hev/errors.hpp"
 #include "hev/optim/benchmark.hpp"
+#include "hev/optim/dp.hpp"
 #include "hev/optim/ga.hpp"
 #include "hev/powertrains/parallel.hpp"
 #include "hev/powertrains/series.hpp"
@@ -40,6 +41,8 @@ struct Options {
     std::uint64_t seed = 0;
     std::string checkpoint, controls;
     bool resume = false;
+    bool quasi_static = false;
+    int soc_points = 1001, control_points = 101;
 };
 
 const char* usage_main =
@@ -52,6 +55,7 @@ const char* usage_main =
     "  table   simulate every vehicle preset over cycles and print a table\n"
     "  list    list the vehicle and cycle presets\n"
     "  optimize bo   find the best operating strategy of a hybrid with the benchmark optimizer\n"
+    "  optimize dp   the global optimum of a parallel hybrid by dynamic programming\n"
     "\n"
     "  hevsim COMMAND --help   options of a command\n"
     "  hevsim --version        print the version\n";
@@ -72,9 +76,12 @@ const char* usage_table =
     "  --hot-start           start warm (default: cold) -- the table always shows the cold-start penalty too\n";
 
 const char* usage_optimize =
-    "usage: hevsim optimize bo --vehicle NAME|FILE --cycle NAME|FILE [options]\n"
+    "usage: hevsim optimize bo|dp --vehicle NAME|FILE --cycle NAME|FILE [options]\n"
     "\n"
-    "The benchmark optimizer: a genetic algorithm over the hybrid's whole control vector.\n"
+    "bo: the benchmark optimizer, a genetic algorithm over the hybrid's whole control vector.\n"
+    "dp: dynamic programming over SOC on the quasi-static model (hot engine and gearbox held, the\n"
+    "    battery's RC pair at rest), a parallel hybrid's global optimum; --soc-points (1001) and\n"
+    "    --control-points (101) set the grid. bo on the same model: add --quasi-static.\n"
     "\n"
     "  --vehicle NAME|FILE   a parallel or series hybrid (see `hevsim list`)\n"
     "  --cycle NAME|FILE     cycle preset or cycle CSV\n"
@@ -88,6 +95,9 @@ const char* usage_optimize =
     "  --resume              continue from --checkpoint\n"
     "  --controls FILE.csv   write the best control per step\n"
     "  --json                print the result as one JSON object\n"
+    "  --quasi-static        the model DP solves (always on for dp)\n"
+    "  --soc-points N        dp: SOC grid nodes (default 1001)\n"
+    "  --control-points N    dp: control candidates per step (default 101)\n"
     "Ctrl-C stops after the current generation and reports the best so far.\n";
 
 const char* usage_list = "usage: hevsim list\n\nLists the vehicle and cycle presets.\n";
@@ -119,7 +129,7 @@ Options parse(int argc, char** argv) {
     i = 1;
     if (o.command == "optimize" && args.size() > 1 && args[1].rfind("--", 0) != 0) {
         o.method = args[1];
-        if (o.method != "bo") throw UsageError("unknown optimizer '" + o.method + "' (valid: bo)");
+        if (o.method != "bo" && o.method != "dp") throw UsageError("unknown optimizer '" + o.method + "' (valid: bo, dp)");
         i = 2;
     }
     auto number = [&](const std::string& flag, auto& out) {
@@ -140,6 +150,9 @@ Options parse(int argc, char** argv) {
         else if (a == "--checkpoint" && opt) o.checkpoint = value(a);
         else if (a == "--resume" && opt) o.resume = true;
         else if (a == "--controls" && opt) o.controls = value(a);
+        else if (a == "--quasi-static" && opt) o.quasi_static = true;
+        else if (a == "--soc-points" && opt) number(a, o.soc_points);
+        else if (a == "--control-points" && opt) number(a, o.control_points);
         else if (a == "--cycle" && o.command != "list") o.cycles.push_back(value(a));
         else if (a == "--hot-start" && o.command != "list") o.hot_start = true;
         else if (a == "--json" && (o.command == "run" || opt)) o.json = true;
@@ -148,7 +161,7 @@ Options parse(int argc, char** argv) {
     }
     if (o.help) return o;
     if (o.command == "run" || opt) {
-        if (opt && o.method.empty()) throw UsageError("optimize needs a method (valid: bo)");
+        if (opt && o.method.empty()) throw UsageError("optimize needs a method (valid: bo, dp)");
         if (o.vehicle.empty()) throw UsageError(o.command + " needs --vehicle");
         if (o.cycles.size() != 1) throw UsageError(o.command + " needs exactly one --cycle");
     }
@@ -259,6 +272,15 @@ int cmd_table(const Options& o) {
 std::atomic<bool> interrupted{false};
 extern "C" void on_interrupt(int) { interrupted = true; }
 
+void write_controls(const std::string& path, const hev::History& h) {
+    std::ofstream out(path);
+    if (!out) throw hev::InputError(path, "(file)", "cannot be written");
+    out << "time_s,machine_power_w,engine_speed_rpm,soc\n";
+    for (std::size_t k = 0; k < h.time_s.size(); ++k)
+        out << h.time_s[k] << ',' << h.machine_power_w[k] << ',' << hev::units::rad_s_to_rpm(h.engine_speed_rad_s[k])
+            << ',' << h.soc[k] << '\n';
+}
+
 /// The benchmark optimizer over any hybrid problem: progress on stderr, result on stdout.
 template <class Problem>
 int optimize_bo(const Options& o, const Problem& problem) {
@@ -290,14 +312,7 @@ int optimize_bo(const Options& o, const Problem& problem) {
     hev::History h;
     hev::Evaluation ev;
     const auto result = problem.simulate(r.best, h, &ev);
-    if (!o.controls.empty()) {
-        std::ofstream out(o.controls);
-        if (!out) throw hev::InputError(o.controls, "(file)", "cannot be written");
-        out << "time_s,machine_power_w,engine_speed_rpm,soc\n";
-        for (std::size_t k = 0; k < h.time_s.size(); ++k)
-            out << h.time_s[k] << ',' << h.machine_power_w[k] << ',' << hev::units::rad_s_to_rpm(h.engine_speed_rad_s[k])
-                << ',' << h.soc[k] << '\n';
-    }
+    if (!o.controls.empty()) write_controls(o.controls, h);
     nlohmann::json j;
     j["status"] = hev::optim::to_string(r.status);
     j["generations"] = r.generations;
@@ -324,15 +339,53 @@ int optimize_bo(const Options& o, const Problem& problem) {
     return 0;
 }
 
+
+int optimize_dp(const Options& o, const hev::ParallelProblem& problem) {
+    hev::optim::DpSettings s;
+    s.soc_points = o.soc_points;
+    s.control_points = o.control_points;
+    const auto r = hev::optim::solve_dp(problem, s);
+    hev::History h;
+    hev::Evaluation ev;
+    const auto result = problem.simulate(r.genes, h, &ev);
+    if (!o.controls.empty()) write_controls(o.controls, h);
+    nlohmann::json j;
+    j["value"] = r.value;
+    j["objective"] = ev.objective;
+    j["interpolation_error_pct"] = 100.0 * (r.value / ev.objective - 1.0);
+    j["fuel_g"] = ev.fuel_kg * 1e3;
+    j["nox_mg"] = ev.nox_kg * 1e6;
+    j["final_soc"] = ev.final_soc;
+    j["soc_start"] = problem.soc_start();
+    j["co2_wtw_g_per_km"] = result.totals.co2_wtw_g_per_km;
+    j["wall_s"] = r.wall_seconds;
+    j["grid"] = {s.soc_points, s.control_points};
+    if (o.json) {
+        std::cout << j.dump(2) << '\n';
+    } else {
+        std::printf("%s: DP on %d SOC x %d controls in %.1f s\n", problem.cycle().name.c_str(), s.soc_points,
+                    s.control_points, r.wall_seconds);
+        std::printf("  J %.4f (DP value %.4f)  fuel %.1f g  NOx %.1f mg  SOC %.4f -> %.4f\n", ev.objective, r.value,
+                    ev.fuel_kg * 1e3, ev.nox_kg * 1e6, problem.soc_start(), ev.final_soc);
+    }
+    return 0;
+}
+
 int cmd_optimize(const Options& o) {
     const auto path = hev::data::vehicle_path(o.vehicle);
     const auto cycle = hev::Cycle::load(hev::data::cycle_path(o.cycles.front()));
     hev::HybridOptions opt;
     opt.sim.hot_start = o.hot_start;
     opt.hold_steps = o.hold;
+    opt.quasi_static = o.quasi_static || o.method == "dp";
     if (o.target == "nox") {
         opt.objective.fuel_weight = 0.0;
         opt.objective.nox_weight = 1.0;
+    }
+    if (o.method == "dp") {
+        if (hev::architecture_of(path) != hev::Architecture::parallel)
+            throw hev::InputError(path.string(), "architecture", "dynamic programming covers the parallel hybrid");
+        return optimize_dp(o, hev::ParallelProblem(hev::ParallelCar::load(path), cycle, opt));
     }
     switch (hev::architecture_of(path)) {
         case hev::Architecture::parallel:
