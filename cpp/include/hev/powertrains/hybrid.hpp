@@ -66,8 +66,8 @@ void check_controls(std::span<const double> controls, int dimension);
 /// Throws InputError unless `population` is rows × dimension finite values with one slot per
 /// row in `out`; returns the number of rows.
 std::size_t check_population(std::span<const double> population, std::size_t out_size, int dimension);
-/// out[i] = evaluate(row i) for every row, OpenMP over rows (static schedule: the result does
-/// not depend on the thread count).
+/// out[i] = evaluate(row i) for every row, OpenMP over rows (each row alone: the result does not
+/// depend on the thread count or the schedule).
 template <class Evaluate>
 void evaluate_rows(std::span<const double> population, std::span<Evaluation> out, int dimension, int threads,
                    const Evaluate& evaluate);
@@ -83,7 +83,9 @@ void hev::detail::evaluate_rows(std::span<const double> population, std::span<Ev
     const auto rows = static_cast<long long>(check_population(population, out.size(), dimension));
     const auto dim = static_cast<std::size_t>(dimension);
     const int nt = threads > 0 ? threads : omp_get_max_threads();
-#pragma omp parallel for schedule(static) num_threads(nt)
+    // Rows are independent, so any schedule gives the same results; small dynamic chunks keep
+    // both cores busy when one of them is slowed by other work.
+#pragma omp parallel for schedule(dynamic, 8) num_threads(nt)
     for (long long i = 0; i < rows; ++i)
         out[static_cast<std::size_t>(i)] = evaluate(population.data() + static_cast<std::size_t>(i) * dim);
 }
