@@ -32,9 +32,8 @@ def main() -> None:
     dp = hevcpp.solve_dp(problem, settings)
     dp_eval = problem.evaluate(dp.genes)
 
-    ga = hevcpp.GaSettings()
+    ga = hevcpp.benchmark_settings(problem.dimension)
     ga.population, ga.generations, ga.max_seconds = args.population, args.generations, args.bo_seconds
-    ga.stall_generations = 0
     bo = hevcpp.benchmark_optimize(problem, settings=ga, progress=False)
     rule = problem.evaluate_rule()
     out = {

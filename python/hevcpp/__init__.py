@@ -56,7 +56,7 @@ from .simulation import (
     simulate,
     simulate_forward,
 )
-from .optimize import BenchmarkResult, benchmark_optimize, nlopt_optimize, time_independence
+from .optimize import BenchmarkResult, benchmark_optimize, benchmark_settings, nlopt_optimize, time_independence
 from .studies import oop_variant_study
 
 _packaged = Path(__file__).resolve().parent / "data"
@@ -94,6 +94,7 @@ __all__ = [
     "Totals",
     "__version__",
     "benchmark_optimize",
+    "benchmark_settings",
     "DpResult",
     "DpSettings",
     "cycle_path",

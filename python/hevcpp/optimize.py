@@ -27,6 +27,17 @@ class BenchmarkResult:
         return self.ga.history
 
 
+def benchmark_settings(dimension: int) -> _core.GaSettings:
+    """GA settings that suit a whole-cycle control vector: about two mutated genes per child with
+    a wide initial step (0.3 of the gene's range, shrinking geometrically to 0.001), so that
+    children explore single time steps rather than blur the whole sequence."""
+    s = _core.GaSettings()
+    s.mutation_rate = min(1.0, 2.0 / max(dimension, 1))
+    s.mutation_scale_start = 0.3
+    s.stall_generations = 0
+    return s
+
+
 def benchmark_optimize(problem, *, population: int = 200, generations: int = 500, seed: int = 0,
                        seed_with_rule: bool = True, checkpoint: str | PathLike | None = None,
                        checkpoint_every: int = 25, resume: bool = False, max_seconds: float | None = None,
@@ -38,7 +49,7 @@ def benchmark_optimize(problem, *, population: int = 200, generations: int = 500
     (atomically) and ``resume`` continues from it. Ctrl-C stops at the end of a generation and
     returns the best individual so far, leaving a valid checkpoint.
     """
-    s = settings or _core.GaSettings()
+    s = settings or benchmark_settings(problem.dimension)
     if settings is None:
         s.population, s.generations, s.seed = population, generations, seed
     if max_seconds is not None:
@@ -92,9 +103,8 @@ def time_independence(vehicle: str, cycle: str, holds=(1, 2, 4, 8, 16), *, secon
     rows = []
     for hold in holds:
         problem = make(vehicle, cycle, hot_start=hot_start, hold_steps=hold)
-        s = _core.GaSettings()
+        s = benchmark_settings(problem.dimension)
         s.population, s.generations, s.seed, s.max_seconds = population, 10**7, seed, seconds_each
-        s.stall_generations = 0
         r = benchmark_optimize(problem, settings=s, progress=False)
         rows.append({"hold": hold, "genes": problem.dimension, "objective": r.objective,
                      "fuel_g": r.evaluation.fuel_kg * 1e3, "final_soc": r.evaluation.final_soc,

@@ -288,6 +288,11 @@ int optimize_bo(const Options& o, const Problem& problem) {
     s.population = o.population;
     s.generations = o.generations;
     s.seed = o.seed;
+    // About two mutated genes per child with a wide first step: children explore single time
+    // steps rather than blur the whole control sequence (as hevcpp.benchmark_settings).
+    s.mutation_rate = std::min(1.0, 2.0 / std::max(problem.dimension(), 1));
+    s.mutation_scale_start = 0.3;
+    s.stall_generations = 0;
     if (!o.checkpoint.empty()) {
         s.checkpoint_path = o.checkpoint;
         s.checkpoint_every = 25;
