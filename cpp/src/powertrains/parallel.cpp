@@ -448,34 +448,36 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h,
 
     if (from) *from = RunState{th_e, th_gb, batt, was_on, e_prev_end};
     Output o;
-    auto& a = o.result.audit;
-    a = fixed_audit_;
-    a.fuel_chemical = fuel_j;
-    a.battery_chemical = batt_chem_j;
-    a.not_supplied = not_supplied;
-    a.engine_losses = fuel_j - work_j;
-    a.auxiliaries = p_aux * dt * n;
-    a.speed_changes += engine_speed_j;
-    a.rotational += e_prev_end;  // the engine started from rest
-    a.clutch_slip = slip_j;
-    a.gearbox_losses = gb_j;
-    a.final_drive_losses = fd_j;
-    a.machine_losses = machine_j;
-    a.battery_losses = batt_loss_j;
-    a.friction_brakes = brake_j;
-    auto& t = o.result.totals;
-    t.fuel_kg = fuel_kg;
-    t.nox_kg = nox_kg;
-    t.distance_m = distance_;
-    t.duration_s = cycle_.duration();
-    t.required_energy_j = required_energy_;
-    t.not_supplied_j = not_supplied;
-    t.final_soc = batt.soc;
-    t.final_engine_temperature_k = th_e;
-    t.final_gearbox_temperature_k = th_gb;
-    finish_totals(t, e.density_kg_per_m3, co2_per_litre(e.fuel_type));
-    if (car_.plug_in && t.distance_km > 0)  // Eq. 4.4: net battery energy from the grid
-        t.co2_wtw_g_per_km += std::max(batt_chem_j, 0.0) / 3.6e6 * 400.0 / (0.93 * t.distance_km);
+    if constexpr (Full) {  // the evaluation path skips the audit and the totals
+        auto& a = o.result.audit;
+        a = fixed_audit_;
+        a.fuel_chemical = fuel_j;
+        a.battery_chemical = batt_chem_j;
+        a.not_supplied = not_supplied;
+        a.engine_losses = fuel_j - work_j;
+        a.auxiliaries = p_aux * dt * n;
+        a.speed_changes += engine_speed_j;
+        a.rotational += e_prev_end;  // the engine started from rest
+        a.clutch_slip = slip_j;
+        a.gearbox_losses = gb_j;
+        a.final_drive_losses = fd_j;
+        a.machine_losses = machine_j;
+        a.battery_losses = batt_loss_j;
+        a.friction_brakes = brake_j;
+        auto& t = o.result.totals;
+        t.fuel_kg = fuel_kg;
+        t.nox_kg = nox_kg;
+        t.distance_m = distance_;
+        t.duration_s = cycle_.duration();
+        t.required_energy_j = required_energy_;
+        t.not_supplied_j = not_supplied;
+        t.final_soc = batt.soc;
+        t.final_engine_temperature_k = th_e;
+        t.final_gearbox_temperature_k = th_gb;
+        finish_totals(t, e.density_kg_per_m3, co2_per_litre(e.fuel_type));
+        if (car_.plug_in && t.distance_km > 0)  // Eq. 4.4: net battery energy from the grid
+            t.co2_wtw_g_per_km += std::max(batt_chem_j, 0.0) / 3.6e6 * 400.0 / (0.93 * t.distance_km);
+    }
 
     auto& ev = o.evaluation;
     const auto& obj = options_.objective;
