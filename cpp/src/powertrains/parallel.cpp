@@ -38,19 +38,39 @@ double co2_per_litre(FuelType f) { return f == FuelType::diesel ? 2640.0 : 2340.
 struct VectorControl {
     const double* genes;
     const GenomeMap* genome;
-    double operator()(int k, double /*soc*/, double /*p_need*/) const {
-        return genes[genome->gene(k)];
-    }
+    double operator()(const ParallelNow& now) const { return genes[genome->gene(now.k)]; }
 };
+
+/// The engine's best hot points at speed w (SPEC §6.2–6.3): the highest fuel efficiency and the
+/// highest power per NOx rate, searched on the fuel map's torque nodes refined 4× up to full load.
+void best_points(const Engine& e, double w, ParallelProblem::Step& s) {
+    const Axis& torque = e.fuel.y();
+    const double t_max = e.max_torque(w);
+    for (int j = 0; j + 1 < torque.size(); ++j)
+        for (int q = 0; q < 4; ++q) {
+            const double t = std::min(torque[j] + 0.25 * q * (torque[j + 1] - torque[j]), t_max);
+            if (t <= 0) continue;
+            const double p = t * w, fuel = e.fuel(w, t), nox = e.nox(w, t);
+            if (fuel > 0 && p / (fuel * e.lhv_j_per_kg) > s.best_efficiency) {
+                s.best_efficiency = p / (fuel * e.lhv_j_per_kg);
+                s.best_power = p;
+            }
+            if (nox > 0 && p / nox > s.best_power_per_nox) {
+                s.best_power_per_nox = p / nox;
+                s.best_nox_power = p;
+            }
+        }
+}
 
 struct RuleControl {
     ParallelRule rule;
     double soc_target;
     double kinetic_soc;  ///< SOC that braking from 1 m/s² of v² would bring back (Eq. 3.28 with ε = 0.6)
     const std::vector<ParallelProblem::Step>* steps;
-    double operator()(int k, double soc, double p_need) const {
+    double operator()(const ParallelNow& now) const {
+        const double soc = now.soc, p_need = now.p_need;
         // Aim below the target by the SOC that braking from the present speed will bring back.
-        const double v = (*steps)[static_cast<std::size_t>(k)].v;
+        const double v = (*steps)[static_cast<std::size_t>(now.k)].v;
         const double aim = soc_target - kinetic_soc * v * v;
         if (p_need < rule.electric_below_w && soc > aim) return p_need;  // electric
         // negative: the engine charges; positive: the machine assists
@@ -164,6 +184,7 @@ void ParallelProblem::build() {
         s.e_start = 0.5 * e.inertia * we0 * we0;
         s.e_end = 0.5 * e.inertia * we1 * we1;
         s.p_engine_inertia = (s.e_end - s.e_start) / dt;
+        best_points(e, s.w_e, s);
 
         if (s.kind == Kind::traction) {
             // Bounds: generate at most the machine's limit, motor at most its limit and never
@@ -226,12 +247,11 @@ RuleControl make_rule(const ParallelRule& rule, double soc_target, const Paralle
 
 double ParallelProblem::stage(int k, double soc, double control, double& soc_next) const {
     if (!options_.quasi_static) throw InputError("options", "quasi_static", "stages need the quasi-static model");
-    RunState st{car_.drivetrain.engine.warmup.warm_temperature_k, car_.drivetrain.gearbox.theta_2, {}, false, 0.0};
+    RunState st = initial_state();
     st.battery.soc = soc;
-    st.battery.temperature = options_.sim.ambient_k;
     struct Constant {
         double u;
-        double operator()(int, double, double) const { return u; }
+        double operator()(const ParallelNow&) const { return u; }
     };
     const auto o = run<Constant, false, false>(Constant{control}, nullptr, &st, k, k + 1);
     soc_next = st.battery.soc;
@@ -246,6 +266,42 @@ double ParallelProblem::terminal_cost(double soc) const {
     return obj.soc_weight * std::max(0.0, std::abs(soc - soc_target_) - obj.soc_tolerance);
 }
 
+ParallelProblem::State ParallelProblem::initial_state() const {
+    const auto& d = car_.drivetrain;
+    const bool hot = options_.sim.hot_start || options_.quasi_static;
+    const double amb = options_.sim.ambient_k;
+    State st{hot ? d.engine.warmup.warm_temperature_k : amb, hot ? d.gearbox.theta_2 : amb, {}, false, 0.0};
+    st.battery.soc = soc_start_;
+    st.battery.temperature = amb;
+    return st;
+}
+
+namespace {
+/// A law behind the kernel's control interface: one virtual call per traction step, which is
+/// small beside what a strategy weighs there.
+struct LawControl {
+    ParallelLaw* law;
+    const ParallelProblem* problem;
+    double operator()(const ParallelNow& now) const { return law->control(*problem, now); }
+};
+}  // namespace
+
+Evaluation ParallelProblem::evaluate_law(ParallelLaw& law) const {
+    return run<LawControl, false, false>(LawControl{&law, this}, nullptr).evaluation;
+}
+
+Evaluation ParallelProblem::evaluate_law(ParallelLaw& law, State& state, int k0, int k1) const {
+    if (k0 < 0 || k1 < k0 || k1 > steps()) throw InputError("evaluate_law", "k0, k1", "must satisfy 0 <= k0 <= k1 <= steps");
+    return run<LawControl, false, false>(LawControl{&law, this}, nullptr, &state, k0, k1).evaluation;
+}
+
+Result ParallelProblem::simulate_law(ParallelLaw& law, History& h, Evaluation* ev) const {
+    h.resize(steps_.size());
+    auto o = run<LawControl, true, true>(LawControl{&law, this}, &h);
+    if (ev) *ev = o.evaluation;
+    return o.result;
+}
+
 Evaluation ParallelProblem::evaluate_rule(const ParallelRule& rule) const {
     return run<RuleControl, false, false>(make_rule(rule, soc_target_, car_, steps_), nullptr).evaluation;
 }
@@ -257,13 +313,120 @@ Result ParallelProblem::simulate_rule(const ParallelRule& rule, History& h, Eval
     return o.result;
 }
 
+struct ParallelProblem::EngineOut {
+    double p_ice = 0, torque = 0, fuel = 0, nox = 0;
+    double short_w = 0;  ///< power the engine could not give [W]
+    double p_slip = 0;   ///< clutch-1 slip loss [W]
+    bool on = false;
+};
+
+[[gnu::always_inline]] inline double ParallelProblem::machine_electric(const Step& s, double p) const {
+    const auto& m = car_.machine;
+    const double t = p * s.inv_w_m;
+    const double eta = m.efficiency.at(s.machine_speed_pos, m.efficiency.y().locate(t, OutOfRange::clamp));
+    return p >= 0 ? p / eta : p * eta;
+}
+
+/// Scales the machine's power into the battery's limits (its efficiency barely moves); returns
+/// the power cut [W].
+[[gnu::always_inline]] inline double ParallelProblem::fit_battery(const Step& s, const PackKernel::Point& lim,
+                                                                  double& p_em, double& p_el) const {
+    const double p_aux = car_.drivetrain.auxiliary_power;
+    double cut = 0;
+    for (int it = 0; it < 2; ++it) {
+        const double p_batt = p_el + p_aux;
+        double limit_el;
+        if (p_batt > lim.discharge) limit_el = lim.discharge - p_aux;
+        else if (p_batt < -lim.charge) limit_el = -lim.charge - p_aux;
+        else break;
+        const double scaled = (p_el != 0 && limit_el * p_el > 0) ? p_em * (limit_el / p_el) * 0.999 : 0.0;
+        cut += std::abs(p_em - scaled);
+        p_em = scaled;
+        p_el = machine_electric(s, p_em);
+    }
+    return cut;
+}
+
+/// The engine giving `p_clutch` to clutch 1 at a traction step (started if it was off).
+[[gnu::always_inline]] inline ParallelProblem::EngineOut ParallelProblem::engine_step(const Step& s, double p_clutch, double th_e,
+                                                                                      bool was_on, double e_prev_end) const {
+    EngineOut o;
+    if (!s.engine_allowed) {
+        o.short_w = p_clutch;  // nothing can give it
+        return o;
+    }
+    const auto& e = car_.drivetrain.engine;
+    const bool qs = options_.quasi_static;
+    o.on = true;
+    const double spin = qs ? 0.0 : was_on ? std::max(0.0, s.e_start - e_prev_end) : s.e_start;
+    o.p_slip = s.slip ? p_clutch * (s.slip_ratio - 1.0) : 0.0;
+    const double p_ice = p_clutch + o.p_slip + (qs ? 0.0 : s.p_engine_inertia) + spin / cycle_.dt;
+    double torque = p_ice * s.inv_w_e;
+    if (torque > s.t_max) {
+        o.short_w = (torque - s.t_max) * s.w_e;
+        torque = s.t_max;
+    }
+    const double fr = th_e < e.warmup.warm_temperature_k
+                          ? s.t_fr_extra * friction_factor_.at(friction_factor_.axis().locate(th_e, OutOfRange::clamp))
+                          : 0.0;
+    if (torque > s.t_mot - fr) {
+        const auto fn = e.fuel_nox.at(s.engine_speed_pos, e.fuel.y().locate(torque + fr, OutOfRange::clamp));
+        o.fuel = std::max(0.0, fn[0]);
+        o.nox = std::max(0.0, fn[1]);
+    }
+    o.torque = torque;
+    o.p_ice = torque * s.w_e;
+    return o;
+}
+
+namespace {
+/// The machine power a traction step applies for an asked one: clamped to the bounds; at or above
+/// the demand (or at the upper bound where it is the demand) electric-only. `cut`: |asked − clamped|.
+[[gnu::always_inline]] inline double applied_machine_power(const ParallelProblem::Step& s, double p_need, double asked,
+                                                           double& cut) {
+    const double clamped = std::clamp(asked, s.lo, std::max(s.hi, s.lo));
+    cut = std::abs(asked - clamped);
+    // The gearbox's temperature moves the demand a little within the run, hence the second test.
+    const bool electric = clamped >= p_need || (s.hi_is_demand && clamped >= s.hi);
+    return s.engine_allowed && !electric ? clamped : std::min(p_need, s.t_motor * s.w_m);
+}
+
+/// A running engine is needed when clutch 1 must carry more than rounding.
+inline bool engine_needed(double p_clutch, double p_need) { return p_clutch > 1e-9 * std::abs(p_need) + 1e-12; }
+}  // namespace
+
+ParallelCandidate ParallelProblem::candidate(const ParallelNow& now, double p_em) const {
+    if (now.k < 0 || now.k >= steps()) throw InputError("candidate", "k", "must be a step of the cycle");
+    const Step& s = steps_[static_cast<std::size_t>(now.k)];
+    if (s.kind != Kind::traction) throw InputError("candidate", "k", "must be a traction step");
+    ParallelCandidate c;
+    double cut = 0;
+    c.p_em = applied_machine_power(s, now.p_need, p_em, cut);
+    c.p_el = machine_electric(s, c.p_em);
+    fit_battery(s, now.battery, c.p_em, c.p_el);
+    const double p_clutch = now.p_need - c.p_em;
+    if (engine_needed(p_clutch, now.p_need)) {
+        const auto eo = engine_step(s, p_clutch, now.engine_temperature, now.engine_was_on, now.engine_energy);
+        c.engine_on = eo.on;
+        c.p_ice = eo.p_ice;
+        c.fuel = eo.fuel;
+        c.nox = eo.nox;
+        c.not_supplied = eo.short_w;
+    }
+    c.p_batt = c.p_el + car_.drivetrain.auxiliary_power;
+    bool feasible = true;
+    double p = c.p_batt;
+    const double i = PackKernel::current(now.battery, now.v_ct, p, feasible);
+    if (!feasible) c.not_supplied += c.p_batt - p;
+    c.p_chem = now.battery.ocv * i;
+    return c;
+}
+
 template <class Control, bool Full, bool Record>
 ParallelProblem::Output ParallelProblem::run(const Control& control, History* h, RunState* from, int k0, int k1) const {
     const auto& d = car_.drivetrain;
     const auto& e = d.engine;
-    const auto& m = car_.machine;
     const double dt = cycle_.dt;
-    const double inv_dt = 1.0 / dt;
     const double eps_fd = d.final_drive_efficiency;
     const double lhv = e.lhv_j_per_kg;
     const double amb = options_.sim.ambient_k;
@@ -273,27 +436,15 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h,
     const double th_warm = e.warmup.warm_temperature_k;
     const double p_aux = d.auxiliary_power;
     const double regen = car_.regen_share;
-    const Axis& engine_torque_axis = e.fuel.y();
-    const Axis& machine_torque_axis = m.efficiency.y();
 
     // Quasi-static: hot engine and gearbox held, battery at ambient with the RC pair at rest, no
     // engine inertia: the model dynamic programming solves, with SOC the only state.
     const bool qs = options_.quasi_static;
-    const bool hot = options_.sim.hot_start || qs;
-    double th_e = hot ? th_warm : amb;
-    double th_gb = hot ? d.gearbox.theta_2 : amb;
-    Battery::State batt;
-    batt.soc = soc_start_;
-    batt.temperature = amb;
-    bool was_on = false;
-    double e_prev_end = 0;
-    if (from) {
-        th_e = from->engine_temperature;
-        th_gb = from->gearbox_temperature;
-        batt = from->battery;
-        was_on = from->engine_on;
-        e_prev_end = from->engine_energy;
-    }
+    RunState st = from ? *from : initial_state();
+    double th_e = st.engine_temperature, th_gb = st.gearbox_temperature;
+    Battery::State batt = st.battery;
+    bool was_on = st.engine_on;
+    double e_prev_end = st.engine_energy;
     double fuel_kg = 0, nox_kg = 0, fuel_j = 0, work_j = 0, not_supplied = 0, saturated = 0;
     double gb_j = 0, fd_j = 0, slip_j = 0, brake_j = 0, machine_j = 0, batt_chem_j = 0, batt_loss_j = 0,
            engine_speed_j = 0;
@@ -310,65 +461,32 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h,
             const double p_mesh_req = s.p_gear >= 0 ? s.p_gear / eps : s.p_gear * eps;
             const double p_need = p_mesh_req + s.p_in_inertia;  // power at the machine's shaft
             // The machine's power as asked, then its torque and the battery's limits.
-            double asked;
             if (s.kind == Kind::traction) {
-                asked = s.engine_allowed ? control(k, batt.soc, p_need) : p_need;
-                const double clamped = std::clamp(asked, s.lo, std::max(s.hi, s.lo));
-                saturated += std::abs(asked - clamped) * dt;
-                asked = clamped;
-                // At or above the demand is electric-only; so is the upper bound where it is the demand
-                // (the gearbox's temperature moves the demand a little within the run).
-                const bool electric = asked >= p_need || (s.hi_is_demand && asked >= s.hi);
-                p_em = s.engine_allowed && !electric ? asked : std::min(p_need, s.t_motor * s.w_m);
+                const double asked =
+                    s.engine_allowed ? control(ParallelNow{k, batt.soc, p_need, th_e, batt.v_ct, was_on, e_prev_end, lim})
+                                     : p_need;
+                double cut;
+                p_em = applied_machine_power(s, p_need, asked, cut);
+                saturated += cut * dt;
             } else {
                 p_em = p_need < 0 ? std::max(regen * p_need, -s.t_generator * s.w_m) : std::min(p_need, s.t_motor * s.w_m);
             }
-            auto electric = [&](double p) {
-                const double t = p * s.inv_w_m;
-                const double eta = m.efficiency.at(s.machine_speed_pos, machine_torque_axis.locate(t, OutOfRange::clamp));
-                return p >= 0 ? p / eta : p * eta;
-            };
-            p_el = electric(p_em);
-            // Battery limits: scale the machine's power into them (its efficiency barely moves).
-            for (int it = 0; it < 2; ++it) {
-                const double p_batt = p_el + p_aux;
-                double limit_el;
-                if (p_batt > lim.discharge) limit_el = lim.discharge - p_aux;
-                else if (p_batt < -lim.charge) limit_el = -lim.charge - p_aux;
-                else break;
-                const double scaled = (p_el != 0 && limit_el * p_el > 0) ? p_em * (limit_el / p_el) * 0.999 : 0.0;
-                if (s.kind == Kind::traction) saturated += std::abs(p_em - scaled) * dt;
-                p_em = scaled;
-                p_el = electric(p_em);
-            }
+            p_el = machine_electric(s, p_em);
+            const double cut = fit_battery(s, lim, p_em, p_el);
             if (s.kind == Kind::traction) {
+                saturated += cut * dt;
                 const double p_clutch = p_need - p_em;
-                if (p_clutch > 1e-9 * std::abs(p_need) + 1e-12) {
-                    if (s.engine_allowed) {
-                        on = true;
-                        const double spin = qs ? 0.0 : was_on ? std::max(0.0, s.e_start - e_prev_end) : s.e_start;
-                        if constexpr (Full)
-                            if (!qs) engine_speed_j += was_on ? std::max(0.0, e_prev_end - s.e_start) : 0.0;
-                        const double p_slip = s.slip ? p_clutch * (s.slip_ratio - 1.0) : 0.0;
-                        p_ice = p_clutch + p_slip + (qs ? 0.0 : s.p_engine_inertia) + spin * inv_dt;
-                        if constexpr (Full) slip_j += p_slip * dt;
-                        const double t_req = p_ice * s.inv_w_e;
-                        torque = t_req;
-                        if (torque > s.t_max) {
-                            not_supplied += (torque - s.t_max) * s.w_e * dt;
-                            torque = s.t_max;
-                        }
-                        const double fr = th_e < th_warm ? s.t_fr_extra * friction_factor_.at(friction_factor_.axis().locate(th_e, OutOfRange::clamp)) : 0.0;
-                        if (torque > s.t_mot - fr) {
-                            const AxisPos tp = engine_torque_axis.locate(torque + fr, OutOfRange::clamp);
-                            const auto fn = e.fuel_nox.at(s.engine_speed_pos, tp);
-                            fuel = std::max(0.0, fn[0]);
-                            nox = std::max(0.0, fn[1]);
-                        }
-                        p_ice = torque * s.w_e;
-                    } else {
-                        not_supplied += p_clutch * dt;  // nothing can give it
-                    }
+                if (engine_needed(p_clutch, p_need)) {
+                    const auto eo = engine_step(s, p_clutch, th_e, was_on, e_prev_end);
+                    on = eo.on;
+                    if constexpr (Full)
+                        if (on && !qs) engine_speed_j += was_on ? std::max(0.0, e_prev_end - s.e_start) : 0.0;
+                    if constexpr (Full) slip_j += eo.p_slip * dt;
+                    not_supplied += eo.short_w * dt;
+                    p_ice = eo.p_ice;
+                    torque = eo.torque;
+                    fuel = eo.fuel;
+                    nox = eo.nox;
                 }
                 p_gb_loss = std::abs(p_mesh_req - s.p_gear);
                 if constexpr (Full) fd_j += std::abs(s.p_gear - s.p_wheel) * dt;

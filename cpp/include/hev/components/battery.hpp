@@ -108,6 +108,9 @@ public:
     /// `out.feasible`); fills current, OCV, chemical power and heat.
     void advance(Battery::State& s, const Point& p, double power, Battery::Step& out) const noexcept;
     void advance(Battery::State& s, double power, Battery::Step& out) const noexcept { advance(s, at(s), power, out); }
+    /// Current [A] for terminal power P at the circuit `p` with RC voltage `v_ct`. Beyond the
+    /// circuit's limit `power` is clipped to it and `feasible` set false.
+    static double current(const Point& p, double v_ct, double& power, bool& feasible) noexcept;
 
 private:
     double dt_, ambient_;
@@ -146,16 +149,21 @@ inline PackKernel::Point PackKernel::at(const Battery::State& s) const noexcept 
     return p;
 }
 
-inline void PackKernel::advance(Battery::State& s, const Point& p, double power, Battery::Step& out) const noexcept {
-    const double e = p.ocv - s.v_ct;
+inline double PackKernel::current(const Point& p, double v_ct, double& power, bool& feasible) noexcept {
+    const double e = p.ocv - v_ct;
     double disc = e * e - 4.0 * p.r_ohm * power;
-    out.feasible = disc >= 0;
-    if (!out.feasible) {
+    feasible = disc >= 0;
+    if (!feasible) {
         power = e * e / (4.0 * p.r_ohm);
         disc = 0;
     }
     // The small root of R·i² − e·i + P = 0 in its cancellation-free form.
-    const double i = 2.0 * power / (e + std::sqrt(disc));
+    return 2.0 * power / (e + std::sqrt(disc));
+}
+
+inline void PackKernel::advance(Battery::State& s, const Point& p, double power, Battery::Step& out) const noexcept {
+    const double e = p.ocv - s.v_ct;
+    const double i = current(p, s.v_ct, power, out.feasible);
     const double v_inf = i * p.r_ct;
     const double v_end = v_inf + (s.v_ct - v_inf) * p.decay;
     const double v_mean = 0.5 * (s.v_ct + v_end);

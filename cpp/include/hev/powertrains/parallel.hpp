@@ -46,6 +46,42 @@ struct ParallelRule {
     double max_shift_w = 10000;         ///< load-shift magnitude limit [W]
 };
 
+class ParallelProblem;
+
+/// What a real-time strategy knows at a traction step before it decides (SPEC §6.2–6.4).
+struct ParallelNow {
+    int k = 0;                       ///< step
+    double soc = 0;
+    double p_need = 0;               ///< power the gearbox input asks for at the machine's shaft [W]
+    double engine_temperature = 0;   ///< θ_ICE [K]
+    double v_ct = 0;                 ///< battery RC-pair voltage [V]
+    bool engine_was_on = false;
+    double engine_energy = 0;        ///< engine rotational energy at the end of the last step [J]
+    PackKernel::Point battery;       ///< the pack's circuit and power limits now
+};
+
+/// What one machine power at a traction step would give: the kernel's own arithmetic, no state
+/// changed. Strategies compare candidates with it.
+struct ParallelCandidate {
+    double p_em = 0;                 ///< machine power as applied (saturated) [W]
+    double p_el = 0;                 ///< its electric power [W]
+    double p_batt = 0;               ///< battery terminal power, auxiliaries included [W]
+    double p_chem = 0;               ///< battery chemical power V_oc·i [W]
+    double p_ice = 0;                ///< engine brake power [W]
+    double fuel = 0, nox = 0;        ///< [kg/s]
+    double not_supplied = 0;         ///< power the powertrain cannot give [W]
+    bool engine_on = false;
+};
+
+/// A real-time control law for the parallel hybrid (hev/strategies/): the machine power of each
+/// traction step from what a controller knows then. One object per run, as it may carry state
+/// (an integrator, a charge-depleting latch).
+class ParallelLaw {
+public:
+    virtual ~ParallelLaw() = default;
+    virtual double control(const ParallelProblem& problem, const ParallelNow& now) = 0;
+};
+
 class ParallelProblem {
 public:
     ParallelProblem(ParallelCar car, Cycle cycle, HybridOptions options = {});
@@ -75,6 +111,25 @@ public:
     double stage(int k, double soc, double control, double& soc_next) const;
     /// The SOC term of Eq. 3.16 at the end of the cycle.
     double terminal_cost(double soc) const;
+
+    /// The states carried from step to step.
+    struct State {
+        double engine_temperature, gearbox_temperature;
+        Battery::State battery;
+        bool engine_on;
+        double engine_energy;
+    };
+    /// The state at the start of the cycle (hot or cold as the options say).
+    State initial_state() const;
+
+    /// A real-time strategy over the cycle: J and its parts, or the full result and history.
+    Evaluation evaluate_law(ParallelLaw& law) const;
+    Result simulate_law(ParallelLaw& law, History& history, Evaluation* evaluation = nullptr) const;
+    /// Steps [k0, k1) from `state`, which is left at the state after them (on-road
+    /// recalibration runs the rest of a cycle from where the car is).
+    Evaluation evaluate_law(ParallelLaw& law, State& state, int k0, int k1) const;
+    /// Applying machine power `p_em` (clamped to the step's bounds) at traction step now.k.
+    ParallelCandidate candidate(const ParallelNow& now, double p_em) const;
 
     Evaluation evaluate_rule(const ParallelRule& rule = {}) const;
     Result simulate_rule(const ParallelRule& rule, History& history, Evaluation* evaluation = nullptr) const;
@@ -107,24 +162,28 @@ public:
         // control bounds [W]
         double lo = 0, hi = 0;
         bool hi_is_demand = false;       ///< hi is the demand itself: asking for hi means electric-only
+        // the engine's best points at w_e, hot (strategies, Eq. 3.18b, 3.22b, 3.27, 4.5)
+        double best_efficiency = 0;      ///< ε_max(ω): the highest P_ICE/(Q_HV·ṁ_fuel)
+        double best_power = 0;           ///< P_ICE there: the optimal operating line [W]
+        double best_power_per_nox = 0;   ///< the highest P_ICE/ṁ_NOx [J/kg]
+        double best_nox_power = 0;       ///< P_ICE there (minimum BSNOx) [W]
     };
     const std::vector<Step>& demand() const { return steps_; }
 
 private:
     struct Output;
-    /// The states carried from step to step.
-    struct RunState {
-        double engine_temperature, gearbox_temperature;
-        Battery::State battery;
-        bool engine_on;
-        double engine_energy;
-    };
+    struct EngineOut;
+    using RunState = State;
     /// Full: the energy audit too; Record: the time history too. With `from`, steps [k0, k1)
     /// start from that state and leave the final state in it.
     template <class Control, bool Full, bool Record>
     Output run(const Control& control, History* history, RunState* from = nullptr, int k0 = 0, int k1 = -1) const;
     void build();
     void check(std::span<const double> controls) const;
+    // One traction step's physics, shared by the kernel and candidate().
+    double machine_electric(const Step& s, double p_em) const;
+    double fit_battery(const Step& s, const PackKernel::Point& lim, double& p_em, double& p_el) const;
+    EngineOut engine_step(const Step& s, double p_clutch, double th_e, bool was_on, double e_prev_end) const;
 
     ParallelCar car_;
     Cycle cycle_;
