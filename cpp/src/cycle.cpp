@@ -1,8 +1,11 @@
 #include "hev/cycle.hpp"
 
+#include <algorithm>
+#include <array>
 #include <charconv>
 #include <cmath>
 #include <fstream>
+#include <random>
 #include <sstream>
 
 #include "hev/errors.hpp"
@@ -127,6 +130,99 @@ double Cycle::distance() const {
     double d = 0;
     for (int k = 0; k < steps(); ++k) d += step_speed(k) * dt;
     return d;
+}
+
+namespace {
+
+// The generator of achieved cycles draws from std::mt19937_64, whose sequence the standard
+// fixes, through its own transforms: std::*_distribution outputs are implementation-defined.
+
+/// Uniform in (0, 1) from the top 53 bits.
+double uniform(std::mt19937_64& g) { return (static_cast<double>(g() >> 11) + 0.5) * 0x1p-53; }
+
+/// Standard normal by Box–Muller, cosine branch only.
+double normal(std::mt19937_64& g) {
+    const double u1 = uniform(g), u2 = uniform(g);
+    return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * units::pi * u2);
+}
+
+/// Reference time τ(t) = ∫₀ᵗ r for the pace r(t) = 1 + amplitude·mean_j sin(2πt/P_j + φ_j):
+/// smooth, within 1 ± amplitude, integrated exactly.
+struct Warp {
+    double amplitude = 0;
+    std::array<double, 3> period{}, phase{};
+
+    double operator()(double t) const {
+        double sum = 0;
+        for (std::size_t j = 0; j < period.size(); ++j)
+            sum += period[j] / (2.0 * units::pi) *
+                   (std::cos(phase[j]) - std::cos(2.0 * units::pi * t / period[j] + phase[j]));
+        return t + amplitude * sum / static_cast<double>(period.size());
+    }
+};
+
+/// Per-sample values interpolated linearly at time `tau` (between two zeros: exactly zero).
+double at(const std::vector<double>& v, double dt, double tau) {
+    const auto i = std::min(static_cast<std::size_t>(tau / dt), v.size() - 2);
+    const double f = tau / dt - static_cast<double>(i);
+    return v[i] + f * (v[i + 1] - v[i]);
+}
+
+/// Lowers speeds until no step rises or falls by more than `dv`; only lowering, so zeros stay.
+void limit_steps(std::vector<double>& v, double dv) {
+    for (std::size_t k = 1; k < v.size(); ++k) v[k] = std::min(v[k], v[k - 1] + dv);
+    for (std::size_t k = v.size() - 1; k-- > 0;) v[k] = std::min(v[k], v[k + 1] + dv);
+}
+
+void check(const AchievedCycleOptions& o) {
+    const char* where = "achieved_cycle";
+    // r ≥ 0.5 keeps time running forward and no phase stretched beyond twice its length.
+    if (!(o.time_warp >= 0 && o.time_warp < 0.5)) throw InputError(where, "time_warp", "must be within [0, 0.5)");
+    if (!(o.warp_period_s > 0 && std::isfinite(o.warp_period_s)))
+        throw InputError(where, "warp_period_s", "must be finite and > 0");
+    if (!(o.speed_noise_kmh >= 0 && std::isfinite(o.speed_noise_kmh)))
+        throw InputError(where, "speed_noise_kmh", "must be finite and >= 0");
+    if (!(o.noise_period_s > 0 && std::isfinite(o.noise_period_s)))
+        throw InputError(where, "noise_period_s", "must be finite and > 0");
+}
+
+}  // namespace
+
+Cycle achieved_cycle(const Cycle& reference, const AchievedCycleOptions& options) {
+    check(options);
+    const Cycle& ref = reference;
+    if (ref.samples() < 2 || ref.grade.size() != ref.speed.size())
+        throw InputError(ref.name, "(cycle)", "needs at least two samples and one grade per sample");
+    std::mt19937_64 gen(options.seed);
+    Warp warp{options.time_warp, {}, {}};
+    for (std::size_t j = 0; j < warp.period.size(); ++j) {
+        warp.period[j] = options.warp_period_s * (0.5 + uniform(gen));
+        warp.phase[j] = 2.0 * units::pi * uniform(gen);
+    }
+    // Sample k (t = k·dt) shows the reference at τ(t) until τ reaches its end, which is the last.
+    std::vector<double> speed, grade;
+    for (int k = 0;; ++k) {
+        const double tau = warp(k * ref.dt);
+        if (tau >= ref.duration()) break;
+        speed.push_back(at(ref.speed, ref.dt, tau));
+        grade.push_back(at(ref.grade, ref.dt, tau));
+    }
+    speed.push_back(ref.speed.back());
+    grade.push_back(ref.grade.back());
+    // AR(1) noise of stationary deviation σ, drawn at every sample so that the sequence does not
+    // depend on where the stops fall; added only while moving, never to the first and last, and
+    // floored at half the speed so that it cannot stop a car the reference has moving.
+    const double a = std::exp(-ref.dt / options.noise_period_s);
+    const double sigma = units::kmh_to_m_s(options.speed_noise_kmh);
+    double noise = sigma * normal(gen);
+    for (std::size_t k = 1; k + 1 < speed.size(); ++k) {
+        noise = a * noise + std::sqrt(1.0 - a * a) * sigma * normal(gen);
+        if (speed[k] > 0) speed[k] = std::max(0.5 * speed[k], speed[k] + noise);
+    }
+    // A hair inside the loaders' limit, so that rounding cannot cross it.
+    limit_steps(speed, 0.999 * max_cycle_acceleration * ref.dt);
+    return Cycle::from_speeds(ref.name + "-achieved-" + std::to_string(options.seed), ref.dt, std::move(speed),
+                              std::move(grade));
 }
 
 }  // namespace hev

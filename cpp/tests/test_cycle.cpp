@@ -1,9 +1,11 @@
-// Cycle files: shipped cycles load, bad files are rejected naming file, line and rule.
+// Cycle files: shipped cycles load, bad files are rejected naming file, line and rule; achieved
+// cycles (SPEC §6.5) are reproducible, stay close to their reference and can be followed.
 #include <doctest/doctest.h>
 
 #include "hev/cycle.hpp"
 #include "hev/errors.hpp"
 #include "hev/units.hpp"
+#include <algorithm>
 #include <cmath>
 #include "test_util.hpp"
 
@@ -50,4 +52,79 @@ TEST_CASE("bad cycle files name the file, the line and the rule") {
     fails("grade.csv", "time_s,speed_kmh,grade_pct\n0,0,0\n1,1,45\n", "within ±30 %");
     CHECK_THROWS_WITH_AS(Cycle::load(test::temp_dir() / "missing.csv"), doctest::Contains("cannot be opened"),
                          InputError);
+}
+
+namespace {
+/// Maximal runs of zero speed at least `min_samples` long.
+int stops(const Cycle& c, int min_samples) {
+    int n = 0, run = 0;
+    for (int k = 0; k <= c.samples(); ++k) {
+        if (k < c.samples() && c.speed[static_cast<std::size_t>(k)] == 0) {
+            ++run;
+            continue;
+        }
+        n += run >= min_samples;
+        run = 0;
+    }
+    return n;
+}
+
+double steepest(const Cycle& c) {
+    double a = 0;
+    for (int k = 0; k < c.steps(); ++k) a = std::max(a, std::abs(c.step_acceleration(k)));
+    return a;
+}
+}  // namespace
+
+TEST_CASE("achieved cycle: deterministic, close to the reference, a followable trace") {
+    const auto ref = Cycle::load(test::source("cycles/nedc.csv"));
+    const auto a = achieved_cycle(ref);
+    CHECK(a.name == "nedc-achieved-1");
+    CHECK(a.dt == ref.dt);
+    CHECK(a.speed == achieved_cycle(ref).speed);
+    AchievedCycleOptions other;
+    other.seed = 2;
+    CHECK(achieved_cycle(ref, other).speed != a.speed);
+    CHECK(a.gear.empty());
+    CHECK(a.distance() == Approx(ref.distance()).epsilon(0.15));
+    CHECK(std::abs(a.duration() - ref.duration()) <= 0.15 * ref.duration());
+    CHECK(a.speed.front() == 0);
+    CHECK(a.speed.back() == 0);
+    CHECK(steepest(a) <= max_cycle_acceleration);
+    // Every reference stop (NEDC: 14, the first and last included, none shorter than 3 s) stays
+    // a stretch of exactly zero speed, and the noise stops the car nowhere else.
+    CHECK(stops(ref, 1) == 14);
+    CHECK(stops(ref, 3) == 14);
+    CHECK(stops(a, 1) == 14);
+    CHECK(stops(achieved_cycle(ref, other), 1) == 14);
+}
+
+TEST_CASE("achieved cycle: without warp and noise it is the reference, with them grade follows") {
+    const auto ref = Cycle::from_speeds("hill", 1.0, {0, 2, 4, 4, 4, 2, 0}, {0, 0.01, 0.02, 0.03, 0.02, 0.01, 0});
+    AchievedCycleOptions none;
+    none.time_warp = 0;
+    none.speed_noise_kmh = 0;
+    const auto same = achieved_cycle(ref, none);
+    CHECK(same.speed == ref.speed);
+    CHECK(same.grade == ref.grade);
+    const auto warped = achieved_cycle(ref, {7, 0.3, 4, 0, 5});
+    CHECK(*std::max_element(warped.grade.begin(), warped.grade.end()) == Approx(0.03).epsilon(0.2));
+    CHECK(warped.speed != ref.speed);
+    // Steps steeper than a car can follow come out limited, not rejected.
+    const auto steep = achieved_cycle(Cycle::from_speeds("steep", 1.0, {0, 9.9, 9.9, 0}), {3, 0.4, 2, 5, 1});
+    CHECK(steepest(steep) <= max_cycle_acceleration);
+    CHECK(steepest(steep) > 0.95 * max_cycle_acceleration);
+}
+
+TEST_CASE("achieved cycle: bad options name the field and the rule") {
+    const auto ref = Cycle::from_speeds("r", 1.0, {0, 1, 0});
+    auto fails = [&](AchievedCycleOptions o, const char* rule) {
+        CHECK_THROWS_WITH_AS(achieved_cycle(ref, o), doctest::Contains(rule), InputError);
+    };
+    fails({1, -0.1, 120, 1.5, 5}, "achieved_cycle: time_warp: must be within [0, 0.5)");
+    fails({1, 0.5, 120, 1.5, 5}, "achieved_cycle: time_warp: must be within [0, 0.5)");
+    fails({1, 0.08, 0, 1.5, 5}, "achieved_cycle: warp_period_s: must be finite and > 0");
+    fails({1, 0.08, 120, -1, 5}, "achieved_cycle: speed_noise_kmh: must be finite and >= 0");
+    fails({1, 0.08, 120, 1.5, 0}, "achieved_cycle: noise_period_s: must be finite and > 0");
+    fails({1, 0.08, 120, std::nan(""), 5}, "speed_noise_kmh");
 }

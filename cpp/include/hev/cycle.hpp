@@ -3,6 +3,7 @@
 //
 // A step k runs from sample k to k + 1; its speed is the mean of the two samples and its
 // acceleration their difference over dt (SPEC §1).
+#include <cstdint>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -33,5 +34,24 @@ struct Cycle {
 
 /// Largest acceleration magnitude a car can follow [m/s²]; steeper steps are input errors.
 inline constexpr double max_cycle_acceleration = 10.0;
+
+/// How an achieved cycle departs from its reference (SPEC §6.5); all ≥ 0, periods > 0.
+struct AchievedCycleOptions {
+    std::uint64_t seed = 1;
+    double time_warp = 0.08;        ///< largest relative stretch or compression of time, < 0.5
+    double warp_period_s = 120;     ///< typical period of the (smooth) warp [s]
+    double speed_noise_kmh = 1.5;   ///< standard deviation of the speed noise while moving [km/h]
+    double noise_period_s = 5;      ///< correlation time of the speed noise [s]
+};
+
+/// \brief A driven version of `reference` (the prediction the strategy was tuned on): the same
+/// speed profile run at a smoothly varying pace, plus correlated speed noise while moving.
+/// Standstills stay exactly zero and the noise adds none; the first and last samples and the
+/// step are the reference's; the acceleration stays within max_cycle_acceleration (steeper
+/// steps are lowered); grade follows the same warp; the gear column is dropped. Named
+/// `<reference>-achieved-<seed>`, deterministic from the seed (std::mt19937_64 with its own
+/// uniform and normal transforms); docs/models.md gives the exact recipe. Bad options throw
+/// InputError.
+Cycle achieved_cycle(const Cycle& reference, const AchievedCycleOptions& options = {});
 
 }  // namespace hev
