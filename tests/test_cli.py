@@ -115,5 +115,8 @@ def test_optimize_dp_json():
     bo = json.loads(hevsim("optimize", "bo", "--vehicle", "parallel-ci", "--cycle", "artemis-urban", "--hot-start",
                            "--quasi-static", "--population", "20", "--generations", "5", "--json").stdout)
     assert j["objective"] < bo["objective"]
-    series = hevsim("optimize", "dp", "--vehicle", "series-ci", "--cycle", "nedc")
-    assert series.returncode == 1 and "parallel hybrid" in series.stderr
+    series = json.loads(hevsim("optimize", "dp", "--vehicle", "series-ci", "--cycle", "nedc", "--soc-points", "201",
+                               "--control-points", "31", "--json").stdout)
+    assert abs(series["final_soc"] - series["soc_start"]) < 0.01
+    conv = hevsim("optimize", "dp", "--vehicle", "conventional-ci", "--cycle", "nedc")
+    assert conv.returncode == 1 and "needs a hybrid" in conv.stderr

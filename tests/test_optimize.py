@@ -116,3 +116,25 @@ def test_nlopt_global_method_and_bad_name():
     assert np.isfinite(evaluation.objective) and r.evaluations <= 2001
     with pytest.raises(ValueError, match="unknown NLopt algorithm"):
         hevcpp.nlopt_optimize(problem, algorithm="LN_NOPE")
+
+
+def test_dp_solves_the_series_hybrid_over_engine_speeds():
+    # series_problem() has no quasi_static switch: the problem is built from its options.
+    options = hevcpp.HybridOptions()
+    options.quasi_static = True
+    options.sim = hevcpp.SimOptions(hot_start=True)
+    problem = hevcpp.SeriesProblem(hevcpp.load_vehicle("series-ci"), hevcpp.load_cycle("nedc"), options)
+    s = hevcpp.DpSettings()
+    s.soc_points, s.control_points = 201, 21
+    dp = hevcpp.solve_dp(problem, s)
+    assert dp.genes.shape == (problem.dimension,) and problem.dimension == problem.steps
+    assert dp.soc.shape == (problem.steps + 1,)
+    lo, hi = problem.bounds()
+    assert np.all(dp.genes >= lo) and np.all(dp.genes <= hi)
+    ev = problem.evaluate(dp.genes)
+    assert ev.final_soc == pytest.approx(dp.soc[-1], abs=1e-12)
+    assert abs(ev.final_soc - problem.soc_target) < 0.01
+    assert ev.objective == pytest.approx(dp.value, rel=0.01)
+    assert ev.objective < problem.evaluate_rule().objective
+    with pytest.raises(ValueError, match="quasi_static"):
+        hevcpp.solve_dp(hevcpp.series_problem("series-ci", "nedc", hot_start=True))

@@ -1,13 +1,16 @@
 // Dynamic programming: it finds what the kernel confirms, beats every other strategy on the
-// same problem, converges with the grid, and refuses problems it cannot solve.
+// same problem, converges with the grid, and refuses problems it cannot solve; for the parallel
+// and the series hybrid.
 #include <doctest/doctest.h>
 
 #include <cmath>
+#include <memory>
 #include <random>
 
 #include "hev/data.hpp"
 #include "hev/errors.hpp"
 #include "hev/optim/dp.hpp"
+#include "hev/units.hpp"
 #include "test_util.hpp"
 
 using namespace hev;
@@ -20,6 +23,18 @@ ParallelProblem quasi_static(const std::string& cycle, int hold = 1) {
     o.quasi_static = true;
     o.hold_steps = hold;
     return ParallelProblem(ParallelCar::load(data::vehicle_path("parallel-ci")), Cycle::load(data::cycle_path(cycle)), o);
+}
+/// series-ci on NEDC, hot, quasi-static; one OOP cube for all (its generation is the costly part).
+SeriesProblem series_quasi_static(bool qs = true, int hold = 1) {
+    data::set_root(test::source(""));
+    static const SeriesCar car = SeriesCar::load(data::vehicle_path("series-ci"));
+    static const auto cube =
+        std::make_shared<const OopCube>(OopCube::generate(car.engine, car.generator, car.oop_options(OopTarget::fuel)));
+    HybridOptions o;
+    o.sim.hot_start = true;
+    o.quasi_static = qs;
+    o.hold_steps = hold;
+    return SeriesProblem(car, Cycle::load(data::cycle_path("nedc")), o, cube);
 }
 }  // namespace
 
@@ -69,4 +84,97 @@ TEST_CASE("DP refuses problems it cannot solve") {
     CHECK_THROWS_WITH_AS(optim::solve_dp(quasi_static("nedc"), s), doctest::Contains("soc_points"), InputError);
     double next;
     CHECK_THROWS_AS(full.stage(10, 0.6, 0.0, next), InputError);
+}
+
+TEST_CASE("series: the kernel confirms DP's optimum over engine speeds, and DP beats the rule and constant speeds") {
+    const auto p = series_quasi_static();
+    CHECK(p.dimension() == p.steps());  // every step carries a gene
+    optim::DpSettings s;
+    s.soc_points = 201;
+    s.control_points = 31;
+    const auto r = optim::solve_dp(p, s);
+    REQUIRE(r.genes.size() == static_cast<std::size_t>(p.dimension()));
+    REQUIRE(r.soc.size() == static_cast<std::size_t>(p.steps()) + 1);
+    // The candidates: engine off or a speed of the documented grid.
+    const double idle = p.idle_speed(), top = p.max_engine_speed(), h = (top - idle) / 29;
+    for (double w : r.genes) {
+        const double j = (w - idle) / h;
+        CHECK((w == 0.0 || (j > -1e-9 && j < 29 + 1e-9 && std::abs(j - std::round(j)) < 1e-9)));
+    }
+    History hist;
+    Evaluation ev;
+    const auto res = p.simulate(r.genes, hist, &ev);
+    MESSAGE("series DP 201x31: value " << r.value << ", kernel J " << ev.objective << ", fuel " << ev.fuel_kg * 1e3
+                                       << " g, final SOC " << ev.final_soc << ", " << r.wall_seconds << " s");
+    CHECK(res.audit.closure_rel() < 1e-9);
+    CHECK(ev.final_soc == Approx(r.soc.back()).epsilon(1e-12));  // DP's path is the kernel's path
+    CHECK(std::abs(ev.final_soc - p.soc_target()) < 0.01);
+    CHECK(ev.not_supplied_share < 1e-9);
+    // DP's value sits above the kernel's J of its own path by the linear interpolation of the
+    // cost-to-go (chords over a convex function), the forward pass re-optimizing at the actual
+    // SOC: measured 0.16 % here (403.16 vs 402.53), 0.01–0.37 % on grids from 201×31 to
+    // 1001×101; 1 % leaves a sixfold margin.
+    CHECK(ev.objective <= r.value);
+    CHECK(ev.objective == Approx(r.value).epsilon(0.01));
+    const auto rule = p.evaluate_rule();  // 460.4 g, SOC 0.613, J 524.5
+    CHECK(ev.objective < rule.objective);
+    CHECK(ev.fuel_kg < rule.fuel_kg);
+    for (double w : {0.0, idle, p.oop().best_point().speed, units::rpm_to_rad_s(2000), top}) {
+        const auto c = p.evaluate(std::vector<double>(static_cast<std::size_t>(p.dimension()), w));
+        INFO("constant " << w << " rad/s: J " << c.objective);
+        CHECK(ev.objective < c.objective);
+    }
+}
+
+TEST_CASE("series: stage() is the kernel over one step, and summed along a path it gives evaluate()'s J") {
+    const auto p = series_quasi_static();
+    optim::DpSettings s;
+    s.soc_points = 101;
+    s.control_points = 11;
+    const auto r = optim::solve_dp(p, s);
+    std::mt19937 g(9);
+    std::vector<double> random(static_cast<std::size_t>(p.dimension()));
+    for (auto& w : random) w = std::uniform_real_distribution<double>(0.0, p.max_engine_speed())(g);
+    for (const std::vector<double>* u : {&r.genes, static_cast<const std::vector<double>*>(&random)}) {
+        History h;
+        Evaluation ev;
+        p.simulate(*u, h, &ev);
+        double soc = p.soc_start(), sum = 0;
+        for (int k = 0; k < p.steps(); ++k) {
+            double next;
+            sum += p.stage(k, soc, (*u)[static_cast<std::size_t>(k)], next);
+            CHECK(next == h.soc[static_cast<std::size_t>(k)]);  // bit for bit the kernel's step
+            soc = next;
+        }
+        CHECK(soc == ev.final_soc);
+        CHECK(sum + p.terminal_cost(soc) == Approx(ev.objective).epsilon(1e-9));
+    }
+    // One step changed: only that step's stage moves (the previous speed is no state).
+    std::vector<double> u = r.genes;
+    const int k = 400;
+    double soc_a, soc_b;
+    const double a = p.stage(k, r.soc[static_cast<std::size_t>(k)], 0.0, soc_a);
+    const double b = p.stage(k, r.soc[static_cast<std::size_t>(k)], units::rpm_to_rad_s(2500), soc_b);
+    CHECK(b > a);
+    CHECK(soc_b > soc_a);
+    u[static_cast<std::size_t>(k)] = units::rpm_to_rad_s(2500);
+    History h;
+    p.simulate(u, h);
+    CHECK(h.soc[static_cast<std::size_t>(k)] == soc_b);
+    CHECK(p.terminal_cost(p.soc_target()) == 0.0);
+    CHECK(p.terminal_cost(p.soc_target() + 0.01) == Approx(50.0));
+}
+
+TEST_CASE("series: DP refuses problems it cannot solve") {
+    const auto full = series_quasi_static(false);
+    CHECK_THROWS_WITH_AS(optim::solve_dp(full), doctest::Contains("quasi_static"), InputError);
+    double next;
+    CHECK_THROWS_WITH_AS(full.stage(10, 0.6, 200.0, next), doctest::Contains("quasi_static"), InputError);
+    CHECK_THROWS_WITH_AS(optim::solve_dp(series_quasi_static(true, 2)), doctest::Contains("hold_steps"), InputError);
+    const auto p = series_quasi_static();
+    optim::DpSettings s;
+    s.control_points = 2;
+    CHECK_THROWS_WITH_AS(optim::solve_dp(p, s), doctest::Contains("control_points: must be >= 3"), InputError);
+    CHECK_THROWS_WITH_AS(p.stage(p.steps(), 0.6, 200.0, next), doctest::Contains("stage: k"), InputError);
+    CHECK_THROWS_AS(p.stage(-1, 0.6, 200.0, next), InputError);
 }

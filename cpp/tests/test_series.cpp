@@ -153,7 +153,7 @@ TEST_CASE("constant cruise, engine off: EM1's electric power by hand from the ro
     CHECK(r.audit.closure_rel() < 1e-12);
 }
 
-TEST_CASE("engine below idle is off; above it runs on the OOP and Eq. 3.13–3.15 hold") {
+TEST_CASE("engine below idle is off, above it runs on the OOP and Eq. 3.13–3.15 hold") {
     const auto& c = car("series-ci");
     const auto oop = cube(c);
     const SeriesProblem p = problem(c, constant(50, 21), hot());  // short: the battery stays below its charge derating
@@ -196,7 +196,7 @@ TEST_CASE("engine below idle is off; above it runs on the OOP and Eq. 3.13–3.1
     CHECK(r.audit.closure_rel() < 1e-12);
 }
 
-TEST_CASE("a stopping engine dissipates its rotational energy; a speed change is drawn from the engine") {
+TEST_CASE("a stopping engine dissipates its rotational energy, a speed change is drawn from the engine") {
     const auto& c = car("series-ci");
     const SeriesProblem p = problem(c, constant(30, 31), hot());
     const double w1 = units::rpm_to_rad_s(1800), w2 = units::rpm_to_rad_s(2600);
@@ -314,7 +314,60 @@ TEST_CASE("energy audit closes for zero, random and rule controls on every cycle
     }
 }
 
-TEST_CASE("evaluate, simulate and evaluate_batch agree; the batch is bit-identical for 1 and 2 threads") {
+TEST_CASE("quasi-static: hot engine, battery at ambient with its RC pair at rest, no shaft inertia, and the audit closes") {
+    data::set_root(test::source(""));
+    for (const auto& name : kPresets) {
+        const auto& c = car(name);
+        const double th_warm = c.engine.warmup.warm_temperature_k;
+        for (const std::string cy : {"nedc", "artemis-urban"}) {
+            HybridOptions o;  // cold start asked: the quasi-static model holds the engine hot anyway
+            o.quasi_static = true;
+            const SeriesProblem p = problem(c, Cycle::load(data::cycle_path(cy)), o);
+            INFO(name << " / " << cy);
+            History h;
+            auto check = [&](const Result& r, const char* what) {
+                INFO(what);
+                CHECK(r.audit.closure_rel() < 1e-9);
+                CHECK(r.audit.rotational == 0.0);
+                CHECK(r.audit.speed_changes == 0.0);
+                CHECK(r.audit.battery_losses > 0);
+                CHECK(r.totals.final_engine_temperature_k == th_warm);
+                for (std::size_t k = 0; k < h.time_s.size(); ++k) {
+                    CHECK(h.engine_temperature_k[k] == th_warm);
+                    CHECK(h.battery_temperature_k[k] == o.sim.ambient_k);
+                }
+            };
+            check(p.simulate(constant_controls(p, 0.0), h), "zero");
+            check(p.simulate(random_controls(p, 7), h), "random");
+            check(p.simulate(random_controls(p, 11, 1.4), h), "random beyond the bounds");
+            check(p.simulate_rule({}, h), "rule");
+        }
+    }
+    // The OOP at dω/dt = 0 from the start step on, and a step independent of the previous speed.
+    const auto& c = car("series-ci");
+    HybridOptions o;
+    o.quasi_static = true;
+    const SeriesProblem p = problem(c, constant(40, 21), o);
+    const double w1 = units::rpm_to_rad_s(1800), w2 = units::rpm_to_rad_s(2600);
+    std::vector<double> a(static_cast<std::size_t>(p.dimension()), w2), b = a;
+    a[0] = w1;
+    b[0] = 0.0;
+    History ha, hb;
+    p.simulate(a, ha);
+    p.simulate(b, hb);
+    CHECK(ha.engine_torque_nm[0] == Approx(cube(c)->torque(w1, 0.0, c.engine.warmup.warm_temperature_k)).epsilon(1e-12));
+    CHECK(ha.engine_torque_nm[1] == hb.engine_torque_nm[1]);
+    CHECK(ha.fuel_rate_kg_s[1] == hb.fuel_rate_kg_s[1]);
+    CHECK(ha.battery_power_w[1] == hb.battery_power_w[1]);
+    // Against the full model: the full one pays the spin-up and heats the battery.
+    const SeriesProblem full = problem(c, constant(40, 21), hot());
+    History hf;
+    const auto rf = full.simulate(a, hf);
+    CHECK(rf.audit.rotational > 0);
+    CHECK(hf.battery_temperature_k.back() > o.sim.ambient_k);
+}
+
+TEST_CASE("evaluate, simulate and evaluate_batch agree, and the batch is bit-identical for 1 and 2 threads") {
     const SeriesProblem p = problem(car("series-ci"), nedc());
     const int n = 6;
     std::vector<double> pop;

@@ -95,13 +95,14 @@ def parallel_problem(vehicle, cycle, *, hot_start: bool = False, hold_steps: int
 
 def series_problem(vehicle, cycle, *, hot_start: bool = False, hold_steps: int = 1,
                    objective: _core.Objective | None = None, soc_start: float | None = None,
-                   oop: _core.OopCube | None = None) -> _core.SeriesProblem:
+                   oop: _core.OopCube | None = None, quasi_static: bool = False) -> _core.SeriesProblem:
     """The optimization problem of a series hybrid: evaluate vectors of engine speeds ω_ICE [rad/s]
-    per gene (below idle: engine off). ``oop`` reuses an OOP cube instead of generating one."""
+    per gene (below idle: engine off). ``oop`` reuses an OOP cube instead of generating one.
+    ``quasi_static``: hot engine, battery RC and temperature held, no shaft inertia (DP's model)."""
     car = vehicle if isinstance(vehicle, _core.SeriesCar) else load_vehicle(vehicle)
     if not isinstance(car, _core.SeriesCar):
         raise ValueError(f"{vehicle}: architecture: a series hybrid is needed here")
-    options = _hybrid_options(hot_start, hold_steps, objective, soc_start)
+    options = _hybrid_options(hot_start, hold_steps, objective, soc_start, quasi_static)
     return _core.SeriesProblem(car, load_cycle(cycle), options, oop)
 
 

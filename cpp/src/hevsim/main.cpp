@@ -55,7 +55,7 @@ const char* usage_main =
     "  table   simulate every vehicle preset over cycles and print a table\n"
     "  list    list the vehicle and cycle presets\n"
     "  optimize bo   find the best operating strategy of a hybrid with the benchmark optimizer\n"
-    "  optimize dp   the global optimum of a parallel hybrid by dynamic programming\n"
+    "  optimize dp   the global optimum of a hybrid by dynamic programming\n"
     "\n"
     "  hevsim COMMAND --help   options of a command\n"
     "  hevsim --version        print the version\n";
@@ -80,8 +80,9 @@ const char* usage_optimize =
     "\n"
     "bo: the benchmark optimizer, a genetic algorithm over the hybrid's whole control vector.\n"
     "dp: dynamic programming over SOC on the quasi-static model (hot engine and gearbox held, the\n"
-    "    battery's RC pair at rest), a parallel hybrid's global optimum; --soc-points (1001) and\n"
-    "    --control-points (101) set the grid. bo on the same model: add --quasi-static.\n"
+    "    battery's RC pair at rest, no engine inertia), a parallel or series hybrid's global\n"
+    "    optimum; --soc-points (1001) and --control-points (101) set the grid. bo on the same\n"
+    "    model: add --quasi-static.\n"
     "\n"
     "  --vehicle NAME|FILE   a parallel or series hybrid (see `hevsim list`)\n"
     "  --cycle NAME|FILE     cycle preset or cycle CSV\n"
@@ -345,7 +346,9 @@ int optimize_bo(const Options& o, const Problem& problem) {
 }
 
 
-int optimize_dp(const Options& o, const hev::ParallelProblem& problem) {
+/// Dynamic programming on any hybrid problem (quasi-static), the kernel re-simulating its path.
+template <class Problem>
+int optimize_dp(const Options& o, const Problem& problem) {
     hev::optim::DpSettings s;
     s.soc_points = o.soc_points;
     s.control_points = o.control_points;
@@ -388,9 +391,14 @@ int cmd_optimize(const Options& o) {
         opt.objective.nox_weight = 1.0;
     }
     if (o.method == "dp") {
-        if (hev::architecture_of(path) != hev::Architecture::parallel)
-            throw hev::InputError(path.string(), "architecture", "dynamic programming covers the parallel hybrid");
-        return optimize_dp(o, hev::ParallelProblem(hev::ParallelCar::load(path), cycle, opt));
+        switch (hev::architecture_of(path)) {
+            case hev::Architecture::parallel:
+                return optimize_dp(o, hev::ParallelProblem(hev::ParallelCar::load(path), cycle, opt));
+            case hev::Architecture::series:
+                return optimize_dp(o, hev::SeriesProblem(hev::SeriesCar::load(path), cycle, opt));
+            case hev::Architecture::conventional: break;
+        }
+        throw hev::InputError(path.string(), "architecture", "dynamic programming needs a hybrid (parallel or series)");
     }
     switch (hev::architecture_of(path)) {
         case hev::Architecture::parallel:

@@ -27,14 +27,43 @@ struct Grid {
     }
 };
 
-}  // namespace
+/// The parallel hybrid's candidates at step k: P_EM over the traction step's bounds; a step
+/// without a gene follows its fixed rule.
+void candidates(const ParallelProblem& p, int k, const DpSettings& s, std::vector<double>& u) {
+    u.clear();
+    const auto& st = p.demand()[static_cast<std::size_t>(k)];
+    if (p.genome().gene(k) < 0) {
+        u.push_back(0.0);  // the step's fixed rule ignores it
+        return;
+    }
+    const double hi = std::max(st.hi, st.lo);
+    const int c = hi > st.lo ? s.control_points : 1;
+    for (int j = 0; j < c; ++j) u.push_back(c == 1 ? st.lo : st.lo + (hi - st.lo) * j / (c - 1));
+}
+int least_control_points(const ParallelProblem&) { return 2; }
 
-DpResult solve_dp(const ParallelProblem& p, const DpSettings& s) {
+/// The series hybrid's candidates (every step): engine off, then control_points − 1 speeds
+/// evenly over [idle, ω_max].
+void candidates(const SeriesProblem& p, int /*k*/, const DpSettings& s, std::vector<double>& u) {
+    u.clear();
+    u.push_back(0.0);
+    const double lo = p.idle_speed(), hi = p.max_engine_speed();
+    const int c = s.control_points - 1;
+    for (int j = 0; j < c; ++j) u.push_back(j == c - 1 ? hi : lo + (hi - lo) * j / (c - 1));
+}
+int least_control_points(const SeriesProblem&) { return 3; }
+
+template <class Problem>
+DpResult solve(const Problem& p, const DpSettings& s) {
     if (!p.options().quasi_static) throw InputError("DP", "options.quasi_static", "must be true (SOC is DP's only state)");
     if (p.options().hold_steps != 1) throw InputError("DP", "options.hold_steps", "must be 1");
     if (s.soc_points < 2) throw InputError("DpSettings", "soc_points", "must be >= 2 (got " + std::to_string(s.soc_points) + ")");
-    if (s.control_points < 2)
-        throw InputError("DpSettings", "control_points", "must be >= 2 (got " + std::to_string(s.control_points) + ")");
+    const int least = least_control_points(p);
+    if (s.control_points < least)
+        throw InputError("DpSettings", "control_points",
+                         "must be >= " + std::to_string(least) +
+                             (least > 2 ? " for the series hybrid (engine off, idle and top speed)" : "") + " (got " +
+                             std::to_string(s.control_points) + ")");
     const auto t0 = std::chrono::steady_clock::now();
     const auto& layout = p.car().battery.layout();
     const Grid grid{layout.soc_min, layout.soc_max, (layout.soc_max - layout.soc_min) / (s.soc_points - 1), s.soc_points};
@@ -43,17 +72,6 @@ DpResult solve_dp(const ParallelProblem& p, const DpSettings& s) {
     std::vector<double> cost(static_cast<std::size_t>(n + 1) * m);  // J_k at every node, k = 0..n
     for (std::size_t i = 0; i < m; ++i) cost[static_cast<std::size_t>(n) * m + i] = p.terminal_cost(grid.lo + grid.step * i);
 
-    auto candidates = [&](int k, std::vector<double>& u) {
-        u.clear();
-        const auto& st = p.demand()[static_cast<std::size_t>(k)];
-        if (p.genome().gene(k) < 0) {
-            u.push_back(0.0);  // the step's fixed rule ignores it
-            return;
-        }
-        const double hi = std::max(st.hi, st.lo);
-        const int c = hi > st.lo ? s.control_points : 1;
-        for (int j = 0; j < c; ++j) u.push_back(c == 1 ? st.lo : st.lo + (hi - st.lo) * j / (c - 1));
-    };
     // min over the candidates at SOC s against J_{k+1}; returns the best value and control.
     auto best_at = [&](int k, double soc, const std::vector<double>& u, double& best_u) {
         const double* next = cost.data() + static_cast<std::size_t>(k + 1) * m;
@@ -70,7 +88,7 @@ DpResult solve_dp(const ParallelProblem& p, const DpSettings& s) {
     const int threads = s.threads > 0 ? s.threads : omp_get_max_threads();
     std::vector<double> u;
     for (int k = n - 1; k >= 0; --k) {
-        candidates(k, u);
+        candidates(p, k, s, u);
         double* here = cost.data() + static_cast<std::size_t>(k) * m;
 #pragma omp parallel for schedule(static) num_threads(threads)
         for (long long i = 0; i < static_cast<long long>(m); ++i) {
@@ -85,7 +103,7 @@ DpResult solve_dp(const ParallelProblem& p, const DpSettings& s) {
     r.soc.push_back(p.soc_start());
     double soc = p.soc_start();
     for (int k = 0; k < n; ++k) {
-        candidates(k, u);
+        candidates(p, k, s, u);
         double best_u = u.front();
         best_at(k, soc, u, best_u);
         if (p.genome().gene(k) >= 0) r.genes[static_cast<std::size_t>(p.genome().gene(k))] = best_u;
@@ -99,5 +117,10 @@ DpResult solve_dp(const ParallelProblem& p, const DpSettings& s) {
     r.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return r;
 }
+
+}  // namespace
+
+DpResult solve_dp(const ParallelProblem& p, const DpSettings& s) { return solve(p, s); }
+DpResult solve_dp(const SeriesProblem& p, const DpSettings& s) { return solve(p, s); }
 
 }  // namespace hev::optim

@@ -258,7 +258,8 @@ void SeriesProblem::build() {
             s.kind = Kind::traction;
             const double p_need = s.p_wheel / eps_fd;
             s.p_mech = std::min(p_need, t_motor * s.w_m);
-            fixed_not_supplied_ += (p_need - s.p_mech) * dt;
+            s.p_short = p_need - s.p_mech;
+            fixed_not_supplied_ += s.p_short * dt;
             fixed_audit_.final_drive_losses += (p_need - s.p_wheel) * dt;
         } else {
             s.kind = Kind::braking;
@@ -412,6 +413,33 @@ Result SeriesProblem::simulate_rule(const SeriesRule& rule, History& h, Evaluati
     return o.result;
 }
 
+double SeriesProblem::stage(int k, double soc, double control, double& soc_next) const {
+    if (!options_.quasi_static) throw InputError("options", "quasi_static", "stages need the quasi-static model");
+    if (k < 0 || k >= steps())
+        throw InputError("stage", "k", "must lie within 0.." + std::to_string(steps() - 1) + " (got " + std::to_string(k) + ")");
+    // The quasi-static state: hot engine, battery at ambient with its RC pair at rest, and no
+    // shaft energy (the kernel ignores the previous speed in this model).
+    RunState st{car_.engine.warmup.warm_temperature_k, {}, false, 0.0, 0.0};
+    st.battery.soc = soc;
+    st.battery.v_ct = 0.0;
+    st.battery.temperature = options_.sim.ambient_k;
+    struct Constant {
+        double u;
+        double operator()(int, double, const Step&) const { return u; }
+    };
+    const auto o = run<Constant, false, false>(Constant{control}, nullptr, &st, k, k + 1);
+    soc_next = st.battery.soc;
+    const auto& obj = options_.objective;
+    return obj.fuel_weight * o.evaluation.fuel_kg * 1e3 + obj.nox_weight * o.evaluation.nox_kg * 1e3 +
+           obj.not_supplied_weight * o.evaluation.not_supplied_share;
+}
+
+double SeriesProblem::terminal_cost(double soc) const {
+    const auto& obj = options_.objective;
+    if (car_.plug_in && soc >= soc_target_) return 0.0;  // plug-in: ending above the floor is fine
+    return obj.soc_weight * std::max(0.0, std::abs(soc - soc_target_) - obj.soc_tolerance);
+}
+
 namespace {
 inline double lo(double a, double b) { return a < b ? a : b; }
 inline double hi(double a, double b) { return a > b ? a : b; }
@@ -441,7 +469,7 @@ private:
 }  // namespace
 
 template <class Control, bool Full, bool Record>
-SeriesProblem::Output SeriesProblem::run(Control control, History* h) const {
+SeriesProblem::Output SeriesProblem::run(Control control, History* h, RunState* from, int k0, int k1) const {
     const auto& e = car_.engine;
     const auto& m1 = car_.traction;
     const auto& m2 = car_.generator;
@@ -469,20 +497,31 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h) const {
     const double* curves = speed_curves_.data();
     const std::ptrdiff_t oop_sj = oop_nt_, oop_si = static_cast<std::ptrdiff_t>(oop_na_) * oop_nt_;
 
-    double th_e = options_.sim.hot_start ? th_warm : amb;
+    // Quasi-static: hot engine held, battery at ambient with the RC pair at rest, no shaft
+    // inertia (OOP at dω/dt = 0, no rotational energy): SOC is the only state.
+    const bool qs = options_.quasi_static;
+    const double rot_half_inertia = qs ? 0.0 : half_inertia;  // ½·I of the shaft's stored energy
+    double th_e = options_.sim.hot_start || qs ? th_warm : amb;
     Battery::State batt;
     batt.soc = soc_start_;
     batt.temperature = amb;
     bool was_on = false;
     double w_prev = 0, e_prev = 0;  // shaft speed and rotational energy at the end of the last step (0 when off)
+    if (from) {
+        th_e = from->engine_temperature;
+        batt = from->battery;
+        was_on = from->engine_on;
+        w_prev = from->shaft_speed;
+        e_prev = from->shaft_energy;
+    }
     double fuel_kg = 0, nox_kg = 0, not_supplied = 0, saturated = 0;
     // audit only
     double fuel_j = 0, work_j = 0, speed_j = 0, gen_loss_j = 0, batt_chem_j = 0, batt_loss_j = 0;
     double em1_loss_delta = 0, brake_delta = 0, fd_delta = 0;  // regeneration cut by the charge limit
     Battery::Step bs;
 
-    const int n = steps();
-    for (int k = 0; k < n; ++k) {
+    const int n = k1 < 0 ? steps() : k1;
+    for (int k = k0; k < n; ++k) {
         const Step& s = steps_[static_cast<std::size_t>(k)];
         // The engine–generator pair at the requested speed.
         const double w_req = control(k, batt.soc, s);
@@ -495,14 +534,14 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h) const {
         AxisPos pw;
         if (on) {  // the operating point the OOP asks for: independent of the battery's state
             inv_w = 1.0 / w;
-            e_now = half_inertia * w * w;
-            p_rot = (e_now - e_prev) * inv_dt;  // spin-up from rest after a start
+            e_now = rot_half_inertia * w * w;
+            p_rot = (e_now - e_prev) * inv_dt;  // spin-up from rest after a start (0 when quasi-static)
             // One location on the kernel's speed grid serves every map read at ω.
             pw = speed_axis(w);
             const double* sc = curves + static_cast<std::ptrdiff_t>(pw.i) * 4;  // T_max, T_mot, T_fr,extra, T_gen,max
             // OOP torque (trilinear over ω, dω/dt, θ; clamped at the cube's edges), within full
             // load. Once warm the cube's warm slice (bilinear) serves, and there is no cold friction.
-            const AxisPos pa = oop_acc_axis((w - w_prev) * inv_dt);
+            const AxisPos pa = oop_acc_axis(qs ? 0.0 : (w - w_prev) * inv_dt);
             double t_oop;
             if (th_e < th_warm) {
                 const AxisPos pt = oop_temp_axis(th_e);
@@ -597,6 +636,10 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h) const {
         not_supplied += short_w * dt;
         p_batt -= short_w;
         pack_.advance(batt, lim, p_batt, bs);
+        if (qs) {
+            batt.v_ct = 0;
+            batt.temperature = amb;
+        }
         if (!bs.feasible) [[unlikely]]
             not_supplied += (p_batt - bs.voltage * bs.current) * dt;
         fuel_kg += fuel * dt;
@@ -636,12 +679,19 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h) const {
         const double heat = x_heat * (fuel * lhv - p_ice);
         const double th_e_next = h_ice > 0 ? (amb + heat * inv_h_ice) + (th_e - (amb + heat * inv_h_ice)) * engine_decay_
                                            : th_e + heat * dt_over_c;
-        th_e = lo(th_e_next, hi(th_e, th_warm));
+        if (!qs) th_e = lo(th_e_next, hi(th_e, th_warm));
     }
 
+    if (from) *from = RunState{th_e, batt, was_on, w_prev, e_prev};
+    // EM1's shortfall is control-independent: the whole cycle's precomputed sum, or the range's.
+    double fixed_ns = fixed_not_supplied_;
+    if (k0 != 0 || n != steps()) {
+        fixed_ns = 0;
+        for (int k = k0; k < n; ++k) fixed_ns += steps_[static_cast<std::size_t>(k)].p_short * dt;
+    }
     Output o;
     auto& ev = o.evaluation;
-    const double ns_total = fixed_not_supplied_ + not_supplied;
+    const double ns_total = fixed_ns + not_supplied;
     if constexpr (Full) {
         auto& a = o.result.audit;
         a = fixed_audit_;
@@ -649,7 +699,7 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h) const {
         a.battery_chemical = batt_chem_j;
         a.not_supplied = ns_total;
         a.engine_losses = fuel_j - work_j;
-        a.auxiliaries = p_aux * dt * n;
+        a.auxiliaries = p_aux * dt * (n - k0);
         a.speed_changes = speed_j;
         a.rotational = e_prev;  // the shaft at the end, against a stopped engine at the start
         a.machine_losses += em1_loss_delta + gen_loss_j;
@@ -676,10 +726,8 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h) const {
     ev.final_soc = batt.soc;
     ev.not_supplied_share = required_energy_ > 0 ? ns_total / required_energy_ : 0.0;
     ev.saturated_j = saturated;
-    const double dsoc = std::max(0.0, std::abs(batt.soc - soc_target_) - obj.soc_tolerance);
-    const bool depleting_ok = car_.plug_in && batt.soc >= soc_target_;  // plug-in: ending above the floor is fine
-    ev.objective = obj.fuel_weight * fuel_kg * 1e3 + obj.nox_weight * nox_kg * 1e3 +
-                   (depleting_ok ? 0.0 : obj.soc_weight * dsoc) + obj.not_supplied_weight * ev.not_supplied_share;
+    ev.objective = obj.fuel_weight * fuel_kg * 1e3 + obj.nox_weight * nox_kg * 1e3 + terminal_cost(batt.soc) +
+                   obj.not_supplied_weight * ev.not_supplied_share;
     return o;
 }
 

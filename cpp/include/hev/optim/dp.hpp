@@ -1,25 +1,34 @@
 #pragma once
-// Dynamic programming (SPEC §6.6): the global optimum of the parallel hybrid's control problem
-// on a SOC grid, with the quasi-static model (HybridOptions::quasi_static) so that SOC is the
-// only state and DP, the kernel and the benchmark optimizer solve the same problem.
+// Dynamic programming (SPEC §6.6): the global optimum of a hybrid's control problem on a SOC
+// grid, with the quasi-static model (HybridOptions::quasi_static) so that SOC is the only state
+// and DP, the kernel and the benchmark optimizer solve the same problem. The problem's own
+// `stage` (its kernel over one step) and `terminal_cost` define the recursion:
 //
 //   J_N(s) = terminal SOC cost (Eq. 3.16, w_3 term)
 //   J_k(s) = min_u [ stage_k(s, u) + J_{k+1}(s'(s, u)) ],  s' from the kernel's own step
 //
-// Controls: `control_points` values spread evenly over each traction step's bounds; steps
-// without a gene (standstill, braking) follow their fixed rule. Cost-to-go between grid nodes
-// is interpolated linearly. A SOC beyond the grid is held at the grid's edge and charged
-// `infeasible_penalty` per unit of SOC beyond it (the penalty treatment of infeasible states).
-// The forward pass re-optimizes each step at the actual SOC against the stored cost-to-go.
+// Controls, `control_points` candidates per step:
+//   parallel hybrid  P_EM spread evenly over each traction step's bounds; steps without a gene
+//                    (standstill, braking) follow their fixed rule (one candidate);
+//   series hybrid    ω_ICE at every step (each step carries a gene): engine off (0) and
+//                    control_points − 1 speeds spread evenly over [idle speed,
+//                    max_engine_speed()], both ends included (control_points ≥ 3). The
+//                    engine speed is not a state: in the quasi-static model the OOP is read
+//                    at dω/dt = 0 and a step does not depend on the previous speed.
+// Cost-to-go between grid nodes is interpolated linearly. A SOC beyond the grid is held at the
+// grid's edge and charged `infeasible_penalty` per unit of SOC beyond it (the penalty treatment
+// of infeasible states). The forward pass re-optimizes each step at the actual SOC against the
+// stored cost-to-go, so the path is the kernel's own: evaluate(genes) retraces it exactly.
 #include <vector>
 
 #include "hev/powertrains/parallel.hpp"
+#include "hev/powertrains/series.hpp"
 
 namespace hev::optim {
 
 struct DpSettings {
     int soc_points = 1001;              ///< SOC grid nodes over the battery's window, ≥ 2
-    int control_points = 101;           ///< control candidates per traction step, ≥ 2
+    int control_points = 101;           ///< control candidates per step, ≥ 2 (series: ≥ 3)
     double infeasible_penalty = 1.0e5;  ///< J per unit SOC beyond the grid
     int threads = 0;                    ///< OpenMP threads over the SOC grid (≤ 0: default)
 };
@@ -34,5 +43,7 @@ struct DpResult {
 
 /// Needs options.quasi_static and hold_steps = 1; throws InputError otherwise.
 DpResult solve_dp(const ParallelProblem& problem, const DpSettings& settings = {});
+/// The series hybrid over engine speeds (see above); the same requirements.
+DpResult solve_dp(const SeriesProblem& problem, const DpSettings& settings = {});
 
 }  // namespace hev::optim

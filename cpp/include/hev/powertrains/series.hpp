@@ -52,6 +52,13 @@
 // location per step serves all of them and the resampled tables are the same piecewise-linear
 // functions of speed (resampling_exact(); true for the shipped maps).
 //
+// Quasi-static model (HybridOptions::quasi_static, the model dynamic programming solves): the
+// engine is held at θ_warm (the cube's warm slice, no cold friction), the battery at ambient
+// with its RC pair at rest (v_ct = 0 and θ_batt = θ_air after every step), and the shaft has no
+// inertia: the OOP is read at dω/dt = 0, and no rotational energy, spin-up or stop loss is
+// charged. A step then depends only on (k, SOC, ω_k): SOC is the only state. stage() is the
+// kernel over one step from a given SOC.
+//
 // Decisions (SPEC silent): the OOP cube's speed axis (idle to the lower of the engine's and
 // the generator's top speeds) bounds the control, ω_max = its top; the cube's acceleration and
 // temperature axes clamp what lies beyond them (after a start dω/dt = ω_k/dt, clamped); a cube
@@ -175,6 +182,15 @@ public:
     /// Full result (totals, audit) and time history of one control vector.
     Result simulate(std::span<const double> controls, History& history, Evaluation* evaluation = nullptr) const;
 
+    /// One step of the quasi-static model (options.quasi_static; InputError otherwise): the stage
+    /// cost of Eq. 3.16 (fuel, NOx, energy not supplied) of the engine speed `control` [rad/s] at
+    /// step k from `soc`, and the SOC after it. Dynamic programming's model: the kernel's own
+    /// code over steps [k, k + 1), so summed along a path it gives evaluate()'s J less the
+    /// terminal cost.
+    double stage(int k, double soc, double control, double& soc_next) const;
+    /// The SOC term of Eq. 3.16 at the end of the cycle (zero for a plug-in car ending above its target).
+    double terminal_cost(double soc) const;
+
     Evaluation evaluate_rule(const SeriesRule& rule = {}) const;
     Result simulate_rule(const SeriesRule& rule, History& history, Evaluation* evaluation = nullptr) const;
 
@@ -192,6 +208,7 @@ public:
         double p_mech = 0;               ///< EM1 shaft power as delivered (traction capped, braking the regen share) [W]
         double p_el = 0;                 ///< EM1 electric power P_req,el [W]
         double p_brake = 0;              ///< friction-brake power with the full regen share [W]
+        double p_short = 0;              ///< EM1's shortfall beyond its motoring limit (not supplied) [W]
         double w_m = 0, inv_w_m = 0;     ///< EM1 speed [rad/s] and its inverse
         AxisPos machine_speed_pos;       ///< ω_1 on EM1's efficiency map
         double kinetic_credit = 0;       ///< ½·M_eq·v² [J] (rule, Eq. 3.28)
@@ -200,9 +217,18 @@ public:
 
 private:
     struct Output;
-    /// Full: the energy audit and totals too; Record: the time history too.
+    /// The states carried from step to step.
+    struct RunState {
+        double engine_temperature;
+        Battery::State battery;
+        bool engine_on;
+        double shaft_speed, shaft_energy;  ///< ω and ½·(I_ICE + I_EM2)·ω² at the last step's end (0 when off)
+    };
+    /// Full: the energy audit and totals too; Record: the time history too. With `from`, steps
+    /// [k0, k1) start from that state and leave the final state in it (k1 < 0: to the end); the
+    /// audit and totals (Full) are meant for the whole cycle from the start.
     template <class Control, bool Full, bool Record>
-    Output run(Control control, History* history) const;
+    Output run(Control control, History* history, RunState* from = nullptr, int k0 = 0, int k1 = -1) const;
     void build();
     void check(std::span<const double> controls) const;
     double curtailed_generator(AxisPos speed, double p_el, double inv_w, double inv_eta_guess) const;
@@ -234,7 +260,7 @@ private:
     double soc_start_ = 0.6, soc_target_ = 0.6;
     EnergyAudit fixed_audit_;        ///< road load, stored energy, and the control-independent EM1 and final-drive terms
     double required_energy_ = 0;
-    double fixed_not_supplied_ = 0;  ///< EM1 beyond its motoring limit
+    double fixed_not_supplied_ = 0;  ///< EM1 beyond its motoring limit, whole cycle [J]
 };
 
 }  // namespace hev
