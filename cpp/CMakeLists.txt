@@ -25,6 +25,13 @@ add_library(hevcore STATIC
   src/optim/ga.cpp
   src/optim/dp.cpp
   src/optim/nlopt.cpp
+  src/strategies/tlm.cpp
+  src/strategies/tlst.cpp
+  src/strategies/ecms.cpp
+  src/strategies/plugin.cpp
+  src/strategies/strategy.cpp
+  src/strategies/calibration.cpp
+  src/strategies/recalibration.cpp
 )
 target_include_directories(hevcore PUBLIC include)
 target_compile_options(hevcore PRIVATE ${HEV_WARNINGS})
@@ -41,7 +48,7 @@ target_link_libraries(hevsim PRIVATE hevcore nlohmann_json::nlohmann_json)
 if(HEV_BUILD_PYTHON)
   find_package(Python 3.10 REQUIRED COMPONENTS Interpreter Development.Module)
   find_package(pybind11 CONFIG REQUIRED)
-  pybind11_add_module(_core MODULE src/bindings.cpp)
+  pybind11_add_module(_core MODULE src/bindings.cpp src/bindings_strategies.cpp)
   target_compile_options(_core PRIVATE ${HEV_WARNINGS})
   target_compile_definitions(_core PRIVATE HEV_VERSION="${PROJECT_VERSION}")
   target_link_libraries(_core PRIVATE hevcore)

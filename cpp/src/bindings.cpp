@@ -23,10 +23,15 @@
 #include "hev/optim/benchmark.hpp"
 #include "hev/optim/dp.hpp"
 #include "hev/optim/ga.hpp"
+#include "hev/optim/golden.hpp"
 #include "hev/optim/nlopt.hpp"
+
+#include "hev/strategies/calibration.hpp"
 
 namespace py = pybind11;
 using namespace hev;
+
+void bind_strategies(py::module_& m);  // bindings_strategies.cpp
 
 namespace {
 
@@ -59,6 +64,7 @@ py::class_<Problem> bind_problem(py::module_& m, const char* name, const char* d
         .def_property_readonly("soc_target", &Problem::soc_target)
         .def_property_readonly("car", &Problem::car)
         .def_property_readonly("cycle", &Problem::cycle)
+        .def_property_readonly("options", &Problem::options)
         .def("bounds", [](const Problem& p) { return py::make_tuple(array(p.lower_bounds()), array(p.upper_bounds())); },
              "(lower, upper) per gene.")
         .def_property_readonly("gene_of_step", [](const Problem& p) { return p.genome().gene_of_step(); })
@@ -521,6 +527,10 @@ PYBIND11_MODULE(_core, m) {
           py::arg("problem"), py::arg("settings"), py::arg("seeds") = py::none(), py::arg("resume") = py::none(),
           py::arg("progress") = py::none(),
           "The benchmark optimizer: the GA over the problem's control vector (J of Eq. 3.16 minimized).");
+    m.def("run_ga", [run_ga](const Calibration& c, const GaSettings& s, py::object seeds, py::object resume,
+                             py::object progress) { return run_ga(c, s, seeds, resume, progress); },
+          py::arg("problem"), py::arg("settings"), py::arg("seeds") = py::none(), py::arg("resume") = py::none(),
+          py::arg("progress") = py::none());
 
     py::class_<DpSettings>(m, "DpSettings", "Dynamic programming grid; see hev/optim/dp.hpp.")
         .def(py::init<>())
@@ -534,9 +544,12 @@ PYBIND11_MODULE(_core, m) {
         .def_readonly("value", &DpResult::value)
         .def_readonly("wall_seconds", &DpResult::wall_seconds)
         .def_readonly("stage_evaluations", &DpResult::stage_evaluations);
-    m.def("solve_dp", &solve_dp, py::arg("problem"), py::arg("settings") = DpSettings{},
-          py::call_guard<py::gil_scoped_release>(),
-          "The global optimum of a quasi-static parallel-hybrid problem by dynamic programming over SOC.");
+    m.def("solve_dp", py::overload_cast<const ParallelProblem&, const DpSettings&>(&solve_dp), py::arg("problem"),
+          py::arg("settings") = DpSettings{}, py::call_guard<py::gil_scoped_release>());
+    m.def("solve_dp", py::overload_cast<const SeriesProblem&, const DpSettings&>(&solve_dp), py::arg("problem"),
+          py::arg("settings") = DpSettings{}, py::call_guard<py::gil_scoped_release>(),
+          "The global optimum of a quasi-static hybrid problem (parallel: P_EM, series: engine speed) by dynamic "
+          "programming over SOC.");
 
     py::class_<NloptSettings>(m, "NloptSettings", "NLopt alternative on the same genome; see hev/optim/nlopt.hpp.")
         .def(py::init<>())
@@ -577,4 +590,44 @@ PYBIND11_MODULE(_core, m) {
         return run_nlopt(p, s, x0);
     }, py::arg("problem"), py::arg("settings"), py::arg("start"),
        "An NLopt algorithm on the problem's genome, from `start` (J of Eq. 3.16 minimized).");
+    m.def("run_nlopt", [run_nlopt](const Calibration& c, const NloptSettings& s, const Controls& x0) {
+        return run_nlopt(c, s, x0);
+    }, py::arg("problem"), py::arg("settings"), py::arg("start"));
+    bind_strategies(m);
+
+    py::class_<GoldenResult>(m, "GoldenResult", "The best point of a golden-section search.")
+        .def_readonly("x", &GoldenResult::x)
+        .def_readonly("value", &GoldenResult::value)
+        .def_readonly("iterations", &GoldenResult::iterations)
+        .def_readonly("evaluations", &GoldenResult::evaluations)
+        .def_readonly("converged", &GoldenResult::converged)
+        .def("__repr__", [](const GoldenResult& r) {
+            return "GoldenResult(x=" + std::to_string(r.x) + ", value=" + std::to_string(r.value) +
+                   ", iterations=" + std::to_string(r.iterations) + ", converged=" + (r.converged ? "True" : "False") +
+                   ")";
+        });
+    m.def(
+        "golden_section",
+        [](const py::function& f, double lower, double upper, double tolerance, int max_iterations) {
+            // An exception raised by f (or the TypeError of a result that is not a real number)
+            // leaves as py::error_already_set, which golden_section lets through unchanged.
+            auto cost = [&](double x) {
+                const double v = PyFloat_AsDouble(f(x).ptr());
+                if (v == -1.0 && PyErr_Occurred()) throw py::error_already_set();
+                return v;
+            };
+            return golden_section(cost, lower, upper, GoldenSettings{tolerance, max_iterations});
+        },
+        py::arg("f"), py::arg("lower"), py::arg("upper"), py::arg("tolerance") = 1e-4, py::arg("max_iterations") = 40,
+        "Minimizes f(x) on [lower, upper] by golden-section search (SPEC §6.5): 4 + iterations calls of f.");
+
+    m.def(
+        "achieved_cycle",
+        [](const Cycle& reference, std::uint64_t seed, double time_warp, double warp_period_s, double speed_noise_kmh,
+           double noise_period_s) {
+            return achieved_cycle(reference, {seed, time_warp, warp_period_s, speed_noise_kmh, noise_period_s});
+        },
+        py::arg("reference"), py::arg("seed") = 1, py::arg("time_warp") = 0.08, py::arg("warp_period_s") = 120.0,
+        py::arg("speed_noise_kmh") = 1.5, py::arg("noise_period_s") = 5.0,
+        "A driven version of `reference`: smooth random time warp plus speed noise while moving (SPEC §6.5).");
 }

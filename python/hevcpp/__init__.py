@@ -20,6 +20,7 @@ from ._core import (
     Evaluation,
     GaResult,
     GaSettings,
+    GoldenResult,
     History,
     HybridOptions,
     InputError,
@@ -36,14 +37,21 @@ from ._core import (
     SeriesProblem,
     SeriesRule,
     SimOptions,
+    Calibration,
+    RecalibrationResult,
+    RecalibrationSettings,
+    StrategyKind,
+    StrategyParams,
     Totals,
     __version__,
     DpResult,
     DpSettings,
+    achieved_cycle,
     cycle_path,
     solve_dp,
     cycle_presets,
     data_root,
+    golden_section,
     vehicle_path,
     vehicle_presets,
 )
@@ -57,6 +65,14 @@ from .simulation import (
     simulate_forward,
 )
 from .optimize import BenchmarkResult, benchmark_optimize, benchmark_settings, nlopt_optimize, time_independence
+from .strategies import (
+    STRATEGIES,
+    CalibrationResult,
+    calibrate,
+    recalibrate_on_road,
+    run_strategy,
+    strategy_params,
+)
 from .studies import oop_variant_study
 
 _packaged = Path(__file__).resolve().parent / "data"
@@ -64,6 +80,17 @@ if (_packaged / "maps" / "vehicles").is_dir():
     _core.set_data_root(str(_packaged))
 
 __all__ = [
+    "STRATEGIES",
+    "Calibration",
+    "CalibrationResult",
+    "RecalibrationResult",
+    "RecalibrationSettings",
+    "StrategyKind",
+    "StrategyParams",
+    "calibrate",
+    "recalibrate_on_road",
+    "run_strategy",
+    "strategy_params",
     "Architecture",
     "BenchmarkResult",
     "ConventionalCar",
@@ -74,6 +101,7 @@ __all__ = [
     "Evaluation",
     "GaResult",
     "GaSettings",
+    "GoldenResult",
     "History",
     "HybridOptions",
     "InputError",
@@ -93,6 +121,7 @@ __all__ = [
     "SimOptions",
     "Totals",
     "__version__",
+    "achieved_cycle",
     "benchmark_optimize",
     "benchmark_settings",
     "DpResult",
@@ -101,6 +130,7 @@ __all__ = [
     "solve_dp",
     "cycle_presets",
     "data_root",
+    "golden_section",
     "load_cycle",
     "load_vehicle",
     "nlopt_optimize",

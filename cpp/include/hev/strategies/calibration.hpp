@@ -1,0 +1,72 @@
+#pragma once
+// Calibration of a real-time strategy per (vehicle, cycle, target), SPEC §6.2: the optimizers
+// see "evaluate this parameter vector", exactly as the benchmark optimizer sees control vectors.
+//
+// Fitness: the objective J (Eq. 3.16) of one strategy run. Not plug-in, the final SOC must
+// end within ±`soc_window` of the target: J's SOC term (weight w_3) and a steep penalty beyond
+// the window drive the search there, and `finish()` then shoots the SOC-steering parameter
+// (TLM c1, TLST c2, ECMS s; plug-in: SOC_CS,start is left alone) so that the final SOC meets
+// the target within the shooting tolerance.
+#include <span>
+#include <string>
+#include <vector>
+
+#include "hev/strategies/strategy.hpp"
+
+namespace hev {
+
+class Calibration {
+public:
+    /// `free`: the parameters to calibrate with their bounds; the rest keep `base`'s values.
+    struct Parameter {
+        std::string name;
+        double lower, upper;
+    };
+    Calibration(const ParallelProblem& problem, StrategyParams base, std::vector<Parameter> free,
+                double soc_window = 0.005);
+    /// Free parameters and bounds the users start from, per strategy.
+    static std::vector<Parameter> default_parameters(StrategyKind kind, const ParallelProblem& problem);
+
+    int dimension() const { return static_cast<int>(free_.size()); }
+    const std::vector<double>& lower_bounds() const { return lower_; }
+    const std::vector<double>& upper_bounds() const { return upper_; }
+    const std::vector<Parameter>& parameters() const { return free_; }
+    const StrategyParams& base() const { return base_; }
+
+    StrategyParams params(std::span<const double> x) const;
+    /// J of the run plus the window penalty in `objective`; no state kept, thread-safe.
+    Evaluation evaluate(std::span<const double> x) const;
+    void evaluate_batch(std::span<const double> population, std::span<Evaluation> out, int threads = 0) const;
+    /// The current vector of `params` (the free parameters' values).
+    std::vector<double> vector(const StrategyParams& params) const;
+
+    const ParallelProblem& problem() const { return *problem_; }
+
+private:
+    const ParallelProblem* problem_;
+    StrategyParams base_;
+    std::vector<Parameter> free_;
+    std::vector<double> lower_, upper_;
+    double window_;
+};
+
+/// The parameter that steers the final SOC for a strategy: "c1" (TLM), "c2" (TLST), "s" (ECMS,
+/// A-ECMS s0).
+std::string soc_parameter(StrategyKind kind);
+
+struct ShootResult {
+    StrategyParams params;
+    Evaluation evaluation;
+    int runs = 0;
+    bool converged = false;  ///< |final SOC − target| ≤ tolerance
+};
+/// Adjusts soc_parameter(kind) within [lower, upper] until the final SOC meets the problem's
+/// target within `tolerance`: the given value first, then regula falsi (Illinois) on the
+/// bracket [lower, upper]; at most `max_runs` runs. The final SOC of a constant-factor strategy
+/// can jump with the parameter (steps of a repetitive cycle switch together), so the best run
+/// seen is returned with `converged` false when no value meets the tolerance.
+/// Plug-in problems with cs_start_soc set: returns params unchanged (their final SOC is free).
+ShootResult shoot_soc(const ParallelProblem& problem, StrategyParams params, double lower, double upper,
+                      double tolerance = 1e-3, int max_runs = 40);
+
+}  // namespace hev

@@ -1,0 +1,48 @@
+#pragma once
+// ECMS — equivalent consumption minimization (beyond the thesis; the field's reference
+// real-time strategy). At each traction step the candidate with the least equivalent rate
+//
+//   ṁ_eq = w_1·ṁ_fuel + w_2·ṁ_NOx + s·P_chem/Q_HV
+//
+// wins, with w_1, w_2 the objective's weights (Eq. 3.16) and P_chem = V_oc·i the battery's
+// chemical power (charging: negative, a credit). ECMS holds s constant, found by shooting on
+// the final SOC (calibration.hpp). A-ECMS needs no knowledge of the cycle: s follows the SOC
+// error with a PI law,
+//
+//   s(t) = s0 + kp·(SOC* − SOC) + ki·∫(SOC* − SOC) dt,
+//   SOC* = SOC_target − ε_reg,br·½·M·v²/E_batt   (the braking energy still to come, Eq. 3.28)
+//
+// with vehicle-level defaults. Candidates as in TLM.
+#include "hev/powertrains/parallel.hpp"
+
+namespace hev {
+
+struct EcmsParams {
+    double s = 2.5;              ///< equivalence factor (ECMS), s0 (A-ECMS) [-]
+    double kp = 0.0;             ///< A-ECMS proportional gain [1/unit SOC]
+    double ki = 0.0;             ///< A-ECMS integral gain [1/(unit SOC·s)]
+    int candidates = 51;
+    double not_supplied_cost = 1.0;  ///< [g-equivalent/s per W short], as the objective's ΔE_req
+    double regen_credit = 0.6;       ///< ε_reg,br of SOC* (A-ECMS)
+};
+
+/// Defaults of A-ECMS (the same for every cycle).
+EcmsParams adaptive_ecms_defaults();
+
+class EcmsParallel final : public ParallelLaw {
+public:
+    EcmsParams params;
+    /// `soc_target`: the SOC the PI law steers to (A-ECMS).
+    EcmsParallel(const EcmsParams& params, const ParallelProblem& problem, double soc_target);
+    double control(const ParallelProblem& problem, const ParallelNow& now) override;
+    /// The equivalence factor now.
+    double factor(double soc, double v) const {
+        return params.s + params.kp * (soc_target_ - kinetic_soc_ * v * v - soc) + params.ki * integral_;
+    }
+
+private:
+    double soc_target_, kinetic_soc_, integral_ = 0;
+    int last_k_ = -1;
+};
+
+}  // namespace hev

@@ -1,0 +1,66 @@
+#pragma once
+// TLM — total losses minimization [3.2.3], SPEC §6.2. At each traction step the candidate
+// control with the least weighted sum of losses wins:
+//
+//   PHEV (Eq. 3.17a): c1·P_ICE,l + c2·P_T(ICE),l + c3·P_EM&Batt,l + c4·P_SOC,l + c5·P_NOx,l
+//
+//   P_ICE,l   TOT: Q_HV·ṁ_fuel − P_ICE (3.18a);  REC: ε_max(ω)·Q_HV·ṁ_fuel − P_ICE (3.18b)
+//   P_T,l     ((θ_warm − θ)/(θ_warm − θ_cold))²·P_batt, θ within [θ_cold, θ_warm] (3.20)
+//   P_EM&Batt,l  the machine's loss |P_el − P_EM| plus the battery's V_oc·i − V·i (3.19; the
+//             battery term carries the auxiliaries' current too, the same for every candidate)
+//   P_SOC,l   C_SOC(SOC)·|P_batt − P_shift(SOC)| (SocCost: the SPEC's form of the missing 3.21)
+//   P_NOx,l   TOT: Q_NOx·ṁ_NOx − P_ICE (3.22a);  REC: ε_NOx,max(ω)·Q_NOx·ṁ_NOx − P_ICE (3.22b)
+//
+// with engine-off candidates free of engine and NOx losses. Candidates: `candidates` machine
+// powers spread evenly over the step's bounds, plus electric-only (always). Power the
+// powertrain cannot give costs `not_supplied_cost` per watt, so a candidate that falls short
+// never wins over one that does not.
+#include "hev/powertrains/parallel.hpp"
+
+namespace hev {
+
+/// The fictitious SOC loss of TLM (SPEC §6.2, thesis Fig. 3.20): zero between the `low` and
+/// `high` knots; below `low` the weight C_SOC rises linearly to 1 at `bottom` (and on beyond it)
+/// and the preferred battery power P_shift falls linearly to `shift_bottom_w` (< 0: charge),
+/// above `high` they rise to 1 and `shift_top_w` (> 0: discharge) at `top`.
+struct SocCost {
+    double bottom = 0.50, low = 0.58, high = 0.62, top = 0.70;  ///< SOC knots, strictly increasing
+    double shift_bottom_w = -15000, shift_top_w = 15000;         ///< P_shift at the outer knots [W]
+
+    /// Knots spread around `target` by the defaults' distances.
+    static SocCost around(double target);
+    double weight(double soc) const;      ///< C_SOC
+    double shift(double soc) const;       ///< P_shift [W]
+    double loss(double soc, double p_batt) const { return weight(soc) * std::abs(p_batt - shift(soc)); }
+    /// Throws InputError("parameters", knot, …) unless bottom < low < high < top.
+    void check() const;
+};
+
+enum class LossBasis { total, recoverable };  ///< TOT (Eq. 3.18a) or REC (Eq. 3.18b)
+
+struct TlmParams {
+    LossBasis basis = LossBasis::total;
+    double c1 = 1.0;            ///< engine losses
+    double c2 = 0.0;            ///< engine thermal term (cold starts)
+    double c3 = 1.0;            ///< machine and battery losses
+    double c4 = 1.0;            ///< SOC term
+    double c5 = 0.0;            ///< NOx losses
+    double q_nox = 220e6;       ///< Q_NOx [J/kg]
+    SocCost soc;
+    int candidates = 51;        ///< machine powers over the step's bounds (≥ 2), plus electric-only
+    double not_supplied_cost = 100.0;  ///< per watt short
+};
+
+/// TLM for the parallel hybrid (Eq. 3.17a). Stateless: one object may serve many runs.
+class TlmParallel final : public ParallelLaw {
+public:
+    explicit TlmParallel(const TlmParams& params);
+    double control(const ParallelProblem& problem, const ParallelNow& now) override;
+    /// The weighted loss of one candidate (the quantity TLM minimizes).
+    double loss(const ParallelProblem& problem, const ParallelNow& now, const ParallelCandidate& c) const;
+
+private:
+    TlmParams p_;
+};
+
+}  // namespace hev

@@ -1,0 +1,180 @@
+#include "hev/strategies/strategy.hpp"
+
+#include <cmath>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "../json_reader.hpp"
+#include "hev/errors.hpp"
+
+namespace hev {
+
+namespace {
+const char* const kind_names[] = {"tlm-tot", "tlm-rec", "tlst", "ecms", "aecms"};
+bool is_tlm(StrategyKind k) { return k == StrategyKind::tlm_tot || k == StrategyKind::tlm_rec; }
+bool is_ecms(StrategyKind k) { return k == StrategyKind::ecms || k == StrategyKind::aecms; }
+
+/// The parameter named `name` of `p`, or null (const or not as `p`).
+template <class P>
+auto find(P& p, const std::string& name) -> decltype(&p.tlm.c1) {
+    if (name == "cs_start_soc") return p.cs_start_soc ? &*p.cs_start_soc : nullptr;
+    if (is_tlm(p.kind)) {
+        auto& t = p.tlm;
+        const std::pair<const char*, decltype(&p.tlm.c1)> table[] = {
+            {"c1", &t.c1}, {"c2", &t.c2}, {"c3", &t.c3}, {"c4", &t.c4}, {"c5", &t.c5}, {"q_nox", &t.q_nox},
+            {"soc_bottom", &t.soc.bottom}, {"soc_low", &t.soc.low}, {"soc_high", &t.soc.high},
+            {"soc_top", &t.soc.top}, {"shift_bottom_w", &t.soc.shift_bottom_w}, {"shift_top_w", &t.soc.shift_top_w}};
+        for (const auto& [n, v] : table)
+            if (name == n) return v;
+    } else if (p.kind == StrategyKind::tlst) {
+        if (name == "c1") return &p.tlst.c1;
+        if (name == "c2") return &p.tlst.c2;
+        if (name == "c3") return &p.tlst.c3;
+    } else {
+        if (name == "s") return &p.ecms.s;
+        if (p.kind == StrategyKind::aecms && name == "kp") return &p.ecms.kp;
+        if (p.kind == StrategyKind::aecms && name == "ki") return &p.ecms.ki;
+        if (p.kind == StrategyKind::aecms && name == "regen_credit") return &p.ecms.regen_credit;
+    }
+    return nullptr;
+}
+}  // namespace
+
+std::string to_string(StrategyKind kind) { return kind_names[static_cast<int>(kind)]; }
+
+StrategyKind strategy_kind(const std::string& name, const std::string& field) {
+    for (int i = 0; i < 5; ++i)
+        if (name == kind_names[i]) return static_cast<StrategyKind>(i);
+    throw InputError("strategy", field, "must be one of tlm-tot, tlm-rec, tlst, ecms, aecms (got \"" + name + "\")");
+}
+
+StrategyParams StrategyParams::defaults(StrategyKind kind, const ParallelProblem& problem) {
+    StrategyParams p;
+    p.kind = kind;
+    const auto& layout = problem.car().battery.layout();
+    if (problem.car().plug_in) p.cs_start_soc = layout.soc_min + layout.soc_derating_band;
+    const double sustain = p.cs_start_soc.value_or(problem.soc_target());
+    p.tlm.basis = kind == StrategyKind::tlm_rec ? LossBasis::recoverable : LossBasis::total;
+    p.tlm.soc = SocCost::around(sustain);
+    if (kind == StrategyKind::aecms) p.ecms = adaptive_ecms_defaults();
+    const auto& obj = problem.options().objective;
+    if (obj.nox_weight > 0 && obj.fuel_weight == 0) {  // NOx target: the NOx terms on
+        p.tlm.c5 = 1.0;
+        p.tlst.c3 = 0.5;
+    }
+    return p;
+}
+
+std::vector<std::string> StrategyParams::names() const {
+    std::vector<std::string> n;
+    if (is_tlm(kind)) n = {"c1", "c2", "c3", "c4", "c5", "q_nox", "soc_bottom", "soc_low", "soc_high", "soc_top",
+                           "shift_bottom_w", "shift_top_w"};
+    else if (kind == StrategyKind::tlst) n = {"c1", "c2", "c3"};
+    else if (kind == StrategyKind::ecms) n = {"s"};
+    else n = {"s", "kp", "ki", "regen_credit"};
+    if (cs_start_soc) n.push_back("cs_start_soc");
+    return n;
+}
+
+double StrategyParams::get(const std::string& name) const {
+    const double* v = find(*this, name);
+    if (!v) throw InputError("parameters", name, "is not a parameter of " + to_string(kind));
+    return *v;
+}
+
+void StrategyParams::set(const std::string& name, double value) {
+    double* v = find(*this, name);
+    if (!v) throw InputError("parameters", name, "is not a parameter of " + to_string(kind));
+    if (!std::isfinite(value)) throw InputError("parameters", name, "must be a finite number");
+    *v = value;
+}
+
+void StrategyParams::check() const {
+    for (const auto& n : names())
+        if (!std::isfinite(get(n))) throw InputError("parameters", n, "must be a finite number");
+    if (is_tlm(kind)) tlm.soc.check();
+    if (cs_start_soc && (*cs_start_soc <= 0 || *cs_start_soc >= 1))
+        throw InputError("parameters", "cs_start_soc", "must lie in (0, 1)");
+    if (tlm.candidates < 2 || ecms.candidates < 2) throw InputError("parameters", "candidates", "must be >= 2");
+}
+
+StrategyParams StrategyParams::load(const std::filesystem::path& path) {
+    auto r = io::JsonReader::open(path);
+    r.expect_format("hevcpp-strategy", 1);
+    StrategyParams p;
+    p.kind = strategy_kind(r.choice("strategy", {"tlm-tot", "tlm-rec", "tlst", "ecms", "aecms"}));
+    p.tlm.basis = p.kind == StrategyKind::tlm_rec ? LossBasis::recoverable : LossBasis::total;
+    if (p.kind == StrategyKind::aecms) p.ecms = adaptive_ecms_defaults();
+    r.choice("architecture", {"parallel"});  // the architecture whose laws these parameters steer
+    auto q = r.object("parameters");
+    if (q.has("cs_start_soc")) p.cs_start_soc = q.fraction("cs_start_soc");
+    for (const auto& n : p.names())
+        if (n != "cs_start_soc") p.set(n, q.number(n));
+    if (is_tlm(p.kind) || is_ecms(p.kind)) {
+        if (q.has("candidates")) p.tlm.candidates = p.ecms.candidates = q.integer("candidates", 2);
+    }
+    q.finish();
+    if (r.has("target")) (void)r.text("target");  // what it was calibrated for: free text kept with it
+    if (r.has("vehicle")) (void)r.text("vehicle");
+    if (r.has("cycle")) (void)r.text("cycle");
+    r.finish();
+    try {
+        p.check();
+    } catch (const InputError& e) {
+        throw InputError(path.string(), "parameters", e.what());
+    }
+    return p;
+}
+
+void StrategyParams::save(const std::filesystem::path& path) const {
+    nlohmann::ordered_json j;
+    j["format"] = "hevcpp-strategy";
+    j["format_version"] = 1;
+    j["strategy"] = to_string(kind);
+    j["architecture"] = "parallel";
+    auto& q = j["parameters"];
+    for (const auto& n : names()) q[n] = get(n);
+    if (is_tlm(kind)) q["candidates"] = tlm.candidates;
+    if (is_ecms(kind)) q["candidates"] = ecms.candidates;
+    const auto tmp = std::filesystem::path(path.string() + ".tmp");
+    {
+        std::ofstream out(tmp);
+        if (!out) throw InputError(path.string(), "parameters", "cannot write " + tmp.string());
+        out << j.dump(2) << "\n";
+        if (!out) throw InputError(path.string(), "parameters", "cannot write " + tmp.string());
+    }
+    std::filesystem::rename(tmp, path);
+}
+
+namespace {
+std::unique_ptr<ParallelLaw> sustaining_law(const StrategyParams& p, const ParallelProblem& problem, double target) {
+    switch (p.kind) {
+        case StrategyKind::tlm_tot:
+        case StrategyKind::tlm_rec: return std::make_unique<TlmParallel>(p.tlm);
+        case StrategyKind::tlst: return std::make_unique<TlstParallel>(p.tlst, problem, target);
+        case StrategyKind::ecms:
+        case StrategyKind::aecms: return std::make_unique<EcmsParallel>(p.ecms, problem, target);
+    }
+    throw InputError("strategy", "kind", "unknown");
+}
+}  // namespace
+
+std::unique_ptr<ParallelLaw> make_law(const StrategyParams& p, const ParallelProblem& problem) {
+    p.check();
+    if (p.cs_start_soc && problem.car().plug_in)
+        return std::make_unique<ChargeDepleting>(*p.cs_start_soc, sustaining_law(p, problem, *p.cs_start_soc));
+    return sustaining_law(p, problem, problem.soc_target());
+}
+
+Evaluation evaluate_strategy(const ParallelProblem& problem, const StrategyParams& params) {
+    auto law = make_law(params, problem);
+    return problem.evaluate_law(*law);
+}
+
+Result simulate_strategy(const ParallelProblem& problem, const StrategyParams& params, History& history,
+                         Evaluation* evaluation) {
+    auto law = make_law(params, problem);
+    return problem.simulate_law(*law, history, evaluation);
+}
+
+}  // namespace hev

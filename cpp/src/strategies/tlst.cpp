@@ -1,0 +1,22 @@
+#include "hev/strategies/tlst.hpp"
+
+#include <algorithm>
+
+namespace hev {
+
+TlstParallel::TlstParallel(const TlstParams& params, const ParallelProblem& problem, double soc_target)
+    : p_(params), soc_target_(soc_target),
+      kinetic_soc_(params.regen_credit * 0.5 * problem.car().drivetrain.body.equivalent_mass() /
+                   problem.car().battery.nominal_energy_j()) {}
+
+double TlstParallel::control(const ParallelProblem& problem, const ParallelNow& now) {
+    const auto& s = problem.demand()[static_cast<std::size_t>(now.k)];
+    if (now.p_need < p_.c1) return now.p_need;                                   // Eq. 3.26: electric
+    const double target = soc_target_ - kinetic_soc_ * s.v * s.v;                // Eq. 3.28
+    double p_ice = now.p_need - p_.c2 * (now.soc - target);                      // Eq. 3.27
+    p_ice += p_.c3 * (s.best_nox_power - now.p_need);                            // Eq. 4.5
+    if (p_ice > now.p_need) p_ice = std::min(p_ice, std::max(now.p_need, s.best_power));  // up to the optimal line
+    return now.p_need - std::max(p_ice, 0.0);
+}
+
+}  // namespace hev
