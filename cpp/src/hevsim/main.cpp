@@ -3,6 +3,8 @@
 //   hevsim run --vehicle NAME|FILE --cycle NAME|FILE [--hot-start] [--json] [--history FILE.csv]
 //   hevsim table [--cycle NAME|FILE]... [--hot-start]
 //   hevsim list
+//   hevsim optimize bo|dp …
+//   hevsim calibrate tlm-tot|tlm-rec|tlst|ecms|aecms --vehicle … --cycle … --out FILE
 #include <atomic>
 #include <charconv>
 #include <cmath>
@@ -22,6 +24,7 @@
 #include "hev/powertrains/parallel.hpp"
 #include "hev/powertrains/series.hpp"
 #include "hev/simulation.hpp"
+#include "hev/strategies/calibration.hpp"
 #include "hev/units.hpp"
 
 namespace {
@@ -43,6 +46,8 @@ struct Options {
     bool resume = false;
     bool quasi_static = false;
     int soc_points = 1001, control_points = 101;
+    // strategies
+    std::string strategy, params, out;  ///< run --strategy/--params; calibrate NAME --out
 };
 
 const char* usage_main =
@@ -56,6 +61,7 @@ const char* usage_main =
     "  list    list the vehicle and cycle presets\n"
     "  optimize bo   find the best operating strategy of a hybrid with the benchmark optimizer\n"
     "  optimize dp   the global optimum of a hybrid by dynamic programming\n"
+    "  calibrate     calibrate a real-time strategy for a hybrid on a cycle\n"
     "\n"
     "  hevsim COMMAND --help   options of a command\n"
     "  hevsim --version        print the version\n";
@@ -67,7 +73,11 @@ const char* usage_run =
     "  --cycle NAME|FILE     cycle preset or cycle CSV (time_s,speed_kmh[,grade_pct][,gear])\n"
     "  --hot-start           start with a warm engine and gearbox (default: cold, at 298.15 K)\n"
     "  --json                print the result as one JSON object\n"
-    "  --history FILE.csv    write the per-step time history to FILE.csv\n";
+    "  --history FILE.csv    write the per-step time history to FILE.csv\n"
+    "  --strategy NAME       a hybrid's real-time strategy with its defaults: tlm-tot, tlm-rec, tlst,\n"
+    "                        ecms, aecms (default: the vehicle's rule-based strategy)\n"
+    "  --params FILE         a strategy parameter file (from `hevsim calibrate`)\n"
+    "  --target fuel|nox     the objective the strategy weighs (default fuel)\n";
 
 const char* usage_table =
     "usage: hevsim table [--cycle NAME|FILE]... [--hot-start]\n"
@@ -101,6 +111,26 @@ const char* usage_optimize =
     "  --control-points N    dp: control candidates per step (default 101)\n"
     "Ctrl-C stops after the current generation and reports the best so far.\n";
 
+const char* usage_calibrate =
+    "usage: hevsim calibrate tlm-tot|tlm-rec|tlst|ecms|aecms --vehicle NAME|FILE --cycle NAME|FILE --out FILE [options]\n"
+    "\n"
+    "Calibrates a real-time strategy's parameters for one mission with the genetic algorithm, then\n"
+    "steers the final SOC onto its target (not plug-in: the start SOC) by shooting the strategy's\n"
+    "SOC parameter (TLM and TLST c1, ECMS s; ECMS has only that one). Writes a parameter file for\n"
+    "`hevsim run --params FILE`.\n"
+    "\n"
+    "  --vehicle NAME|FILE   a parallel hybrid (see `hevsim list`)\n"
+    "  --cycle NAME|FILE     cycle preset or cycle CSV\n"
+    "  --out FILE            the parameter file to write (JSON)\n"
+    "  --target fuel|nox     what to minimize (default fuel)\n"
+    "  --hot-start           start with a warm engine and gearbox\n"
+    "  --quasi-static        DP's model (hot, battery RC and temperature held)\n"
+    "  --population N        individuals per generation (default 40)\n"
+    "  --generations N       generations (default 60)\n"
+    "  --seed S              random seed (default 0)\n"
+    "  --json                print the result as one JSON object\n"
+    "Ctrl-C stops after the current generation and keeps the best so far.\n";
+
 const char* usage_list = "usage: hevsim list\n\nLists the vehicle and cycle presets.\n";
 
 struct UsageError : std::runtime_error {
@@ -125,9 +155,18 @@ Options parse(int argc, char** argv) {
         return o;
     }
     o.command = args[0];
-    if (o.command != "run" && o.command != "table" && o.command != "list" && o.command != "optimize")
-        throw UsageError("unknown command '" + o.command + "' (valid: run, table, list, optimize)");
+    if (o.command != "run" && o.command != "table" && o.command != "list" && o.command != "optimize" &&
+        o.command != "calibrate")
+        throw UsageError("unknown command '" + o.command + "' (valid: run, table, list, optimize, calibrate)");
     i = 1;
+    if (o.command == "calibrate") {
+        o.population = 40;
+        o.generations = 60;
+        if (args.size() > 1 && args[1].rfind("--", 0) != 0) {
+            o.strategy = args[1];
+            i = 2;
+        }
+    }
     if (o.command == "optimize" && args.size() > 1 && args[1].rfind("--", 0) != 0) {
         o.method = args[1];
         if (o.method != "bo" && o.method != "dp") throw UsageError("unknown optimizer '" + o.method + "' (valid: bo, dp)");
@@ -138,35 +177,41 @@ Options parse(int argc, char** argv) {
         auto [p, ec] = std::from_chars(v.data(), v.data() + v.size(), out);
         if (ec != std::errc() || p != v.data() + v.size()) throw UsageError(flag + " needs a whole number (got '" + v + "')");
     };
+    const bool cal = o.command == "calibrate", run = o.command == "run";
     const bool opt = o.command == "optimize";
     for (; i < args.size(); ++i) {
         const auto& a = args[i];
         if (a == "--help" || a == "-h") o.help = true;
-        else if (a == "--vehicle" && (o.command == "run" || opt)) o.vehicle = value(a);
-        else if (a == "--target" && opt) o.target = value(a);
-        else if (a == "--population" && opt) number(a, o.population);
-        else if (a == "--generations" && opt) number(a, o.generations);
+        else if (a == "--vehicle" && (run || opt || cal)) o.vehicle = value(a);
+        else if (a == "--target" && (run || opt || cal)) o.target = value(a);
+        else if (a == "--population" && (opt || cal)) number(a, o.population);
+        else if (a == "--generations" && (opt || cal)) number(a, o.generations);
         else if (a == "--hold" && opt) number(a, o.hold);
-        else if (a == "--seed" && opt) number(a, o.seed);
+        else if (a == "--seed" && (opt || cal)) number(a, o.seed);
+        else if (a == "--strategy" && run) o.strategy = value(a);
+        else if (a == "--params" && run) o.params = value(a);
+        else if (a == "--out" && cal) o.out = value(a);
         else if (a == "--checkpoint" && opt) o.checkpoint = value(a);
         else if (a == "--resume" && opt) o.resume = true;
         else if (a == "--controls" && opt) o.controls = value(a);
-        else if (a == "--quasi-static" && opt) o.quasi_static = true;
+        else if (a == "--quasi-static" && (opt || cal)) o.quasi_static = true;
         else if (a == "--soc-points" && opt) number(a, o.soc_points);
         else if (a == "--control-points" && opt) number(a, o.control_points);
         else if (a == "--cycle" && o.command != "list") o.cycles.push_back(value(a));
         else if (a == "--hot-start" && o.command != "list") o.hot_start = true;
-        else if (a == "--json" && (o.command == "run" || opt)) o.json = true;
+        else if (a == "--json" && (run || opt || cal)) o.json = true;
         else if (a == "--history" && o.command == "run") o.history = value(a);
         else throw UsageError("unknown option '" + a + "' for `hevsim " + o.command + "`");
     }
     if (o.help) return o;
-    if (o.command == "run" || opt) {
+    if (run || opt || cal) {
         if (opt && o.method.empty()) throw UsageError("optimize needs a method (valid: bo, dp)");
+        if (cal && o.strategy.empty()) throw UsageError("calibrate needs a strategy (tlm-tot, tlm-rec, tlst, ecms, aecms)");
+        if (cal && o.out.empty()) throw UsageError("calibrate needs --out FILE");
         if (o.vehicle.empty()) throw UsageError(o.command + " needs --vehicle");
         if (o.cycles.size() != 1) throw UsageError(o.command + " needs exactly one --cycle");
     }
-    if (opt && o.target != "fuel" && o.target != "nox")
+    if (o.target != "fuel" && o.target != "nox")
         throw UsageError("--target must be fuel or nox (got '" + o.target + "')");
     if (o.resume && o.checkpoint.empty()) throw UsageError("--resume needs --checkpoint FILE");
     return o;
@@ -230,16 +275,53 @@ void write_history(const std::string& path, const hev::History& h) {
     }
 }
 
+/// The hybrid options the flags ask for: start, model and target.
+hev::HybridOptions hybrid_options(const Options& o) {
+    hev::HybridOptions opt;
+    opt.sim.hot_start = o.hot_start;
+    opt.hold_steps = o.hold;
+    opt.quasi_static = o.quasi_static || o.method == "dp";
+    if (o.target == "nox") {
+        opt.objective.fuel_weight = 0.0;
+        opt.objective.nox_weight = 1.0;
+    }
+    return opt;
+}
+
+/// A parallel hybrid's problem, or an InputError naming the vehicle file.
+hev::ParallelProblem parallel_problem(const Options& o, const char* what) {
+    const auto path = hev::data::vehicle_path(o.vehicle);
+    if (hev::architecture_of(path) != hev::Architecture::parallel)
+        throw hev::InputError(path.string(), "architecture", std::string(what) + " needs a parallel hybrid");
+    return {hev::ParallelCar::load(path), hev::Cycle::load(hev::data::cycle_path(o.cycles.front())), hybrid_options(o)};
+}
+
+/// `hevsim run --strategy/--params`: a real-time strategy instead of the default rule.
+hev::Run run_strategy(const Options& o) {
+    const auto problem = parallel_problem(o, "--strategy");
+    hev::StrategyParams params = o.params.empty() ? hev::StrategyParams::defaults(hev::strategy_kind(o.strategy, "--strategy"), problem)
+                                                  : hev::StrategyParams::load(o.params);
+    if (!o.strategy.empty() && hev::strategy_kind(o.strategy, "--strategy") != params.kind)
+        throw hev::InputError(o.params, "strategy", "is " + hev::to_string(params.kind) + ", not " + o.strategy);
+    hev::Run run;
+    run.vehicle = problem.car().drivetrain.name;
+    run.architecture = hev::Architecture::parallel;
+    run.result = hev::simulate_strategy(problem, params, run.history);
+    return run;
+}
+
 int cmd_run(const Options& o) {
     const auto cycle = hev::Cycle::load(hev::data::cycle_path(o.cycles.front()));
-    const auto run = simulate(o.vehicle, cycle, o.hot_start, !o.history.empty());
+    const bool strategy = !o.strategy.empty() || !o.params.empty();
+    const auto run = strategy ? run_strategy(o) : simulate(o.vehicle, cycle, o.hot_start, !o.history.empty());
     if (!o.history.empty()) write_history(o.history, run.history);
     if (o.json) {
         std::cout << to_json(run, cycle, o.hot_start).dump(2) << '\n';
         return 0;
     }
     const auto& t = run.result.totals;
-    std::printf("%s on %s (%s start)\n", run.vehicle.c_str(), cycle.name.c_str(), o.hot_start ? "hot" : "cold");
+    std::printf("%s on %s (%s start%s%s)\n", run.vehicle.c_str(), cycle.name.c_str(), o.hot_start ? "hot" : "cold",
+                strategy ? ", strategy " : "", strategy ? (o.params.empty() ? o.strategy : o.params).c_str() : "");
     std::printf("  distance              %10.3f km\n", t.distance_km);
     std::printf("  fuel                  %10.1f g   %6.2f l/100 km\n", t.fuel_g, t.fuel_l_per_100km);
     std::printf("  CO2 well-to-wheel     %10.1f g/km\n", t.co2_wtw_g_per_km);
@@ -382,14 +464,7 @@ int optimize_dp(const Options& o, const Problem& problem) {
 int cmd_optimize(const Options& o) {
     const auto path = hev::data::vehicle_path(o.vehicle);
     const auto cycle = hev::Cycle::load(hev::data::cycle_path(o.cycles.front()));
-    hev::HybridOptions opt;
-    opt.sim.hot_start = o.hot_start;
-    opt.hold_steps = o.hold;
-    opt.quasi_static = o.quasi_static || o.method == "dp";
-    if (o.target == "nox") {
-        opt.objective.fuel_weight = 0.0;
-        opt.objective.nox_weight = 1.0;
-    }
+    const hev::HybridOptions opt = hybrid_options(o);
     if (o.method == "dp") {
         switch (hev::architecture_of(path)) {
             case hev::Architecture::parallel:
@@ -408,6 +483,74 @@ int cmd_optimize(const Options& o) {
         case hev::Architecture::conventional: break;
     }
     throw hev::InputError(path.string(), "architecture", "the benchmark optimizer needs a hybrid (parallel or series)");
+}
+
+/// `hevsim calibrate`: the GA over the strategy's free parameters, then the SOC shot.
+int cmd_calibrate(const Options& o) {
+    const auto problem = parallel_problem(o, "calibrate");
+    const auto kind = hev::strategy_kind(o.strategy, "calibrate");
+    const auto base = hev::StrategyParams::defaults(kind, problem);
+    hev::StrategyParams best = base;
+    long long runs = 0;
+    double seconds = 0;
+    const auto free = hev::Calibration::default_parameters(kind, problem);
+    if (kind != hev::StrategyKind::ecms) {  // ECMS has one parameter: the shot alone finds it
+        const hev::Calibration cal(problem, base, free);
+        hev::optim::GaSettings s;
+        s.population = o.population;
+        s.generations = o.generations;
+        s.seed = o.seed;
+        s.stall_generations = 0;
+        s.mutation_rate = std::min(1.0, 2.0 / cal.dimension());
+        s.mutation_scale_start = 0.2;
+        const hev::optim::GeneticAlgorithm ga(s, cal.lower_bounds(), cal.upper_bounds());
+        hev::optim::GaHooks hooks;
+        hooks.stop = &interrupted;
+        hooks.progress = [&](const hev::optim::GaGeneration& g) {
+            std::fprintf(stderr, "\rcalibrating %s: generation %d/%d  best J %.3f", o.strategy.c_str(), g.generation,
+                         o.generations, g.best_so_far);
+        };
+        std::signal(SIGINT, on_interrupt);
+        const auto x0 = cal.vector(base);
+        const auto r = ga.run(hev::optim::objective_of(cal), x0, hooks);
+        std::fprintf(stderr, "\n");
+        best = cal.params(r.best);
+        runs = r.history.empty() ? 0 : r.history.back().evaluations;
+        seconds = r.wall_seconds;
+    }
+    const auto name = hev::soc_parameter(kind);
+    double lower = 0.1, upper = 3.0;
+    for (const auto& f : free)
+        if (f.name == name) lower = f.lower, upper = f.upper;
+    const auto shot = hev::shoot_soc(problem, best, lower, upper);
+    shot.params.save(o.out);
+    const auto& ev = shot.evaluation;
+    if (o.json) {
+        nlohmann::json j;
+        j["strategy"] = o.strategy;
+        j["vehicle"] = problem.car().drivetrain.name;
+        j["cycle"] = problem.cycle().name;
+        j["target"] = o.target;
+        j["parameters"] = nlohmann::json::object();
+        for (const auto& n : shot.params.names()) j["parameters"][n] = shot.params.get(n);
+        j["objective"] = ev.objective;
+        j["fuel_g"] = ev.fuel_kg * 1e3;
+        j["nox_mg"] = ev.nox_kg * 1e6;
+        j["soc_start"] = problem.soc_start();
+        j["final_soc"] = ev.final_soc;
+        j["soc_converged"] = shot.converged;
+        j["runs"] = runs + shot.runs;
+        j["ga_seconds"] = seconds;
+        j["out"] = o.out;
+        std::cout << j.dump(2) << '\n';
+        return 0;
+    }
+    std::printf("%s calibrated on %s / %s (%s target): %lld runs, %.1f s\n", o.strategy.c_str(),
+                problem.car().drivetrain.name.c_str(), problem.cycle().name.c_str(), o.target.c_str(), runs + shot.runs, seconds);
+    for (const auto& n : shot.params.names()) std::printf("  %-16s %14.6g\n", n.c_str(), shot.params.get(n));
+    std::printf("  fuel %.2f g, NOx %.1f mg, SOC %.4f -> %.4f; written to %s\n", ev.fuel_kg * 1e3, ev.nox_kg * 1e6,
+                problem.soc_start(), ev.final_soc, o.out.c_str());
+    return 0;
 }
 
 int cmd_list() {
@@ -434,13 +577,15 @@ int main(int argc, char** argv) {
     }
     if (o.help) {
         std::cout << (o.command == "run" ? usage_run : o.command == "table" ? usage_table
-                      : o.command == "list" ? usage_list : o.command == "optimize" ? usage_optimize : usage_main);
+                      : o.command == "list" ? usage_list : o.command == "optimize" ? usage_optimize
+                      : o.command == "calibrate" ? usage_calibrate : usage_main);
         return 0;
     }
     try {
         if (o.command == "run") return cmd_run(o);
         if (o.command == "table") return cmd_table(o);
         if (o.command == "optimize") return cmd_optimize(o);
+        if (o.command == "calibrate") return cmd_calibrate(o);
         return cmd_list();
     } catch (const hev::InputError& e) {
         std::cerr << "hevsim: error: " << e.what() << '\n';

@@ -1,0 +1,104 @@
+"""Real-time strategies from Python: runs, calibration (GA and NLopt), parameter files, the CLI,
+on-road recalibration and bad input."""
+import json
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+import hevcpp
+
+HEVSIM = shutil.which("hevsim")
+needs_cli = pytest.mark.skipif(HEVSIM is None, reason="hevsim is not on PATH (pip install . puts it there)")
+
+
+def hevsim(*args):
+    return subprocess.run([HEVSIM, *args], capture_output=True, text=True, timeout=120)
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return hevcpp.parallel_problem("parallel-ci", "nedc", hot_start=True, quasi_static=True)
+
+
+@pytest.mark.parametrize("name", hevcpp.STRATEGIES)
+def test_every_strategy_runs_with_numpy_history(problem, name):
+    result, history, evaluation = hevcpp.run_strategy(problem, name)
+    soc = np.asarray(history.soc)
+    assert soc.shape == (problem.steps,)
+    assert evaluation.fuel_kg > 0
+    assert result.audit.closure_rel < 1e-9
+    assert 0.2 <= evaluation.final_soc <= 0.8  # uncalibrated: within the window
+
+
+def test_ga_calibration_meets_the_soc_window_and_beats_the_defaults(problem, tmp_path):
+    default = hevcpp.run_strategy(problem, "tlm-tot")[2]
+    r = hevcpp.calibrate(problem, "tlm-tot", population=16, generations=8, progress=False)
+    assert abs(r.evaluation.final_soc - problem.soc_target) <= 0.005
+    assert r.evaluation.objective < default.objective
+    assert r.history is not None and len(r.history) == 9
+    r.save(tmp_path / "tlm.json")
+    again = hevcpp.run_strategy(problem, str(tmp_path / "tlm.json"))[2]
+    assert again.fuel_kg == r.evaluation.fuel_kg
+
+
+def test_nlopt_calibration_and_ecms_shooting(problem):
+    r = hevcpp.calibrate(problem, "tlst", method="nlopt", max_evaluations=60, progress=False)
+    assert r.method == "nlopt"
+    assert abs(r.evaluation.final_soc - problem.soc_target) <= 0.005
+    e = hevcpp.calibrate(problem, "ecms", progress=False)
+    assert e.soc_converged and abs(e.evaluation.final_soc - problem.soc_target) <= 1e-3
+    with pytest.raises(ValueError, match="method"):
+        hevcpp.calibrate(problem, "tlst", method="simplex", progress=False)
+
+
+def test_parameters_are_named_and_checked(problem):
+    p = hevcpp.strategy_params(problem, "tlm-rec")
+    assert "soc_low" in p.names() and p["c1"] == 1.0
+    p["c1"] = 0.8
+    assert p.to_dict()["c1"] == 0.8
+    with pytest.raises(hevcpp.InputError, match="s"):
+        p["s"] = 2.0
+    with pytest.raises(hevcpp.InputError, match="strategy"):
+        hevcpp.strategy_params(problem, "mpc")
+    with pytest.raises(hevcpp.InputError, match="c1"):
+        hevcpp.Calibration(problem, p, [("c1", 3.0, 1.0)])
+
+
+def test_recalibration_on_an_achieved_cycle(problem):
+    params = hevcpp.calibrate(problem, "ecms", progress=False).params
+    achieved = hevcpp.ParallelProblem(problem.car, hevcpp.achieved_cycle(problem.cycle, seed=1), problem.options)
+    r = hevcpp.recalibrate_on_road(problem, achieved, params)
+    assert len(r.coefficient) == len(r.time_s) > 100
+    assert abs(r.with_recalibration.final_soc - 0.6) < abs(r.without_recalibration.final_soc - 0.6)
+
+
+@needs_cli
+def test_cli_calibrate_then_run(tmp_path):
+    out = tmp_path / "ecms.json"
+    j = json.loads(hevsim("calibrate", "ecms", "--vehicle", "parallel-ci", "--cycle", "nedc", "--hot-start",
+                          "--out", str(out), "--json").stdout)
+    assert abs(j["final_soc"] - j["soc_start"]) <= 0.005
+    assert json.loads(out.read_text())["strategy"] == "ecms"
+    run = json.loads(hevsim("run", "--vehicle", "parallel-ci", "--cycle", "nedc", "--hot-start", "--params", str(out),
+                            "--json").stdout)
+    assert run["fuel_g"] == pytest.approx(j["fuel_g"], rel=1e-12)
+    tlm = hevsim("calibrate", "tlm-tot", "--vehicle", "parallel-ci", "--cycle", "artemis-urban", "--hot-start",
+                 "--population", "8", "--generations", "3", "--out", str(tmp_path / "t.json"))
+    assert tlm.returncode == 0, tlm.stderr
+    assert "generation 3/3" in tlm.stderr
+
+
+@needs_cli
+def test_cli_bad_strategy_input(tmp_path):
+    bad = hevsim("run", "--vehicle", "series-ci", "--cycle", "nedc", "--strategy", "mpc")
+    assert bad.returncode != 0
+    f = tmp_path / "p.json"
+    f.write_text(json.dumps({"format": "hevcpp-strategy", "format_version": 1, "strategy": "ecms",
+                             "architecture": "parallel", "parameters": {"s": 2.5, "typo": 1}}))
+    r = hevsim("run", "--vehicle", "parallel-ci", "--cycle", "nedc", "--params", str(f))
+    assert r.returncode == 1 and "typo" in r.stderr
+    r = hevsim("run", "--vehicle", "parallel-ci", "--cycle", "nedc", "--params", str(f), "--strategy", "tlst")
+    assert r.returncode == 1
+    assert hevsim("calibrate", "tlm-tot", "--vehicle", "parallel-ci", "--cycle", "nedc").returncode == 2  # no --out
