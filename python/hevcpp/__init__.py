@@ -71,6 +71,7 @@ from .strategies import (
     calibrate,
     recalibrate_on_road,
     run_strategy,
+    strategy_genes,
     strategy_params,
 )
 from .studies import oop_variant_study
@@ -90,6 +91,7 @@ __all__ = [
     "calibrate",
     "recalibrate_on_road",
     "run_strategy",
+    "strategy_genes",
     "strategy_params",
     "Architecture",
     "BenchmarkResult",

@@ -39,13 +39,15 @@ def benchmark_settings(dimension: int) -> _core.GaSettings:
 
 
 def benchmark_optimize(problem, *, population: int = 200, generations: int = 500, seed: int = 0,
-                       seed_with_rule: bool = True, checkpoint: str | PathLike | None = None,
+                       seed_with_rule: bool = True, seeds: np.ndarray | None = None,
+                       checkpoint: str | PathLike | None = None,
                        checkpoint_every: int = 25, resume: bool = False, max_seconds: float | None = None,
                        progress: bool = True, settings: _core.GaSettings | None = None) -> BenchmarkResult:
     """Minimizes J (Eq. 3.16) over the whole control vector of ``problem`` with the GA.
 
     ``seed_with_rule`` adds the default rule-based strategy as one individual of the first
-    generation. With ``checkpoint`` the state is written every ``checkpoint_every`` generations
+    generation; ``seeds`` (rows of genes, e.g. :func:`hevcpp.strategy_genes` of a calibrated
+    real-time strategy) adds more. With ``checkpoint`` the state is written every ``checkpoint_every`` generations
     (atomically) and ``resume`` continues from it. Ctrl-C stops at the end of a generation and
     returns the best individual so far, leaving a valid checkpoint.
     """
@@ -57,7 +59,10 @@ def benchmark_optimize(problem, *, population: int = 200, generations: int = 500
     if checkpoint is not None:
         s.checkpoint_path = str(checkpoint)
         s.checkpoint_every = checkpoint_every
-    seeds = problem.rule_genes()[None, :] if seed_with_rule else None
+    rows = [problem.rule_genes()[None, :]] if seed_with_rule else []
+    if seeds is not None:
+        rows.append(np.atleast_2d(np.asarray(seeds, dtype=float)))
+    seeds = np.vstack(rows) if rows else None
     bar = None
     if progress:
         from tqdm.auto import tqdm

@@ -33,6 +33,17 @@ def run_strategy(problem, strategy) -> tuple[_core.Result, _core.History, _core.
     return _core.simulate_strategy(problem, _params(problem, strategy))
 
 
+def strategy_genes(problem, strategy) -> np.ndarray:
+    """The controls a strategy applies, as the problem's genes (each gene the mean of its steps):
+    a seed for the benchmark optimizer."""
+    _, history, _ = run_strategy(problem, strategy)
+    per_step = np.asarray(history.machine_power_w)
+    gene = np.asarray(problem.gene_of_step)
+    sums = np.bincount(gene[gene >= 0], weights=per_step[gene >= 0], minlength=problem.dimension)
+    counts = np.bincount(gene[gene >= 0], minlength=problem.dimension)
+    return sums / np.maximum(counts, 1)
+
+
 @dataclass(frozen=True)
 class CalibrationResult:
     """The calibrated parameters, their run, and how the search went."""
