@@ -78,7 +78,8 @@ def calibrate(problem, strategy: str, *, method: str = "ga", population: int = 4
     kind = base.kind
     t0 = time.perf_counter()
     if kind == _core.StrategyKind.ecms:
-        shot = _core.shoot_soc(problem, base, 1.0, 5.0)
+        lower, upper = _core.Calibration(problem, base).bounds()
+        shot = _core.shoot_soc(problem, base, lower[0], upper[0])
         return CalibrationResult(shot.params, shot.evaluation, "shooting", shot.runs,
                                  time.perf_counter() - t0, shot.converged)
     cal = _core.Calibration(problem, base, free, soc_window)

@@ -2,10 +2,11 @@
 from __future__ import annotations
 
 import csv
+import time
 from pathlib import Path
 
 from . import _core
-from .simulation import load_cycle, load_vehicle
+from .simulation import load_cycle, load_vehicle, parallel_problem, series_problem
 
 VARIANT_LABELS = {
     _core.OopVariant.engine_hot_stationary: "1. engine only, hot, stationary: OOP(ω)",
@@ -39,13 +40,94 @@ def oop_variant_study(vehicle: str = "series-ci", cycle: str = "nedc", *, hot_st
     for r in rows:
         r["fuel_pct_vs_5"] = 100.0 * (r["fuel_g"] / reference - 1.0)
     if out is not None:
-        out = Path(out)
-        with out.with_suffix(".csv").open("w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
-        lines = ["| OOP map | fuel [g] | vs 5 [%] | final SOC |", "|---|---|---|---|"]
-        lines += [f"| {r['variant']} | {r['fuel_g']:.1f} | {r['fuel_pct_vs_5']:+.2f} | {r['final_soc']:.3f} |"
-                  for r in rows]
-        out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+        _write_table(rows, Path(out), [("variant", "OOP map", ""), ("fuel_g", "fuel [g]", ".1f"),
+                                       ("fuel_pct_vs_5", "vs 5 [%]", "+.2f"), ("final_soc", "final SOC", ".3f")])
+    return rows
+
+
+COMPARISON_VEHICLES = ("parallel-ci", "parallel-si", "series-ci", "series-si")
+COMPARISON_CYCLES = ("nedc", "artemis-urban", "artemis-road", "artemis-motorway-130")
+
+
+def _write_table(rows: list[dict], out: Path, columns: list[tuple[str, str, str]]) -> None:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with out.with_suffix(".csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    lines = ["| " + " | ".join(h for _, h, _ in columns) + " |", "|" + "---|" * len(columns)]
+    for r in rows:
+        lines.append("| " + " | ".join(format(r[k], f) if isinstance(r[k], float) else str(r[k])
+                                       for k, _, f in columns) + " |")
+    out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+
+
+def strategy_comparison(out: str | Path | None = None, *, vehicles=COMPARISON_VEHICLES, cycles=COMPARISON_CYCLES,
+                        bo_seconds: float = 60.0, bo_population: int = 400, dp_soc_points: int = 1001,
+                        dp_control_points: int = 101, calibration_generations: int = 60,
+                        progress: bool = True) -> list[dict]:
+    """Thesis Tab. 5.2 with DP and ECMS added: for each vehicle on each cycle (fuel target; on
+    NEDC also the NOx target for the CI cars), fuel, NOx, final SOC and the gap to the DP optimum
+    in the target quantity, for BO, TLM TOT, TLM REC, TLST, ECMS and A-ECMS.
+
+    Every method solves the same problem, DP's quasi-static hot model, not plug-in. TLM and
+    TLST are calibrated with the GA (then the SOC shot), ECMS by the shot, A-ECMS runs its fixed
+    defaults; BO is the GA over the whole control vector for ``bo_seconds``, seeded with the rule
+    and the calibrated ECMS. With ``out``, writes ``out``.csv and ``out``.md.
+    """
+    from .optimize import benchmark_optimize, benchmark_settings
+    from .strategies import STRATEGIES, calibrate, run_strategy, strategy_genes, strategy_params
+
+    cases = [(v, c, "fuel") for v in vehicles for c in cycles]
+    cases += [(v, "nedc", "nox") for v in vehicles if v.endswith("-ci") and "nedc" in cycles]
+    rows = []
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(cases), desc="Tab. 5.2", unit="case")
+    for vehicle, cycle, target in cases:
+        objective = _core.Objective()
+        if target == "nox":
+            objective.fuel_weight, objective.nox_weight = 0.0, 1.0
+        make = series_problem if isinstance(load_vehicle(vehicle), _core.SeriesCar) else parallel_problem
+        problem = make(vehicle, cycle, hot_start=True, quasi_static=True, objective=objective)
+        quantity = "nox_kg" if target == "nox" else "fuel_kg"
+        dps = _core.DpSettings()
+        dps.soc_points, dps.control_points = dp_soc_points, dp_control_points
+        t0 = time.perf_counter()
+        dp = _core.solve_dp(problem, dps)
+        optimum = problem.evaluate(dp.genes)
+
+        def row(method, evaluation, seconds):
+            return {"vehicle": vehicle, "cycle": cycle, "target": target, "method": method,
+                    "fuel_g": evaluation.fuel_kg * 1e3, "nox_mg": evaluation.nox_kg * 1e6,
+                    "final_soc": evaluation.final_soc,
+                    "gap_pct": 100.0 * (getattr(evaluation, quantity) / getattr(optimum, quantity) - 1.0),
+                    "wall_s": seconds}
+
+        rows.append(row("DP", optimum, time.perf_counter() - t0))
+        ecms = None
+        for name in STRATEGIES:
+            t0 = time.perf_counter()
+            if name == "aecms":
+                evaluation = run_strategy(problem, strategy_params(problem, name))[2]
+            else:
+                r = calibrate(problem, name, generations=calibration_generations, progress=False)
+                evaluation = r.evaluation
+                ecms = r.params if name == "ecms" else ecms
+            rows.append(row(name.upper().replace("-", " "), evaluation, time.perf_counter() - t0))
+        s = benchmark_settings(problem.dimension)
+        s.population, s.generations, s.max_seconds = bo_population, 10**9, bo_seconds
+        bo = benchmark_optimize(problem, settings=s, seeds=strategy_genes(problem, ecms), progress=False)
+        rows.insert(len(rows) - len(STRATEGIES), row("BO", bo.evaluation, bo.ga.wall_seconds))
+        if bar is not None:
+            bar.update()
+    if bar is not None:
+        bar.close()
+    if out is not None:
+        _write_table(rows, Path(out), [("vehicle", "vehicle", ""), ("cycle", "cycle", ""), ("target", "target", ""),
+                                       ("method", "method", ""), ("fuel_g", "fuel [g]", ".1f"),
+                                       ("nox_mg", "NOx [mg]", ".0f"), ("final_soc", "final SOC", ".4f"),
+                                       ("gap_pct", "gap to DP [%]", "+.2f"), ("wall_s", "time [s]", ".1f")])
     return rows
