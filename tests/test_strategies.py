@@ -102,3 +102,26 @@ def test_cli_bad_strategy_input(tmp_path):
     r = hevsim("run", "--vehicle", "parallel-ci", "--cycle", "nedc", "--params", str(f), "--strategy", "tlst")
     assert r.returncode == 1
     assert hevsim("calibrate", "tlm-tot", "--vehicle", "parallel-ci", "--cycle", "nedc").returncode == 2  # no --out
+
+
+def test_strategy_comparison_writes_tab52(tmp_path):
+    rows = hevcpp.strategy_comparison(tmp_path / "t52", vehicles=("parallel-ci",), cycles=("artemis-urban",),
+                                      bo_seconds=1.0, bo_population=40, dp_soc_points=201, dp_control_points=31,
+                                      calibration_generations=4, progress=False)
+    methods = [r["method"] for r in rows]
+    assert methods == ["DP", "BO", "TLM TOT", "TLM REC", "TLST", "ECMS", "AECMS"]
+    assert rows[0]["gap_pct"] == 0.0
+    for r in rows:
+        assert abs(r["final_soc"] - 0.6) < 0.02, r
+        if abs(r["final_soc"] - 0.6) <= 0.002:  # at DP's final SOC nothing beats it beyond its grid error
+            assert r["gap_pct"] > -1.0, r
+    assert (tmp_path / "t52.csv").read_text().count("\n") == len(rows) + 1
+    assert "| parallel-ci | artemis-urban | fuel | ECMS |" in (tmp_path / "t52.md").read_text()
+
+
+def test_benchmark_optimizer_keeps_a_strategy_seed(problem):
+    seed = hevcpp.strategy_genes(problem, hevcpp.calibrate(problem, "ecms", progress=False).params)
+    assert seed.shape == (problem.dimension,)
+    start = problem.evaluate(seed).objective
+    bo = hevcpp.benchmark_optimize(problem, population=20, generations=3, seeds=seed, progress=False)
+    assert bo.objective <= start  # elitism keeps the seed or something better
