@@ -16,6 +16,51 @@ namespace {
 using Vector = py::array_t<double, py::array::c_style | py::array::forcecast>;
 std::span<const double> span_of(const Vector& a) { return {a.data(), static_cast<std::size_t>(a.size())}; }
 py::array_t<double> array(const std::vector<double>& v) { return py::array_t<double>(v.size(), v.data()); }
+
+/// The functions that take a problem, for one architecture (pybind picks the overload by type).
+template <class Problem>
+void bind_problem_functions(py::module_& m) {
+    m.def("evaluate_strategy", py::overload_cast<const Problem&, const StrategyParams&>(&evaluate_strategy),
+          py::arg("problem"), py::arg("params"), py::call_guard<py::gil_scoped_release>(),
+          "J and its parts of one strategy run over the cycle.");
+    m.def("simulate_strategy", [](const Problem& problem, const StrategyParams& params) {
+        History h;
+        Evaluation ev;
+        Result r;
+        {
+            py::gil_scoped_release release;
+            r = simulate_strategy(problem, params, h, &ev);
+        }
+        return py::make_tuple(r, std::move(h), ev);
+    }, py::arg("problem"), py::arg("params"), "(Result, History, Evaluation) of one strategy run.");
+    m.def("time_strategy", [](const Problem& problem, const StrategyParams& params, int repeats) {
+        std::vector<double> ns(static_cast<std::size_t>(repeats));
+        py::gil_scoped_release release;
+        for (auto& t : ns) {
+            const auto a = std::chrono::steady_clock::now();
+            (void)evaluate_strategy(problem, params);
+            t = std::chrono::duration<double, std::nano>(std::chrono::steady_clock::now() - a).count();
+        }
+        return ns;
+    }, py::arg("problem"), py::arg("params"), py::arg("repeats"), "Wall time of `repeats` runs [ns each].");
+    m.def("shoot_soc",
+          py::overload_cast<const Problem&, StrategyParams, double, double, double, int>(&shoot_soc),
+          py::arg("problem"), py::arg("params"), py::arg("lower"), py::arg("upper"), py::arg("tolerance") = 1e-3,
+          py::arg("max_runs") = 40, py::call_guard<py::gil_scoped_release>(),
+          "Adjusts the SOC-steering parameter until the final SOC meets the target.");
+}
+
+template <class Problem>
+Calibration make_calibration(const Problem& problem, const StrategyParams& base, py::object free, double window) {
+    std::vector<Calibration::Parameter> f;
+    if (free.is_none()) f = Calibration::default_parameters(base.kind, problem);
+    else
+        for (auto item : free) {
+            auto t = item.cast<py::tuple>();
+            f.push_back({t[0].cast<std::string>(), t[1].cast<double>(), t[2].cast<double>()});
+        }
+    return Calibration(problem, base, f, window);
+}
 }  // namespace
 
 void bind_strategies(py::module_& m) {
@@ -29,10 +74,14 @@ void bind_strategies(py::module_& m) {
           "StrategyKind from its name: tlm-tot, tlm-rec, tlst, ecms, aecms.");
 
     py::class_<StrategyParams>(m, "StrategyParams", "A strategy and its named parameters (a parameter file's content).")
-        .def_static("defaults", &StrategyParams::defaults, py::arg("kind"), py::arg("problem"))
+        .def_static("defaults", py::overload_cast<StrategyKind, const ParallelProblem&>(&StrategyParams::defaults),
+                    py::arg("kind"), py::arg("problem"))
+        .def_static("defaults", py::overload_cast<StrategyKind, const SeriesProblem&>(&StrategyParams::defaults),
+                    py::arg("kind"), py::arg("problem"))
         .def_static("load", &StrategyParams::load, py::arg("path"))
         .def("save", &StrategyParams::save, py::arg("path"))
         .def_readwrite("kind", &StrategyParams::kind)
+        .def_readwrite("architecture", &StrategyParams::architecture)
         .def_property_readonly("name", [](const StrategyParams& p) { return to_string(p.kind); })
         .def_readwrite("cs_start_soc", &StrategyParams::cs_start_soc)
         .def_property("candidates", [](const StrategyParams& p) { return p.tlm.candidates; },
@@ -52,43 +101,17 @@ void bind_strategies(py::module_& m) {
             return s + ")";
         });
 
-    m.def("evaluate_strategy", &evaluate_strategy, py::arg("problem"), py::arg("params"),
-          py::call_guard<py::gil_scoped_release>(), "J and its parts of one strategy run over the cycle.");
-    m.def("simulate_strategy", [](const ParallelProblem& problem, const StrategyParams& params) {
-        History h;
-        Evaluation ev;
-        Result r;
-        {
-            py::gil_scoped_release release;
-            r = simulate_strategy(problem, params, h, &ev);
-        }
-        return py::make_tuple(r, std::move(h), ev);
-    }, py::arg("problem"), py::arg("params"), "(Result, History, Evaluation) of one strategy run.");
-    m.def("time_strategy", [](const ParallelProblem& problem, const StrategyParams& params, int repeats) {
-        std::vector<double> ns(static_cast<std::size_t>(repeats));
-        py::gil_scoped_release release;
-        for (auto& t : ns) {
-            const auto a = std::chrono::steady_clock::now();
-            (void)evaluate_strategy(problem, params);
-            t = std::chrono::duration<double, std::nano>(std::chrono::steady_clock::now() - a).count();
-        }
-        return ns;
-    }, py::arg("problem"), py::arg("params"), py::arg("repeats"), "Wall time of `repeats` runs [ns each].");
+    bind_problem_functions<ParallelProblem>(m);
+    bind_problem_functions<SeriesProblem>(m);
 
     py::class_<Calibration>(m, "Calibration",
                             "A strategy's free parameters as an optimizer's vector (hev/strategies/calibration.hpp).")
-        .def(py::init([](const ParallelProblem& problem, const StrategyParams& base, py::object free, double window) {
-                 std::vector<Calibration::Parameter> f;
-                 if (free.is_none()) f = Calibration::default_parameters(base.kind, problem);
-                 else
-                     for (auto item : free) {
-                         auto t = item.cast<py::tuple>();
-                         f.push_back({t[0].cast<std::string>(), t[1].cast<double>(), t[2].cast<double>()});
-                     }
-                 return Calibration(problem, base, f, window);
-             }),
-             py::arg("problem"), py::arg("base"), py::arg("free") = py::none(), py::arg("soc_window") = 0.005,
-             py::keep_alive<1, 2>(), "`free`: (name, lower, upper) tuples; None: the strategy's defaults.")
+        .def(py::init(&make_calibration<ParallelProblem>), py::arg("problem"), py::arg("base"),
+             py::arg("free") = py::none(), py::arg("soc_window") = 0.005, py::keep_alive<1, 2>(),
+             "`free`: (name, lower, upper) tuples; None: the strategy's defaults.")
+        .def(py::init(&make_calibration<SeriesProblem>), py::arg("problem"), py::arg("base"),
+             py::arg("free") = py::none(), py::arg("soc_window") = 0.005, py::keep_alive<1, 2>(),
+             "A series hybrid's calibration.")
         .def_property_readonly("dimension", &Calibration::dimension)
         .def_property_readonly("names", [](const Calibration& c) {
             std::vector<std::string> n;
@@ -110,10 +133,8 @@ void bind_strategies(py::module_& m) {
         .def_readonly("evaluation", &ShootResult::evaluation)
         .def_readonly("runs", &ShootResult::runs)
         .def_readonly("converged", &ShootResult::converged);
-    m.def("soc_parameter", &soc_parameter, py::arg("kind"), "The parameter that steers the final SOC.");
-    m.def("shoot_soc", &shoot_soc, py::arg("problem"), py::arg("params"), py::arg("lower"), py::arg("upper"),
-          py::arg("tolerance") = 1e-3, py::arg("max_runs") = 40, py::call_guard<py::gil_scoped_release>(),
-          "Adjusts the SOC-steering parameter until the final SOC meets the target.");
+    m.def("soc_parameter", &soc_parameter, py::arg("kind"), py::arg("architecture") = Architecture::parallel,
+          "The parameter that steers the final SOC.");
 
     py::class_<RecalibrationSettings>(m, "RecalibrationSettings")
         .def(py::init<>())

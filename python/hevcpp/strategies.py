@@ -1,5 +1,6 @@
 """Real-time strategies (SPEC §6.2–6.5) from Python: defaults, runs, calibration per mission
-with the GA or NLopt (progress bar), and on-road recalibration by golden-section search."""
+with the GA or NLopt (progress bar), and on-road recalibration by golden-section search.
+Every function takes a ParallelProblem or a SeriesProblem (on-road recalibration: parallel only)."""
 from __future__ import annotations
 
 import time
@@ -37,7 +38,9 @@ def strategy_genes(problem, strategy) -> np.ndarray:
     """The controls a strategy applies, as the problem's genes (each gene the mean of its steps):
     a seed for the benchmark optimizer."""
     _, history, _ = run_strategy(problem, strategy)
-    per_step = np.asarray(history.machine_power_w)
+    # the control of each step: P_EM (parallel) or the engine speed (series)
+    series = isinstance(problem, _core.SeriesProblem)
+    per_step = np.asarray(history.engine_speed_rad_s if series else history.machine_power_w)
     gene = np.asarray(problem.gene_of_step)
     sums = np.bincount(gene[gene >= 0], weights=per_step[gene >= 0], minlength=problem.dimension)
     counts = np.bincount(gene[gene >= 0], minlength=problem.dimension)
@@ -121,7 +124,7 @@ def calibrate(problem, strategy: str, *, method: str = "ga", population: int = 4
         raise ValueError(f"calibrate: method: must be 'ga' or 'nlopt' (got {method!r})")
     params = cal.params(best)
     lower, upper = cal.bounds()
-    name = _core.soc_parameter(kind)
+    name = _core.soc_parameter(kind, base.architecture)
     if name in cal.names:
         i = cal.names.index(name)
         shot = _core.shoot_soc(problem, params, lower[i], upper[i])

@@ -138,10 +138,44 @@ double co2_per_litre(FuelType f) { return f == FuelType::diesel ? 2640.0 : 2340.
 struct VectorControl {
     const double* genes;
     const GenomeMap* genome;
-    double operator()(int k, double /*soc*/, const SeriesProblem::Step& /*s*/) const {
-        return genes[genome->gene(k)];
-    }
+    double operator()(const SeriesNow& now, const SeriesProblem::Step& /*s*/) const { return genes[genome->gene(now.k)]; }
 };
+
+inline double lo(double a, double b) { return a < b ? a : b; }
+inline double hi(double a, double b) { return a > b ? a : b; }
+inline double lerp(double a, double b, double w) { return a + w * (b - a); }
+
+/// Axis::locate with the clamp policy, inlined into the kernel: arithmetic on a uniform axis (the
+/// same constants and rounding as Axis), Axis::locate on any other (its own copy: no pointer
+/// into the problem, which may be moved).
+class Grid {
+public:
+    Grid() = default;
+    explicit Grid(const Axis& a)
+        : x0_(a.front()), inv_step_(1.0 / ((a.back() - a.front()) / static_cast<double>(a.size() - 1))),
+          last_cell_(static_cast<double>(a.size() - 2)), uniform_(a.uniform()), axis_(a) {}
+    [[gnu::always_inline]] AxisPos operator()(double x) const noexcept {
+        if (!uniform_) [[unlikely]]
+            return axis_.locate(x, OutOfRange::clamp);
+        const double s = (x - x0_) * inv_step_;
+        const int i = static_cast<int>(lo(hi(s, 0.0), last_cell_));
+        return {i, lo(hi(s - i, 0.0), 1.0)};
+    }
+
+private:
+    double x0_ = 0, inv_step_ = 0, last_cell_ = 0;
+    bool uniform_ = false;
+    Axis axis_;
+};
+
+/// The speed of a rising line of electric powers `p` at speeds `w` for power `x`, held within its ends.
+double line_speed_at(const double* p, const double* w, int n, double x) {
+    if (x <= p[0]) return w[0];
+    if (x >= p[n - 1]) return w[n - 1];
+    const int i = static_cast<int>(std::upper_bound(p, p + n, x) - p) - 1;
+    const double f = (x - p[i]) / (p[i + 1] - p[i]);
+    return w[i] + f * (w[i + 1] - w[i]);
+}
 
 /// SeriesRule with its hysteresis state; one copy per run.
 struct RuleControl {
@@ -154,14 +188,8 @@ struct RuleControl {
     int line_n = 0;
     bool on = false;
 
-    double speed_for(double p) const {
-        if (p <= line_p[0]) return line_w[0];
-        if (p >= line_p[line_n - 1]) return line_w[line_n - 1];
-        const int i = static_cast<int>(std::upper_bound(line_p, line_p + line_n, p) - line_p) - 1;
-        const double f = (p - line_p[i]) / (line_p[i + 1] - line_p[i]);
-        return line_w[i] + f * (line_w[i + 1] - line_w[i]);
-    }
-    double operator()(int /*k*/, double soc, const SeriesProblem::Step& s) {
+    double operator()(const SeriesNow& now, const SeriesProblem::Step& s) {
+        const double soc = now.soc;
         const double ref = sustain - rule.regen_credit * s.kinetic_credit * inv_energy;  // Eq. 3.28
         const double demand = s.p_el + p_aux;
         if (on) {
@@ -171,8 +199,16 @@ struct RuleControl {
         }
         if (!on) return 0.0;
         const double p = std::max(demand + rule.soc_gain_w * (ref - soc), rule.min_power_w);
-        return speed_for(p);
+        return line_speed_at(line_p, line_w, line_n, p);
     }
+};
+
+/// A law behind the kernel's control interface: one virtual call per step, which is small
+/// beside what a strategy weighs there.
+struct LawControl {
+    SeriesLaw* law;
+    const SeriesProblem* problem;
+    double operator()(const SeriesNow& now, const SeriesProblem::Step& /*s*/) const { return law->control(*problem, now); }
 };
 
 }  // namespace
@@ -180,6 +216,24 @@ struct RuleControl {
 struct SeriesProblem::Output {
     Evaluation evaluation;
     Result result;
+};
+
+/// The kernel's locators and constants, built once per problem.
+struct SeriesProblem::Lookups {
+    Grid speed, engine_torque, m1_torque, m2_torque, oop_acc, oop_temp, friction;
+    double inv_dt = 1, half_inertia = 0, rot_half_inertia = 0, idle = 0, w_max = 0, th_warm = 0, p_aux = 0;
+    bool qs = false;
+};
+
+/// One step's engine–generator pair and bus, as apply() leaves them.
+struct SeriesProblem::Applied {
+    double w = 0;                ///< the speed clamped into [0, ω_max]
+    double torque = 0, fuel = 0, nox = 0;
+    double p2m = 0, p2e = 0;     ///< EM2 mechanical and electric power, motoring positive [W]
+    double p_rot = 0, e_now = 0; ///< shaft power into its rotational energy [W], that energy at the step's end [J]
+    double p_batt = 0;           ///< battery terminal power, within the discharge limit [W]
+    double short_w = 0;          ///< bus power beyond the discharge limit [W]
+    bool on = false;
 };
 
 SeriesProblem::SeriesProblem(SeriesCar car, Cycle cycle, HybridOptions options, std::shared_ptr<const OopCube> oop)
@@ -361,6 +415,65 @@ void SeriesProblem::build() {
         line_power_.push_back(p.electric_power);
         line_speed_.push_back(p.speed);
     }
+    // The line's best points for the strategies (SPEC §6.2–6.3).
+    line_best_ = {};
+    for (const auto& p : oop_->line()) {
+        if (p.electric_power <= 0) continue;
+        if (p.fuel_rate > 0 && p.electric_power / (p.fuel_rate * e.lhv_j_per_kg) > line_best_.best_efficiency) {
+            line_best_.best_efficiency = p.electric_power / (p.fuel_rate * e.lhv_j_per_kg);
+            line_best_.best_power = p.electric_power;
+        }
+        if (p.nox_rate > 0 && p.electric_power / p.nox_rate > line_best_.best_power_per_nox) {
+            line_best_.best_power_per_nox = p.electric_power / p.nox_rate;
+            line_best_.best_nox_power = p.electric_power;
+        }
+    }
+
+    auto l = std::make_shared<Lookups>();
+    l->speed = Grid(speed_grid_);
+    l->engine_torque = Grid(e.fuel.y());
+    l->m1_torque = Grid(m.efficiency.y());
+    l->m2_torque = Grid(m2.efficiency.y());
+    l->oop_acc = Grid(cube.acceleration_axis());
+    l->oop_temp = Grid(cube.temperature_axis());
+    l->friction = Grid(friction_factor_.axis());
+    l->inv_dt = 1.0 / dt;
+    l->half_inertia = 0.5 * (e.inertia + m2.inertia);
+    l->qs = options_.quasi_static;
+    l->rot_half_inertia = l->qs ? 0.0 : l->half_inertia;  // quasi-static: no shaft energy
+    l->idle = e.idle_speed;
+    l->w_max = w_max_;
+    l->th_warm = e.warmup.warm_temperature_k;
+    l->p_aux = car_.auxiliary_power;
+    lookups_ = std::move(l);
+}
+
+double SeriesProblem::line_speed(double p_el) const {
+    return line_speed_at(line_power_.data(), line_speed_.data(), static_cast<int>(line_power_.size()), p_el);
+}
+
+SeriesProblem::State SeriesProblem::initial_state() const {
+    const double amb = options_.sim.ambient_k;
+    State st{options_.sim.hot_start || options_.quasi_static ? car_.engine.warmup.warm_temperature_k : amb, {}, false, 0.0, 0.0};
+    st.battery.soc = soc_start_;
+    st.battery.temperature = amb;
+    return st;
+}
+
+Evaluation SeriesProblem::evaluate_law(SeriesLaw& law) const {
+    return run<LawControl, false, false>(LawControl{&law, this}, nullptr).evaluation;
+}
+
+Evaluation SeriesProblem::evaluate_law(SeriesLaw& law, State& state, int k0, int k1) const {
+    if (k0 < 0 || k1 < k0 || k1 > steps()) throw InputError("evaluate_law", "k0, k1", "must satisfy 0 <= k0 <= k1 <= steps");
+    return run<LawControl, false, false>(LawControl{&law, this}, nullptr, &state, k0, k1).evaluation;
+}
+
+Result SeriesProblem::simulate_law(SeriesLaw& law, History& h, Evaluation* ev) const {
+    h.resize(steps_.size());
+    auto o = run<LawControl, true, true>(LawControl{&law, this}, &h);
+    if (ev) *ev = o.evaluation;
+    return o.result;
 }
 
 void SeriesProblem::check(std::span<const double> u) const { detail::check_controls(u, dimension()); }
@@ -425,7 +538,7 @@ double SeriesProblem::stage(int k, double soc, double control, double& soc_next)
     st.battery.temperature = options_.sim.ambient_k;
     struct Constant {
         double u;
-        double operator()(int, double, const Step&) const { return u; }
+        double operator()(const SeriesNow&, const Step&) const { return u; }
     };
     const auto o = run<Constant, false, false>(Constant{control}, nullptr, &st, k, k + 1);
     soc_next = st.battery.soc;
@@ -440,42 +553,129 @@ double SeriesProblem::terminal_cost(double soc) const {
     return obj.soc_weight * std::max(0.0, std::abs(soc - soc_target_) - obj.soc_tolerance);
 }
 
-namespace {
-inline double lo(double a, double b) { return a < b ? a : b; }
-inline double hi(double a, double b) { return a > b ? a : b; }
-inline double lerp(double a, double b, double w) { return a + w * (b - a); }
+// The engine–generator pair at the asked speed, then the bus: the arithmetic every step of the
+// kernel runs and candidate() repeats, so that a strategy weighs exactly what will happen.
+[[gnu::always_inline]] inline SeriesProblem::Applied SeriesProblem::apply(const Lookups& l, double w_req, double th_e,
+                                                                          double w_prev, double e_prev,
+                                                                          const PackKernel::Point& lim, double p_el1,
+                                                                          double& saturated, double& released) const {
+    const double dt = cycle_.dt;
+    const double* oop_t = oop_torque_.data();
+    const double* oop_warm = oop_warm_.data();
+    const double* curves = speed_curves_.data();
+    const std::ptrdiff_t oop_sj = oop_nt_, oop_si = static_cast<std::ptrdiff_t>(oop_na_) * oop_nt_;
+    Applied a;
+    const double w = lo(hi(w_req, 0.0), l.w_max);
+    if (w != w_req) [[unlikely]]
+        saturated += l.half_inertia * std::abs(w_req * w_req - w * w);
+    a.w = w;
+    a.on = w >= l.idle;
+    if (a.on) {  // the operating point the OOP asks for: independent of the battery's state
+        const double inv_w = 1.0 / w;
+        a.e_now = l.rot_half_inertia * w * w;
+        a.p_rot = (a.e_now - e_prev) * l.inv_dt;  // spin-up from rest after a start (0 when quasi-static)
+        // One location on the kernel's speed grid serves every map read at ω.
+        const AxisPos pw = l.speed(w);
+        const double* sc = curves + static_cast<std::ptrdiff_t>(pw.i) * 4;  // T_max, T_mot, T_fr,extra, T_gen,max
+        // OOP torque (trilinear over ω, dω/dt, θ; clamped at the cube's edges), within full
+        // load. Once warm the cube's warm slice (bilinear) serves, and there is no cold friction.
+        const AxisPos pa = l.oop_acc(l.qs ? 0.0 : (w - w_prev) * l.inv_dt);
+        double t_oop, fr = 0;
+        if (th_e < l.th_warm) {
+            const AxisPos pt = l.oop_temp(th_e);
+            fr = lerp(sc[2], sc[6], pw.w) * friction_factor_.at(l.friction(th_e));
+            const double* c = oop_t + pw.i * oop_si + pa.i * oop_sj + pt.i;
+            const double c0 = lerp(lerp(c[0], c[oop_si], pw.w), lerp(c[oop_sj], c[oop_si + oop_sj], pw.w), pa.w);
+            const double c1 =
+                lerp(lerp(c[1], c[oop_si + 1], pw.w), lerp(c[oop_sj + 1], c[oop_si + oop_sj + 1], pw.w), pa.w);
+            t_oop = lerp(c0, c1, pt.w);
+        } else {
+            const double* c = oop_warm + pw.i * oop_na_ + pa.i;
+            t_oop = lerp(lerp(c[0], c[oop_na_], pw.w), lerp(c[1], c[oop_na_ + 1], pw.w), pa.w);
+        }
+        double torque = lo(t_oop, lerp(sc[0], sc[4], pw.w));
+        // The generator's torque limit: −T_EM2 = T − p_rot/ω ≤ T_gen,max(ω).
+        const double t_cap = lerp(sc[3], sc[7], pw.w) + a.p_rot * inv_w;
+        if (torque > t_cap) [[unlikely]] {
+            const double cut = hi(t_cap, 0.0);
+            saturated += (torque - cut) * w * dt;
+            torque = cut;
+        }
+        double p2m = a.p_rot - torque * w;
+        const double t_overrun = lerp(sc[1], sc[5], pw.w) - fr;  // at or below: fuel cut off
 
-/// Axis::locate with the clamp policy, inlined into the kernel: arithmetic on a uniform axis (the
-/// same constants and rounding as Axis), Axis::locate on any other.
-class Grid {
-public:
-    explicit Grid(const Axis& a)
-        : axis_(&a), x0_(a.front()), inv_step_(1.0 / ((a.back() - a.front()) / static_cast<double>(a.size() - 1))),
-          last_cell_(static_cast<double>(a.size() - 2)), uniform_(a.uniform()) {}
-    [[gnu::always_inline]] AxisPos operator()(double x) const noexcept {
-        if (!uniform_) [[unlikely]]
-            return axis_->locate(x, OutOfRange::clamp);
-        const double s = (x - x0_) * inv_step_;
-        const int i = static_cast<int>(lo(hi(s, 0.0), last_cell_));
-        return {i, lo(hi(s - i, 0.0), 1.0)};
+        // Curtail the generator to the battery's charge limit: the bus takes exactly the limit
+        // (EM2's torque for it from its map), the engine torque at this speed follows, down to
+        // the engine's drag in overrun; rotational energy released beyond what the drag and the
+        // battery take is dissipated. The engine power cut counts as saturated.
+        // (P_EM2,mech ≥ P_floor already keeps P_EM2,el = ε·P_EM2,mech ≥ P_floor.)
+        const double p2e_floor = lo(-lim.charge - l.p_aux - p_el1, 0.0);
+        bool curtailed = false;
+        double p2e = 0;
+        if (p2m < p2e_floor) [[unlikely]] {
+            const double t2 = generator_inverse_.torque(pw, p2e_floor, inv_w);
+            if (p2m * inv_w < t2) {
+                curtailed = true;
+                const double t_cut = hi(a.p_rot * inv_w - t2, t_overrun);
+                saturated += (torque - t_cut) * w * dt;
+                torque = t_cut;
+                const double p2m_c = t2 * w;
+                released += hi(p2m_c - (a.p_rot - torque * w), 0.0) * dt;
+                p2m = p2m_c;
+                p2e = p2e_floor;
+            }
+        }
+        if (!curtailed) {
+            const double eta = generator_efficiency_.at(pw, l.m2_torque(p2m * inv_w));
+            p2e = p2m * eta;  // EM2 electric, motoring positive (Eq. 3.13, generating: Eq. 3.2)
+            if (p2m > 0) [[unlikely]]
+                p2e = p2m / eta;  // the spin-up beyond the engine's work: EM2 motors (Eq. 3.1)
+        }
+        const auto fn = fuel_nox_.at(pw, l.engine_torque(torque + fr));
+        const bool firing = torque > t_overrun;
+        a.fuel = firing ? hi(fn[0], 0.0) : 0.0;
+        a.nox = firing ? hi(fn[1], 0.0) : 0.0;
+        a.torque = torque;
+        a.p2m = p2m;
+        a.p2e = p2e;
     }
+    // DC bus (Eq. 3.15): traction machine, generator, auxiliaries; the battery within its limit.
+    const double p_batt = p_el1 + a.p2e + l.p_aux;
+    a.short_w = hi(p_batt - lim.discharge, 0.0);
+    a.p_batt = p_batt - a.short_w;
+    return a;
+}
 
-private:
-    const Axis* axis_;
-    double x0_, inv_step_, last_cell_;
-    bool uniform_;
-};
-
-}  // namespace
+SeriesCandidate SeriesProblem::candidate(const SeriesNow& now, double w) const {
+    if (now.k < 0 || now.k >= steps()) throw InputError("candidate", "k", "must be a step of the cycle");
+    const Lookups& l = *lookups_;
+    double saturated = 0, released = 0;
+    const double e_prev = l.rot_half_inertia * now.engine_speed * now.engine_speed;  // as the kernel keeps it
+    const Applied a = apply(l, w, now.engine_temperature, now.engine_speed, e_prev, now.battery, now.p_traction,
+                            saturated, released);
+    SeriesCandidate c;
+    c.engine_on = a.on;
+    c.w = a.on ? a.w : 0.0;
+    c.fuel = a.fuel;
+    c.nox = a.nox;
+    c.p_ice = a.torque * a.w;
+    c.p_gen = -a.p2e;
+    c.p_inertia = a.on ? a.p_rot : 0.0;
+    c.p_batt = a.p_batt;
+    c.not_supplied = a.short_w;
+    bool feasible = true;
+    double p = a.p_batt;
+    const double i = PackKernel::current(now.battery, now.v_ct, p, feasible);
+    if (!feasible) c.not_supplied += a.p_batt - p;
+    c.p_chem = now.battery.ocv * i;
+    return c;
+}
 
 template <class Control, bool Full, bool Record>
 SeriesProblem::Output SeriesProblem::run(Control control, History* h, RunState* from, int k0, int k1) const {
     const auto& e = car_.engine;
     const auto& m1 = car_.traction;
-    const auto& m2 = car_.generator;
-    const OopCube& cube = *oop_;
     const double dt = cycle_.dt;
-    const double inv_dt = 1.0 / dt;
     const double inv_eps_fd = 1.0 / car_.final_drive_efficiency;
     const double lhv = e.lhv_j_per_kg;
     const double amb = options_.sim.ambient_k;
@@ -485,35 +685,16 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h, RunState* 
     const double dt_over_c = dt / e.warmup.thermal_capacity_j_per_k;
     const double th_warm = e.warmup.warm_temperature_k;
     const double p_aux = car_.auxiliary_power;
-    const double idle = e.idle_speed;
-    const double w_max = w_max_;
-    const double half_inertia = 0.5 * (e.inertia + m2.inertia);
-    const Grid m1_torque_axis(m1.efficiency.y()), m2_torque_axis(m2.efficiency.y());
-    const Grid speed_axis(speed_grid_), engine_torque_axis(e.fuel.y());
-    const Grid oop_acc_axis(cube.acceleration_axis()), oop_temp_axis(cube.temperature_axis());
-    const Grid friction_axis(friction_factor_.axis());
-    const double* oop_t = oop_torque_.data();
-    const double* oop_warm = oop_warm_.data();
-    const double* curves = speed_curves_.data();
-    const std::ptrdiff_t oop_sj = oop_nt_, oop_si = static_cast<std::ptrdiff_t>(oop_na_) * oop_nt_;
+    const Lookups& l = *lookups_;
 
     // Quasi-static: hot engine held, battery at ambient with the RC pair at rest, no shaft
     // inertia (OOP at dω/dt = 0, no rotational energy): SOC is the only state.
     const bool qs = options_.quasi_static;
-    const double rot_half_inertia = qs ? 0.0 : half_inertia;  // ½·I of the shaft's stored energy
-    double th_e = options_.sim.hot_start || qs ? th_warm : amb;
-    Battery::State batt;
-    batt.soc = soc_start_;
-    batt.temperature = amb;
-    bool was_on = false;
-    double w_prev = 0, e_prev = 0;  // shaft speed and rotational energy at the end of the last step (0 when off)
-    if (from) {
-        th_e = from->engine_temperature;
-        batt = from->battery;
-        was_on = from->engine_on;
-        w_prev = from->shaft_speed;
-        e_prev = from->shaft_energy;
-    }
+    const State st = from ? *from : initial_state();
+    double th_e = st.engine_temperature;
+    Battery::State batt = st.battery;
+    bool was_on = st.engine_on;
+    double w_prev = st.shaft_speed, e_prev = st.shaft_energy;  // at the end of the last step (0 when off)
     double fuel_kg = 0, nox_kg = 0, not_supplied = 0, saturated = 0;
     // audit only
     double fuel_j = 0, work_j = 0, speed_j = 0, gen_loss_j = 0, batt_chem_j = 0, batt_loss_j = 0;
@@ -523,50 +704,6 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h, RunState* 
     const int n = k1 < 0 ? steps() : k1;
     for (int k = k0; k < n; ++k) {
         const Step& s = steps_[static_cast<std::size_t>(k)];
-        // The engine–generator pair at the requested speed.
-        const double w_req = control(k, batt.soc, s);
-        const double w = lo(hi(w_req, 0.0), w_max);
-        if (w != w_req) [[unlikely]]
-            saturated += half_inertia * std::abs(w_req * w_req - w * w);
-        const bool on = w >= idle;
-        double torque = 0, p2m = 0, p2e = 0, fuel = 0, nox = 0, e_now = 0;
-        double inv_w = 0, p_rot = 0, fr = 0, t_overrun = 0;
-        AxisPos pw;
-        if (on) {  // the operating point the OOP asks for: independent of the battery's state
-            inv_w = 1.0 / w;
-            e_now = rot_half_inertia * w * w;
-            p_rot = (e_now - e_prev) * inv_dt;  // spin-up from rest after a start (0 when quasi-static)
-            // One location on the kernel's speed grid serves every map read at ω.
-            pw = speed_axis(w);
-            const double* sc = curves + static_cast<std::ptrdiff_t>(pw.i) * 4;  // T_max, T_mot, T_fr,extra, T_gen,max
-            // OOP torque (trilinear over ω, dω/dt, θ; clamped at the cube's edges), within full
-            // load. Once warm the cube's warm slice (bilinear) serves, and there is no cold friction.
-            const AxisPos pa = oop_acc_axis(qs ? 0.0 : (w - w_prev) * inv_dt);
-            double t_oop;
-            if (th_e < th_warm) {
-                const AxisPos pt = oop_temp_axis(th_e);
-                fr = lerp(sc[2], sc[6], pw.w) * friction_factor_.at(friction_axis(th_e));
-                const double* c = oop_t + pw.i * oop_si + pa.i * oop_sj + pt.i;
-                const double c0 = lerp(lerp(c[0], c[oop_si], pw.w), lerp(c[oop_sj], c[oop_si + oop_sj], pw.w), pa.w);
-                const double c1 =
-                    lerp(lerp(c[1], c[oop_si + 1], pw.w), lerp(c[oop_sj + 1], c[oop_si + oop_sj + 1], pw.w), pa.w);
-                t_oop = lerp(c0, c1, pt.w);
-            } else {
-                const double* c = oop_warm + pw.i * oop_na_ + pa.i;
-                t_oop = lerp(lerp(c[0], c[oop_na_], pw.w), lerp(c[1], c[oop_na_ + 1], pw.w), pa.w);
-            }
-            torque = lo(t_oop, lerp(sc[0], sc[4], pw.w));
-            // The generator's torque limit: −T_EM2 = T − p_rot/ω ≤ T_gen,max(ω).
-            const double t_cap = lerp(sc[3], sc[7], pw.w) + p_rot * inv_w;
-            if (torque > t_cap) [[unlikely]] {
-                const double cut = hi(t_cap, 0.0);
-                saturated += (torque - cut) * w * dt;
-                torque = cut;
-            }
-            p2m = p_rot - torque * w;
-            t_overrun = lerp(sc[1], sc[5], pw.w) - fr;  // at or below: fuel cut off
-        }
-
         const auto lim = pack_.at(batt);  // the circuit and its limits, once per step
 
         // EM1: the precomputed demand; regeneration within the battery's charge limit.
@@ -577,8 +714,7 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h, RunState* 
             const double el_new = lo(-lim.charge - p_aux, 0.0);
             double eta = p_el1 / p_m1;
             for (int it = 0; it < 2; ++it)
-                eta = m1.efficiency.at(s.machine_speed_pos,
-                                       m1_torque_axis(el_new / eta * s.inv_w_m));
+                eta = m1.efficiency.at(s.machine_speed_pos, l.m1_torque(el_new / eta * s.inv_w_m));
             const double p_new = el_new / eta;
             const double dp = p_new - p_m1;
             if constexpr (Full) {
@@ -591,50 +727,20 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h, RunState* 
             p_el1 = el_new;
         }
 
-        if (on) {  // the battery's charge limit, then the fuel
-            // Curtail the generator to the battery's charge limit: the bus takes exactly the limit
-            // (EM2's torque for it from its map), the engine torque at this speed follows, down
-            // to the engine's drag in overrun; rotational energy released beyond what the drag
-            // and the battery take is dissipated. The engine power cut counts as saturated.
-            // (P_EM2,mech ≥ P_floor already keeps P_EM2,el = ε·P_EM2,mech ≥ P_floor.)
-            const double p2e_floor = lo(-lim.charge - p_aux - p_el1, 0.0);
-            bool curtailed = false;
-            if (p2m < p2e_floor) [[unlikely]] {
-                const double t2 = generator_inverse_.torque(pw, p2e_floor, inv_w);
-                if (p2m * inv_w < t2) {
-                    curtailed = true;
-                    const double t_cut = hi(p_rot * inv_w - t2, t_overrun);
-                    saturated += (torque - t_cut) * w * dt;
-                    torque = t_cut;
-                    const double p2m_c = t2 * w;
-                    if constexpr (Full) speed_j += hi(p2m_c - (p_rot - torque * w), 0.0) * dt;
-                    p2m = p2m_c;
-                    p2e = p2e_floor;
-                }
-            }
-            if (!curtailed) {
-                const double eta = generator_efficiency_.at(pw, m2_torque_axis(p2m * inv_w));
-                p2e = p2m * eta;  // EM2 electric, motoring positive (Eq. 3.13, generating: Eq. 3.2)
-                if (p2m > 0) [[unlikely]]
-                    p2e = p2m / eta;  // the spin-up beyond the engine's work: EM2 motors (Eq. 3.1)
-            }
-            const auto fn = fuel_nox_.at(pw, engine_torque_axis(torque + fr));
-            const bool firing = torque > t_overrun;
-            fuel = firing ? hi(fn[0], 0.0) : 0.0;
-            nox = firing ? hi(fn[1], 0.0) : 0.0;
-        }
+        // The engine–generator pair at the requested speed, and the bus.
+        const double w_req = control(SeriesNow{k, batt.soc, th_e, batt.v_ct, w_prev, lim, p_el1, p_el1 + p_aux}, s);
+        const Applied a = apply(l, w_req, th_e, w_prev, e_prev, lim, p_el1, saturated, speed_j);
+        const bool on = a.on;
+        const double w = a.w, torque = a.torque, fuel = a.fuel, nox = a.nox, p2m = a.p2m, p2e = a.p2e;
         if constexpr (Full)
             if (!on && was_on) speed_j += e_prev;  // the stopping engine's rotational energy is dissipated
-        e_prev = on ? e_now : 0.0;
+        e_prev = on ? a.e_now : 0.0;
         w_prev = on ? w : 0.0;
         was_on = on;
         const double p_ice = torque * w;
 
-        // DC bus (Eq. 3.15): traction machine, generator, auxiliaries; the battery within its limit.
-        double p_batt = p_el1 + p2e + p_aux;
-        const double short_w = hi(p_batt - lim.discharge, 0.0);
-        not_supplied += short_w * dt;
-        p_batt -= short_w;
+        not_supplied += a.short_w * dt;
+        const double p_batt = a.p_batt;
         pack_.advance(batt, lim, p_batt, bs);
         if (qs) {
             batt.v_ct = 0;

@@ -1,6 +1,7 @@
 #include "hev/strategies/calibration.hpp"
 
 #include <cmath>
+#include <limits>
 
 #include "hev/errors.hpp"
 #include "hev/powertrains/hybrid.hpp"
@@ -12,15 +13,28 @@ constexpr double window_penalty = 1.0e5;  // J per unit SOC beyond the window: s
 bool is_tlm(StrategyKind k) { return k == StrategyKind::tlm_tot || k == StrategyKind::tlm_rec; }
 }  // namespace
 
-std::string soc_parameter(StrategyKind kind) {
+std::string soc_parameter(StrategyKind kind, Architecture architecture) {
     if (kind == StrategyKind::ecms || kind == StrategyKind::aecms) return "s";
+    if (kind == StrategyKind::tlm_rec && architecture == Architecture::series) return "soc_low";
     return "c1";  // TLM: weight of the engine's losses; TLST: the electric-only threshold
 }
 
 Calibration::Calibration(const ParallelProblem& problem, StrategyParams base, std::vector<Parameter> free,
                          double soc_window)
     : problem_(&problem), base_(std::move(base)), free_(std::move(free)), window_(soc_window) {
-    base_.check();
+    init(base_);
+}
+
+Calibration::Calibration(const SeriesProblem& problem, StrategyParams base, std::vector<Parameter> free,
+                         double soc_window)
+    : problem_(&problem), base_(std::move(base)), free_(std::move(free)), window_(soc_window) {
+    init(base_);
+}
+
+void Calibration::init(const StrategyParams& base) {
+    base.check();
+    // A law of the other architecture would throw inside the optimizers' parallel loops: refuse here.
+    std::visit([&](auto* pr) { (void)make_law(base, *pr); }, problem_);
     if (free_.empty()) throw InputError("calibration", "parameters", "needs at least one free parameter");
     for (const auto& f : free_) {
         (void)base_.get(f.name);  // names a parameter of this strategy
@@ -29,10 +43,13 @@ Calibration::Calibration(const ParallelProblem& problem, StrategyParams base, st
         lower_.push_back(f.lower);
         upper_.push_back(f.upper);
     }
-    if (!(soc_window >= 0)) throw InputError("calibration", "soc_window", "must be >= 0");
+    if (!(window_ >= 0)) throw InputError("calibration", "soc_window", "must be >= 0");
 }
 
-std::vector<Calibration::Parameter> Calibration::default_parameters(StrategyKind kind, const ParallelProblem& problem) {
+namespace {
+template <class Problem>
+std::vector<Calibration::Parameter> defaults_of(StrategyKind kind, const Problem& problem, bool series) {
+    using Parameter = Calibration::Parameter;
     const auto d = StrategyParams::defaults(kind, problem);
     const auto& obj = problem.options().objective;
     const bool nox = obj.nox_weight > 0 && obj.fuel_weight == 0;
@@ -44,18 +61,41 @@ std::vector<Calibration::Parameter> Calibration::default_parameters(StrategyKind
              {"soc_high", mid + 0.001, d.tlm.soc.top - 0.005}, {"shift_bottom_w", -30000, 0}, {"shift_top_w", 0, 30000}};
         if (cold) f.push_back({"c2", 0.0, 3.0});
         if (nox) f.push_back({"c5", 0.0, 5.0});
+        if (nox && series) {
+            // NOx target: the fuel loss may vanish, and the NOx and SOC terms need room to balance
+            // (calibrated on series-ci NEDC: the best runs lie near c1 = 0, c4 and c5 above 5).
+            f[0].lower = 0.0;
+            f[1].upper = 20.0;
+            f.back().upper = 20.0;
+        }
+    } else if (kind == StrategyKind::tlst && series) {
+        // c3 (the pull towards the best point, Eq. 3.30a/b) matters for either target.
+        f = {{"c1", 0.0, 40000.0}, {"c2", 0.0, 2.0e6}, {"c3", 0.0, 1.0}};
     } else if (kind == StrategyKind::tlst) {
         f = {{"c1", 0.0, 30000.0}, {"c2", 0.0, 1.0e6}};
         if (nox) f.push_back({"c3", 0.0, 1.0});
+    } else if (series) {
+        // around the series defaults' exchange rate s0 (strategy.cpp): [s0/3, 2·s0], the gains to 4× and 20×
+        f = {{"s", d.ecms.s / 3.0, 2.0 * d.ecms.s}};
+        if (kind == StrategyKind::aecms) f.insert(f.end(), {{"kp", 0.0, 4.0 * d.ecms.kp}, {"ki", 0.0, 20.0 * d.ecms.ki}});
     } else {
-        f = {{"s", 1.0, 5.0}};
-        if (kind == StrategyKind::aecms) f.insert(f.end(), {{"kp", 0.0, 100.0}, {"ki", 0.0, 0.2}});
+        f = {{"s", 0.4 * d.ecms.s, 2.0 * d.ecms.s}};  // fuel target: 1–5
+        if (kind == StrategyKind::aecms) f.insert(f.end(), {{"kp", 0.0, 4.0 * d.ecms.kp}, {"ki", 0.0, 20.0 * d.ecms.ki}});
     }
     if (d.cs_start_soc) {
         const auto& l = problem.car().battery.layout();
         f.push_back({"cs_start_soc", l.soc_min + 0.01, l.soc_min + 0.2});
     }
     return f;
+}
+}  // namespace
+
+std::vector<Calibration::Parameter> Calibration::default_parameters(StrategyKind kind, const ParallelProblem& problem) {
+    return defaults_of(kind, problem, false);
+}
+
+std::vector<Calibration::Parameter> Calibration::default_parameters(StrategyKind kind, const SeriesProblem& problem) {
+    return defaults_of(kind, problem, true);
 }
 
 StrategyParams Calibration::params(std::span<const double> x) const {
@@ -80,10 +120,16 @@ Evaluation Calibration::evaluate(std::span<const double> x) const {
         ev.objective = std::numeric_limits<double>::infinity();
         return ev;
     }
-    ev = evaluate_strategy(*problem_, p);
-    const double miss = problem_->car().plug_in && ev.final_soc >= problem_->soc_target()
-                            ? 0.0
-                            : std::abs(ev.final_soc - problem_->soc_target()) - window_;
+    double target = 0;
+    bool plug_in = false;
+    ev = std::visit(
+        [&](auto* pr) {
+            target = pr->soc_target();
+            plug_in = pr->car().plug_in;
+            return evaluate_strategy(*pr, p);
+        },
+        problem_);
+    const double miss = plug_in && ev.final_soc >= target ? 0.0 : std::abs(ev.final_soc - target) - window_;
     if (miss > 0) ev.objective += window_penalty * miss;
     return ev;
 }
@@ -93,11 +139,13 @@ void Calibration::evaluate_batch(std::span<const double> population, std::span<E
                           [&](const double* x) { return evaluate({x, static_cast<std::size_t>(dimension())}); });
 }
 
-ShootResult shoot_soc(const ParallelProblem& problem, StrategyParams params, double lower, double upper,
-                      double tolerance, int max_runs) {
+namespace {
+template <class Problem>
+ShootResult shoot(const Problem& problem, StrategyParams params, double lower, double upper, double tolerance,
+                  int max_runs) {
     if (!(lower < upper)) throw InputError("shoot_soc", "lower, upper", "must satisfy lower < upper");
     ShootResult r;
-    const std::string name = soc_parameter(params.kind);
+    const std::string name = soc_parameter(params.kind, params.architecture);
     const double target = problem.soc_target();
     if (params.cs_start_soc && problem.car().plug_in) {
         r.params = params;
@@ -143,6 +191,18 @@ ShootResult shoot_soc(const ParallelProblem& problem, StrategyParams params, dou
         fb = fx;
     }
     return r;
+}
+
+}  // namespace
+
+ShootResult shoot_soc(const ParallelProblem& problem, StrategyParams params, double lower, double upper,
+                      double tolerance, int max_runs) {
+    return shoot(problem, std::move(params), lower, upper, tolerance, max_runs);
+}
+
+ShootResult shoot_soc(const SeriesProblem& problem, StrategyParams params, double lower, double upper,
+                      double tolerance, int max_runs) {
+    return shoot(problem, std::move(params), lower, upper, tolerance, max_runs);
 }
 
 }  // namespace hev

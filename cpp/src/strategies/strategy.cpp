@@ -48,7 +48,9 @@ StrategyKind strategy_kind(const std::string& name, const std::string& field) {
     throw InputError("strategy", field, "must be one of tlm-tot, tlm-rec, tlst, ecms, aecms (got \"" + name + "\")");
 }
 
-StrategyParams StrategyParams::defaults(StrategyKind kind, const ParallelProblem& problem) {
+namespace {
+template <class Problem>
+StrategyParams common_defaults(StrategyKind kind, const Problem& problem) {
     StrategyParams p;
     p.kind = kind;
     const auto& layout = problem.car().battery.layout();
@@ -62,6 +64,60 @@ StrategyParams StrategyParams::defaults(StrategyKind kind, const ParallelProblem
         p.tlm.c5 = 1.0;
         p.tlst.c3 = 0.5;
     }
+    return p;
+}
+}  // namespace
+
+StrategyParams StrategyParams::defaults(StrategyKind kind, const ParallelProblem& problem) {
+    StrategyParams p = common_defaults(kind, problem);
+    const auto& obj = problem.options().objective;
+    if (obj.nox_weight > 0 && obj.fuel_weight == 0) {
+        // NOx target: in the units of s·P_chem·w_2/Q_NOx the battery's worth is about 1/40 of the
+        // fuel target's (parallel-ci NEDC: ECMS meets the SOC target at s = 0.063); A-ECMS's
+        // gains chosen over NEDC, Artemis urban and road on parallel-ci (kp 6, ki 0.002 1/s)
+        p.ecms.s *= 0.025;
+        p.ecms.kp *= 0.24;
+        p.ecms.ki *= 0.2;
+    }
+    return p;
+}
+
+StrategyParams StrategyParams::defaults(StrategyKind kind, const SeriesProblem& problem) {
+    StrategyParams p = common_defaults(kind, problem);
+    p.architecture = Architecture::series;
+    // Eq. 3.30 on the bus's demand: the generator starts above 10 kW and follows the demand
+    // halfway to the best system point (NOx target: the minimum-BSNOx point), 4 kW per
+    // percent of SOC error (as SeriesRule).
+    p.tlst.c1 = 10000.0;
+    p.tlst.c2 = 4.0e5;
+    p.tlst.c3 = 0.5;
+    // TLM-REC steers its final SOC with soc_low (calibration.hpp): a bottom knot 0.15 below the
+    // target gives soc_low the room to bring the final SOC down onto it (its free band otherwise
+    // holds the SOC up, and NEDC's last braking returns some 7 % SOC).
+    if (kind == StrategyKind::tlm_rec) p.tlm.soc.bottom -= 0.05;
+    // ECMS s, A-ECMS s0: the pair's own exchange rate at its best points, in the units of ECMS's
+    // s·P_chem·(w_1/Q_HV + w_2/Q_NOx): (w_1/(ε_ICE&EM2,max·Q_HV) + w_2/max(P_EM2,el/ṁ_NOx)) over
+    // (w_1/Q_HV + w_2/Q_NOx), i.e. 1/ε_ICE&EM2,max for the fuel target and Q_NOx/max(P_EM2,el/ṁ_NOx)
+    // for the NOx target. A-ECMS's gains scale with it from the parallel cars' (kp 25, ki 0.01 at s0 2.5).
+    const auto& line = problem.line_best();
+    const auto& obj = problem.options().objective;
+    const bool nox = obj.nox_weight > 0 && obj.fuel_weight == 0;
+    const double q_hv = problem.car().engine.lhv_j_per_kg, q_nox = TlmParams{}.q_nox;
+    const double s0 = line.best_efficiency > 0 && (obj.nox_weight == 0 || line.best_power_per_nox > 0)
+                          ? (obj.fuel_weight / (line.best_efficiency * q_hv) +
+                             (obj.nox_weight > 0 ? obj.nox_weight / line.best_power_per_nox : 0.0)) /
+                                (obj.fuel_weight / q_hv + obj.nox_weight / q_nox)
+                          : 0.0;
+    if (s0 > 0 && std::isfinite(s0) && (kind == StrategyKind::ecms || kind == StrategyKind::aecms)) {
+        const double r = s0 / p.ecms.s;
+        p.ecms.s = s0;
+        p.ecms.kp *= r;
+        p.ecms.ki *= r;
+    }
+    // TLM, NOx target: Q_NOx of Eq. 3.25a from the pair's best P_EM2,el/ṁ_NOx, so that the NOx
+    // loss is about zero at the best NOx point and positive elsewhere, as the fuel loss is at the
+    // best fuel point (the thesis' 220 MJ/kg leaves Q_NOx·ṁ_NOx far below P_EM2,el on these maps).
+    if (nox && line.best_power_per_nox > 0) p.tlm.q_nox = line.best_power_per_nox;
     return p;
 }
 
@@ -96,6 +152,8 @@ void StrategyParams::check() const {
     if (cs_start_soc && (*cs_start_soc <= 0 || *cs_start_soc >= 1))
         throw InputError("parameters", "cs_start_soc", "must lie in (0, 1)");
     if (tlm.candidates < 2 || ecms.candidates < 2) throw InputError("parameters", "candidates", "must be >= 2");
+    if (architecture != Architecture::parallel && architecture != Architecture::series)
+        throw InputError("parameters", "architecture", "must be parallel or series");
 }
 
 StrategyParams StrategyParams::load(const std::filesystem::path& path) {
@@ -105,7 +163,8 @@ StrategyParams StrategyParams::load(const std::filesystem::path& path) {
     p.kind = strategy_kind(r.choice("strategy", {"tlm-tot", "tlm-rec", "tlst", "ecms", "aecms"}));
     p.tlm.basis = p.kind == StrategyKind::tlm_rec ? LossBasis::recoverable : LossBasis::total;
     if (p.kind == StrategyKind::aecms) p.ecms = adaptive_ecms_defaults();
-    r.choice("architecture", {"parallel"});  // the architecture whose laws these parameters steer
+    // the architecture whose laws these parameters steer
+    p.architecture = r.choice("architecture", {"parallel", "series"}) == "series" ? Architecture::series : Architecture::parallel;
     auto q = r.object("parameters");
     if (q.has("cs_start_soc")) p.cs_start_soc = q.fraction("cs_start_soc");
     for (const auto& n : p.names())
@@ -131,7 +190,7 @@ void StrategyParams::save(const std::filesystem::path& path) const {
     j["format"] = "hevcpp-strategy";
     j["format_version"] = 1;
     j["strategy"] = to_string(kind);
-    j["architecture"] = "parallel";
+    j["architecture"] = to_string(architecture);
     auto& q = j["parameters"];
     for (const auto& n : names()) q[n] = get(n);
     if (is_tlm(kind)) q["candidates"] = tlm.candidates;
@@ -157,13 +216,37 @@ std::unique_ptr<ParallelLaw> sustaining_law(const StrategyParams& p, const Paral
     }
     throw InputError("strategy", "kind", "unknown");
 }
+
+std::unique_ptr<SeriesLaw> sustaining_law(const StrategyParams& p, const SeriesProblem& problem, double target) {
+    switch (p.kind) {
+        case StrategyKind::tlm_tot:
+        case StrategyKind::tlm_rec: return std::make_unique<TlmSeries>(p.tlm);
+        case StrategyKind::tlst: return std::make_unique<TlstSeries>(p.tlst, problem, target);
+        case StrategyKind::ecms:
+        case StrategyKind::aecms: return std::make_unique<EcmsSeries>(p.ecms, problem, target);
+    }
+    throw InputError("strategy", "kind", "unknown");
+}
+
+template <class Law, class Problem>
+std::unique_ptr<Law> law_for(const StrategyParams& p, const Problem& problem, Architecture architecture) {
+    p.check();
+    if (p.architecture != architecture)
+        throw InputError("parameters", "architecture",
+                         "these parameters steer a " + to_string(p.architecture) + " hybrid, the vehicle is " +
+                             to_string(architecture));
+    if (p.cs_start_soc && problem.car().plug_in)
+        return std::make_unique<BasicChargeDepleting<Law>>(*p.cs_start_soc, sustaining_law(p, problem, *p.cs_start_soc));
+    return sustaining_law(p, problem, problem.soc_target());
+}
 }  // namespace
 
 std::unique_ptr<ParallelLaw> make_law(const StrategyParams& p, const ParallelProblem& problem) {
-    p.check();
-    if (p.cs_start_soc && problem.car().plug_in)
-        return std::make_unique<ChargeDepleting>(*p.cs_start_soc, sustaining_law(p, problem, *p.cs_start_soc));
-    return sustaining_law(p, problem, problem.soc_target());
+    return law_for<ParallelLaw>(p, problem, Architecture::parallel);
+}
+
+std::unique_ptr<SeriesLaw> make_law(const StrategyParams& p, const SeriesProblem& problem) {
+    return law_for<SeriesLaw>(p, problem, Architecture::series);
 }
 
 Evaluation evaluate_strategy(const ParallelProblem& problem, const StrategyParams& params) {
@@ -171,7 +254,18 @@ Evaluation evaluate_strategy(const ParallelProblem& problem, const StrategyParam
     return problem.evaluate_law(*law);
 }
 
+Evaluation evaluate_strategy(const SeriesProblem& problem, const StrategyParams& params) {
+    auto law = make_law(params, problem);
+    return problem.evaluate_law(*law);
+}
+
 Result simulate_strategy(const ParallelProblem& problem, const StrategyParams& params, History& history,
+                         Evaluation* evaluation) {
+    auto law = make_law(params, problem);
+    return problem.simulate_law(*law, history, evaluation);
+}
+
+Result simulate_strategy(const SeriesProblem& problem, const StrategyParams& params, History& history,
                          Evaluation* evaluation) {
     auto law = make_law(params, problem);
     return problem.simulate_law(*law, history, evaluation);

@@ -77,4 +77,48 @@ double TlmParallel::control(const ParallelProblem& problem, const ParallelNow& n
     return best;
 }
 
+TlmSeries::TlmSeries(const TlmParams& params) : p_(params) {
+    p_.soc.check();
+    if (p_.candidates < 2) throw InputError("parameters", "candidates", "must be >= 2");
+}
+
+double series_candidate_speed(const SeriesProblem& problem, int i, int count) {
+    const double idle = problem.idle_speed();
+    return idle + i * (problem.max_engine_speed() - idle) / (count - 1);
+}
+
+double TlmSeries::loss(const SeriesProblem& problem, const SeriesNow& now, const SeriesCandidate& c) const {
+    const auto& e = problem.car().engine;
+    const auto& w = e.warmup;
+    const auto& line = problem.line_best();
+    const bool total = p_.basis == LossBasis::total;
+    double l_ice = 0, l_nox = 0;
+    if (c.engine_on) {
+        const double out = c.p_gen + c.p_inertia;  // to the bus, and stored in the shaft (not lost)
+        l_ice = (total ? e.lhv_j_per_kg : line.best_efficiency * e.lhv_j_per_kg) * c.fuel - out;  // Eq. 3.23a/b
+        l_nox = (total ? p_.q_nox : line.best_power_per_nox) * c.nox - out;                        // Eq. 3.25a/b
+    }
+    const double th = std::clamp(now.engine_temperature, w.cold_temperature_k, w.warm_temperature_k);
+    const double cold = (w.warm_temperature_k - th) / (w.warm_temperature_k - w.cold_temperature_k);
+    const double l_thermal = cold * cold * c.p_batt;                                      // Eq. 3.20
+    const double l_battery = std::abs(c.p_chem - c.p_batt);                               // Eq. 3.24
+    const double l_soc = p_.soc.loss(now.soc, c.p_batt);                                  // SPEC §6.2 (3.21)
+    return p_.c1 * l_ice + p_.c2 * l_thermal + p_.c3 * l_battery + p_.c4 * l_soc + p_.c5 * l_nox +
+           p_.not_supplied_cost * c.not_supplied;
+}
+
+double TlmSeries::control(const SeriesProblem& problem, const SeriesNow& now) {
+    double best = 0.0;  // engine off: always a candidate
+    double best_loss = loss(problem, now, problem.candidate(now, best));
+    for (int i = 0; i < p_.candidates; ++i) {
+        const double w = series_candidate_speed(problem, i, p_.candidates);
+        const double l = loss(problem, now, problem.candidate(now, w));
+        if (l < best_loss) {
+            best_loss = l;
+            best = w;
+        }
+    }
+    return best;
+}
+
 }  // namespace hev

@@ -52,6 +52,11 @@
 // location per step serves all of them and the resampled tables are the same piecewise-linear
 // functions of speed (resampling_exact(); true for the shipped maps).
 //
+// Real-time strategies (hev/strategies/) are SeriesLaw objects: the kernel calls one per step
+// with what a controller knows then (SeriesNow), and candidate() weighs an engine speed with the
+// kernel's own step code (apply(): OOP point, curtailment, fuel and NOx, the bus), so a strategy
+// sees exactly what the kernel will do.
+//
 // Quasi-static model (HybridOptions::quasi_static, the model dynamic programming solves): the
 // engine is held at θ_warm (the cube's warm slice, no cold friction), the battery at ambient
 // with its RC pair at rest (v_ct = 0 and θ_batt = θ_air after every step), and the shaft has no
@@ -151,6 +156,45 @@ struct SeriesRule {
     double sustain_soc = std::numeric_limits<double>::quiet_NaN();
 };
 
+class SeriesProblem;
+
+/// What a real-time strategy knows at a step before it decides (SPEC §6.2–6.4). Every step is
+/// a control step (the engine may charge at standstill too).
+struct SeriesNow {
+    int k = 0;                       ///< step
+    double soc = 0;
+    double engine_temperature = 0;   ///< θ_ICE [K]
+    double v_ct = 0;                 ///< battery RC-pair voltage [V]
+    double engine_speed = 0;         ///< ω_{k−1} at the end of the last step [rad/s], 0 when off
+    PackKernel::Point battery;       ///< the pack's circuit and power limits now
+    double p_traction = 0;           ///< P_req,el: EM1's electric power, regeneration within the charge limit [W]
+    double p_bus = 0;                ///< P_req,el + P_aux: what the bus asks for before the generator [W]
+};
+
+/// What one engine speed at a step would give: the kernel's own arithmetic, no state changed.
+/// Strategies compare candidates with it.
+struct SeriesCandidate {
+    double w = 0;                    ///< engine speed as applied (clamped to [0, ω_max]; 0: off) [rad/s]
+    double fuel = 0, nox = 0;        ///< [kg/s]
+    double p_ice = 0;                ///< engine brake power [W]
+    double p_gen = 0;                ///< P_EM2,el delivered to the bus (positive generating) [W]
+    double p_batt = 0;               ///< battery terminal power (within its discharge limit) [W]
+    double p_chem = 0;               ///< battery chemical power V_oc·i [W]
+    /// (I_ICE + I_EM2)·ω·dω/dt as the kernel charges it: the shaft's energy change over the step,
+    /// (E_k − E_{k−1})/dt (0 quasi-static, and when off) [W]
+    double p_inertia = 0;
+    double not_supplied = 0;         ///< bus power the battery cannot give [W] (EM1's own shortfall excluded)
+    bool engine_on = false;
+};
+
+/// A real-time control law for the series hybrid (hev/strategies/): the engine speed of each
+/// step from what a controller knows then. One object per run, as it may carry state.
+class SeriesLaw {
+public:
+    virtual ~SeriesLaw() = default;
+    virtual double control(const SeriesProblem& problem, const SeriesNow& now) = 0;
+};
+
 class SeriesProblem {
 public:
     /// Builds the per-step demand; generates the OOP cube for the objective's target (NOx when
@@ -191,6 +235,37 @@ public:
     /// The SOC term of Eq. 3.16 at the end of the cycle (zero for a plug-in car ending above its target).
     double terminal_cost(double soc) const;
 
+    /// The states carried from step to step.
+    struct State {
+        double engine_temperature;
+        Battery::State battery;
+        bool engine_on;
+        double shaft_speed, shaft_energy;  ///< ω and ½·(I_ICE + I_EM2)·ω² at the last step's end (0 when off)
+    };
+    /// The state at the start of the cycle (hot or cold as the options say).
+    State initial_state() const;
+
+    /// A real-time strategy over the cycle: J and its parts, or the full result and history.
+    Evaluation evaluate_law(SeriesLaw& law) const;
+    Result simulate_law(SeriesLaw& law, History& history, Evaluation* evaluation = nullptr) const;
+    /// Steps [k0, k1) from `state`, which is left at the state after them.
+    Evaluation evaluate_law(SeriesLaw& law, State& state, int k0, int k1) const;
+    /// Applying engine speed `w` (clamped to [0, ω_max]; below idle: off) at step now.k.
+    SeriesCandidate candidate(const SeriesNow& now, double w) const;
+
+    /// The speed of the optimal operating line (dω/dt = 0, hot) whose electric power is `p_el`,
+    /// held within the line's ends [rad/s].
+    double line_speed(double p_el) const;
+    /// The line's best points (strategies: Eq. 3.23b, 3.25b, 3.30a/b). From the cube's line, so
+    /// of the target it was generated for; `best_efficiency` is the fuel one whatever the target.
+    struct LineBest {
+        double best_efficiency = 0;      ///< ε_ICE&EM2,max: the highest P_EM2,el/(Q_HV·ṁ_fuel)
+        double best_power = 0;           ///< P_EM2,el there [W]
+        double best_power_per_nox = 0;   ///< the highest P_EM2,el/ṁ_NOx [J/kg]
+        double best_nox_power = 0;       ///< P_EM2,el there (the system's minimum BSNOx) [W]
+    };
+    const LineBest& line_best() const { return line_best_; }
+
     Evaluation evaluate_rule(const SeriesRule& rule = {}) const;
     Result simulate_rule(const SeriesRule& rule, History& history, Evaluation* evaluation = nullptr) const;
 
@@ -217,13 +292,9 @@ public:
 
 private:
     struct Output;
-    /// The states carried from step to step.
-    struct RunState {
-        double engine_temperature;
-        Battery::State battery;
-        bool engine_on;
-        double shaft_speed, shaft_energy;  ///< ω and ½·(I_ICE + I_EM2)·ω² at the last step's end (0 when off)
-    };
+    struct Lookups;
+    struct Applied;
+    using RunState = State;
     /// Full: the energy audit and totals too; Record: the time history too. With `from`, steps
     /// [k0, k1) start from that state and leave the final state in it (k1 < 0: to the end); the
     /// audit and totals (Full) are meant for the whole cycle from the start.
@@ -231,7 +302,10 @@ private:
     Output run(Control control, History* history, RunState* from = nullptr, int k0 = 0, int k1 = -1) const;
     void build();
     void check(std::span<const double> controls) const;
-    double curtailed_generator(AxisPos speed, double p_el, double inv_w, double inv_eta_guess) const;
+    /// "Apply engine speed w_req at a step from this state": the OOP point, the generator within
+    /// the battery's charge limit, fuel and NOx, the bus. Shared by run() and candidate().
+    Applied apply(const Lookups& l, double w_req, double th_e, double w_prev, double e_prev,
+                  const PackKernel::Point& lim, double p_el1, double& saturated, double& released) const;
 
     SeriesCar car_;
     Cycle cycle_;
@@ -255,6 +329,8 @@ private:
     Table2D generator_efficiency_;         ///< EM2 ε [ω][T_EM2]
     detail::GeneratorInverse generator_inverse_;  ///< EM2 curtailed to the battery's charge limit
     std::vector<double> line_power_, line_speed_;  ///< optimal operating line, power rising (rule)
+    LineBest line_best_;
+    std::shared_ptr<const Lookups> lookups_;  ///< the kernel's axis locators (shared: immutable)
     double engine_decay_ = 1;
     double w_max_ = 0;
     double soc_start_ = 0.6, soc_target_ = 0.6;

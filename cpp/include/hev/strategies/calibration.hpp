@@ -6,9 +6,11 @@
 // end within ±`soc_window` of the target: J's SOC term (weight w_3) and a steep penalty beyond
 // the window drive the search there, and `finish()` then shoots the SOC-steering parameter
 // (TLM c1, TLST c2, ECMS s; plug-in: SOC_CS,start is left alone) so that the final SOC meets
-// the target within the shooting tolerance.
+// the target within the shooting tolerance. Either architecture: the problem is held by pointer
+// (it must outlive the calibration) and each evaluation dispatches on its type.
 #include <span>
 #include <string>
+#include <variant>
 #include <vector>
 
 #include "hev/strategies/strategy.hpp"
@@ -24,8 +26,14 @@ public:
     };
     Calibration(const ParallelProblem& problem, StrategyParams base, std::vector<Parameter> free,
                 double soc_window = 0.005);
-    /// Free parameters and bounds the users start from, per strategy.
+    Calibration(const SeriesProblem& problem, StrategyParams base, std::vector<Parameter> free,
+                double soc_window = 0.005);
+    /// Free parameters and bounds the users start from, per strategy. Series: TLST frees
+    /// c1 ∈ [0, 40 kW], c2 ∈ [0, 2·10⁶ W], c3 ∈ [0, 1] for either target; ECMS s ∈ [s0/3, 2·s0]
+    /// around the defaults' exchange rate s0 (A-ECMS kp to 4·kp0, ki to 20·ki0); TLM as the
+    /// parallel, and for a NOx target c1 from 0, c4 and c5 up to 20.
     static std::vector<Parameter> default_parameters(StrategyKind kind, const ParallelProblem& problem);
+    static std::vector<Parameter> default_parameters(StrategyKind kind, const SeriesProblem& problem);
 
     int dimension() const { return static_cast<int>(free_.size()); }
     const std::vector<double>& lower_bounds() const { return lower_; }
@@ -40,19 +48,23 @@ public:
     /// The current vector of `params` (the free parameters' values).
     std::vector<double> vector(const StrategyParams& params) const;
 
-    const ParallelProblem& problem() const { return *problem_; }
+    using Problem = std::variant<const ParallelProblem*, const SeriesProblem*>;
+    const Problem& problem() const { return problem_; }
 
 private:
-    const ParallelProblem* problem_;
+    void init(const StrategyParams& base);
+    Problem problem_;
     StrategyParams base_;
     std::vector<Parameter> free_;
     std::vector<double> lower_, upper_;
     double window_;
 };
 
-/// The parameter that steers the final SOC for a strategy: "c1" (TLM), "c2" (TLST), "s" (ECMS,
-/// A-ECMS s0).
-std::string soc_parameter(StrategyKind kind);
+/// The parameter that steers the final SOC for a strategy: "c1" (TLM: the engine losses' weight;
+/// TLST: the electric-only threshold), "s" (ECMS, A-ECMS s0). Series TLM-REC: "soc_low" (the
+/// lower edge of the SOC cost's free band), as its engine-and-generator loss is nearly zero
+/// along the whole OOP line (3.23b) and c1 barely moves the final SOC there.
+std::string soc_parameter(StrategyKind kind, Architecture architecture = Architecture::parallel);
 
 struct ShootResult {
     StrategyParams params;
@@ -60,13 +72,15 @@ struct ShootResult {
     int runs = 0;
     bool converged = false;  ///< |final SOC − target| ≤ tolerance
 };
-/// Adjusts soc_parameter(kind) within [lower, upper] until the final SOC meets the problem's
+/// Adjusts soc_parameter(kind, architecture) within [lower, upper] until the final SOC meets the problem's
 /// target within `tolerance`: the given value first, then regula falsi (Illinois) on the
 /// bracket [lower, upper]; at most `max_runs` runs. The final SOC of a constant-factor strategy
 /// can jump with the parameter (steps of a repetitive cycle switch together), so the best run
 /// seen is returned with `converged` false when no value meets the tolerance.
 /// Plug-in problems with cs_start_soc set: returns params unchanged (their final SOC is free).
 ShootResult shoot_soc(const ParallelProblem& problem, StrategyParams params, double lower, double upper,
+                      double tolerance = 1e-3, int max_runs = 40);
+ShootResult shoot_soc(const SeriesProblem& problem, StrategyParams params, double lower, double upper,
                       double tolerance = 1e-3, int max_runs = 40);
 
 }  // namespace hev

@@ -12,8 +12,10 @@
 //   s(t) = s0 + kp·(SOC* − SOC) + ki·∫(SOC* − SOC) dt,
 //   SOC* = SOC_target − ε_reg,br·½·M·v²/E_batt   (the braking energy still to come, Eq. 3.28)
 //
-// with vehicle-level defaults. Candidates as in TLM.
+// with vehicle-level defaults. Candidates as in TLM (the series hybrid: engine off and
+// `candidates` engine speeds over [idle, ω_max], each on its OOP).
 #include "hev/powertrains/parallel.hpp"
+#include "hev/powertrains/series.hpp"
 
 namespace hev {
 
@@ -36,6 +38,26 @@ public:
     EcmsParallel(const EcmsParams& params, const ParallelProblem& problem, double soc_target);
     double control(const ParallelProblem& problem, const ParallelNow& now) override;
     /// The equivalence factor now.
+    double factor(double soc, double v) const {
+        return params.s + params.kp * (soc_target_ - kinetic_soc_ * v * v - soc) + params.ki * integral_;
+    }
+
+private:
+    double soc_target_, kinetic_soc_, integral_ = 0;
+    int last_k_ = -1;
+};
+
+/// ECMS/A-ECMS for the series hybrid: the same equivalent rate and PI law (Eq. 3.28 with the
+/// series car's M_eq and E_batt). Series defaults (StrategyParams::defaults) start s from the
+/// pair's own exchange rate at its best point (fuel target: 1/ε_ICE&EM2,max) and scale A-ECMS's
+/// gains with it. Along the OOP line the equivalent rate is nearly linear in the generator's
+/// power, so the choice is close to bang-bang (off or full line power) and the final SOC of a
+/// constant s jumps over a narrow band of s.
+class EcmsSeries final : public SeriesLaw {
+public:
+    EcmsParams params;
+    EcmsSeries(const EcmsParams& params, const SeriesProblem& problem, double soc_target);
+    double control(const SeriesProblem& problem, const SeriesNow& now) override;
     double factor(double soc, double v) const {
         return params.s + params.kp * (soc_target_ - kinetic_soc_ * v * v - soc) + params.ki * integral_;
     }

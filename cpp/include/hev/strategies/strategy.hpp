@@ -1,6 +1,6 @@
 #pragma once
 // The real-time strategies by name, their parameters as named numbers (for calibration and
-// parameter files), and the law that runs them on a parallel-hybrid problem.
+// parameter files), and the law that runs them on a parallel- or series-hybrid problem.
 //
 //   tlm-tot, tlm-rec   TLM with total or recoverable engine losses (tlm.hpp)
 //   tlst               total load switch thresholds (tlst.hpp)
@@ -8,6 +8,9 @@
 //   aecms              adaptive ECMS (ecms.hpp)
 //
 // Plug-in cars add `cs_start_soc` (plugin.hpp); the charge-sustaining law then holds it.
+// Parameters belong to one architecture (`architecture`, the parameter file's key of that name):
+// the same names steer different laws (TLST: Eq. 3.26–3.28 or 3.30), so make_law refuses
+// parameters of the other architecture.
 #include <filesystem>
 #include <memory>
 #include <optional>
@@ -15,6 +18,8 @@
 #include <vector>
 
 #include "hev/powertrains/parallel.hpp"
+#include "hev/powertrains/series.hpp"
+#include "hev/simulation.hpp"
 #include "hev/strategies/ecms.hpp"
 #include "hev/strategies/plugin.hpp"
 #include "hev/strategies/tlm.hpp"
@@ -30,6 +35,7 @@ StrategyKind strategy_kind(const std::string& name, const std::string& field = "
 
 struct StrategyParams {
     StrategyKind kind = StrategyKind::tlm_tot;
+    Architecture architecture = Architecture::parallel;  ///< parallel or series: the laws these steer
     TlmParams tlm;
     TlstParams tlst;
     EcmsParams ecms;
@@ -38,6 +44,8 @@ struct StrategyParams {
     /// Defaults for `kind` on `problem` (SOC knots around its target; plug-in: SOC_CS,start
     /// 0.05 above the battery's SOC floor).
     static StrategyParams defaults(StrategyKind kind, const ParallelProblem& problem);
+    /// The same for a series hybrid (architecture series; TLST thresholds of the bus's power).
+    static StrategyParams defaults(StrategyKind kind, const SeriesProblem& problem);
     /// The names of this strategy's parameters, in file order.
     std::vector<std::string> names() const;
     double get(const std::string& name) const;
@@ -52,12 +60,17 @@ struct StrategyParams {
     void save(const std::filesystem::path& path) const;
 };
 
-/// The law that runs `params` on `problem` (one per run: laws may carry state).
+/// The law that runs `params` on `problem` (one per run: laws may carry state). Throws
+/// InputError("parameters", "architecture", …) for parameters of the other architecture.
 std::unique_ptr<ParallelLaw> make_law(const StrategyParams& params, const ParallelProblem& problem);
+std::unique_ptr<SeriesLaw> make_law(const StrategyParams& params, const SeriesProblem& problem);
 
 /// One run of a strategy over the problem's cycle.
 Evaluation evaluate_strategy(const ParallelProblem& problem, const StrategyParams& params);
+Evaluation evaluate_strategy(const SeriesProblem& problem, const StrategyParams& params);
 Result simulate_strategy(const ParallelProblem& problem, const StrategyParams& params, History& history,
+                         Evaluation* evaluation = nullptr);
+Result simulate_strategy(const SeriesProblem& problem, const StrategyParams& params, History& history,
                          Evaluation* evaluation = nullptr);
 
 }  // namespace hev

@@ -15,7 +15,22 @@
 // powers spread evenly over the step's bounds, plus electric-only (always). Power the
 // powertrain cannot give costs `not_supplied_cost` per watt, so a candidate that falls short
 // never wins over one that does not.
+//
+//   SHEV (Eq. 3.17b): c1·P_ICE&EM2,l + c2·P_T(ICE),l + c3·P_Batt,l + c4·P_SOC,l + c5·P_NOx&EM2,l
+//
+//   P_ICE&EM2,l  TOT: Q_HV·ṁ_fuel − P_EM2,el − (I_ICE + I_EM2)·ω·dω/dt (3.23a); REC: the
+//             line's ε_ICE&EM2,max·Q_HV·ṁ_fuel − … (3.23b; the best P_EM2,el/(Q_HV·ṁ) of the
+//             OOP cube's line, i.e. best_point().system_efficiency for a fuel cube)
+//   P_Batt,l  |P_chem − P_batt| (3.24)
+//   P_NOx&EM2,l  TOT: Q_NOx·ṁ_NOx − P_EM2,el − inertia power (3.25a); REC: the line's best
+//             P_EM2,el/ṁ_NOx in place of Q_NOx (3.25b)
+//   P_T,l, P_SOC,l as above, with P_batt the bus's battery power
+//
+// The inertia power is what the kernel charges, the shaft's energy change over the step: it is
+// stored, not lost. Candidates: engine off (always) and `candidates` speeds spread evenly over
+// [idle, ω_max], each on its OOP.
 #include "hev/powertrains/parallel.hpp"
+#include "hev/powertrains/series.hpp"
 
 namespace hev {
 
@@ -47,7 +62,7 @@ struct TlmParams {
     double c5 = 0.0;            ///< NOx losses
     double q_nox = 220e6;       ///< Q_NOx [J/kg]
     SocCost soc;
-    int candidates = 51;        ///< machine powers over the step's bounds (≥ 2), plus electric-only
+    int candidates = 51;        ///< controls over the step's range (≥ 2), plus electric-only
     double not_supplied_cost = 100.0;  ///< per watt short
 };
 
@@ -62,5 +77,21 @@ public:
 private:
     TlmParams p_;
 };
+
+/// TLM for the series hybrid (Eq. 3.17b). Stateless: one object may serve many runs.
+class TlmSeries final : public SeriesLaw {
+public:
+    explicit TlmSeries(const TlmParams& params);
+    double control(const SeriesProblem& problem, const SeriesNow& now) override;
+    /// The weighted loss of one candidate (the quantity TLM minimizes).
+    double loss(const SeriesProblem& problem, const SeriesNow& now, const SeriesCandidate& c) const;
+
+private:
+    TlmParams p_;
+};
+
+/// The engine speeds a series strategy weighs at a step: off, then `count` speeds evenly over
+/// [idle, ω_max] (TLM, ECMS).
+double series_candidate_speed(const SeriesProblem& problem, int i, int count);
 
 }  // namespace hev
