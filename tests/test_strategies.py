@@ -102,6 +102,14 @@ def test_cli_bad_strategy_input(tmp_path):
     r = hevsim("run", "--vehicle", "parallel-ci", "--cycle", "nedc", "--params", str(f), "--strategy", "tlst")
     assert r.returncode == 1
     assert hevsim("calibrate", "tlm-tot", "--vehicle", "parallel-ci", "--cycle", "nedc").returncode == 2  # no --out
+    series = tmp_path / "s.json"
+    ok = hevsim("calibrate", "tlst", "--vehicle", "series-ci", "--cycle", "artemis-urban", "--hot-start",
+                "--population", "8", "--generations", "2", "--out", str(series))
+    assert ok.returncode == 0, ok.stderr
+    wrong = hevsim("run", "--vehicle", "parallel-ci", "--cycle", "nedc", "--params", str(series))
+    assert wrong.returncode == 1 and "architecture" in wrong.stderr
+    conv = hevsim("run", "--vehicle", "conventional-ci", "--cycle", "nedc", "--strategy", "ecms")
+    assert conv.returncode == 1 and "needs a hybrid" in conv.stderr
 
 
 def test_strategy_comparison_writes_tab52(tmp_path):

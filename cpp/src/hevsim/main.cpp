@@ -116,10 +116,11 @@ const char* usage_calibrate =
     "\n"
     "Calibrates a real-time strategy's parameters for one mission with the genetic algorithm, then\n"
     "steers the final SOC onto its target (not plug-in: the start SOC) by shooting the strategy's\n"
-    "SOC parameter (TLM and TLST c1, ECMS s; ECMS has only that one). Writes a parameter file for\n"
+    "SOC parameter (TLM and TLST c1, series TLM-REC soc_low, ECMS s; ECMS has only that one).\n"
+    "Writes a parameter file for\n"
     "`hevsim run --params FILE`.\n"
     "\n"
-    "  --vehicle NAME|FILE   a parallel hybrid (see `hevsim list`)\n"
+    "  --vehicle NAME|FILE   a parallel or series hybrid (see `hevsim list`)\n"
     "  --cycle NAME|FILE     cycle preset or cycle CSV\n"
     "  --out FILE            the parameter file to write (JSON)\n"
     "  --target fuel|nox     what to minimize (default fuel)\n"
@@ -288,26 +289,39 @@ hev::HybridOptions hybrid_options(const Options& o) {
     return opt;
 }
 
-/// A parallel hybrid's problem, or an InputError naming the vehicle file.
-hev::ParallelProblem parallel_problem(const Options& o, const char* what) {
+/// Calls f with the hybrid problem of the flags' vehicle and cycle (parallel or series), or
+/// throws an InputError naming the vehicle file.
+template <class F>
+auto with_hybrid(const Options& o, const char* what, F&& f) {
     const auto path = hev::data::vehicle_path(o.vehicle);
-    if (hev::architecture_of(path) != hev::Architecture::parallel)
-        throw hev::InputError(path.string(), "architecture", std::string(what) + " needs a parallel hybrid");
-    return {hev::ParallelCar::load(path), hev::Cycle::load(hev::data::cycle_path(o.cycles.front())), hybrid_options(o)};
+    const auto cycle = hev::Cycle::load(hev::data::cycle_path(o.cycles.front()));
+    switch (hev::architecture_of(path)) {
+        case hev::Architecture::parallel: return f(hev::ParallelProblem(hev::ParallelCar::load(path), cycle, hybrid_options(o)));
+        case hev::Architecture::series: return f(hev::SeriesProblem(hev::SeriesCar::load(path), cycle, hybrid_options(o)));
+        case hev::Architecture::conventional: break;
+    }
+    throw hev::InputError(path.string(), "architecture", std::string(what) + " needs a hybrid (parallel or series)");
 }
+
+const std::string& name_of(const hev::ParallelProblem& p) { return p.car().drivetrain.name; }
+const std::string& name_of(const hev::SeriesProblem& p) { return p.car().name; }
+hev::Architecture architecture_of(const hev::ParallelProblem&) { return hev::Architecture::parallel; }
+hev::Architecture architecture_of(const hev::SeriesProblem&) { return hev::Architecture::series; }
 
 /// `hevsim run --strategy/--params`: a real-time strategy instead of the default rule.
 hev::Run run_strategy(const Options& o) {
-    const auto problem = parallel_problem(o, "--strategy");
-    hev::StrategyParams params = o.params.empty() ? hev::StrategyParams::defaults(hev::strategy_kind(o.strategy, "--strategy"), problem)
-                                                  : hev::StrategyParams::load(o.params);
-    if (!o.strategy.empty() && hev::strategy_kind(o.strategy, "--strategy") != params.kind)
-        throw hev::InputError(o.params, "strategy", "is " + hev::to_string(params.kind) + ", not " + o.strategy);
-    hev::Run run;
-    run.vehicle = problem.car().drivetrain.name;
-    run.architecture = hev::Architecture::parallel;
-    run.result = hev::simulate_strategy(problem, params, run.history);
-    return run;
+    return with_hybrid(o, "--strategy", [&](const auto& problem) {
+        const hev::StrategyParams params = o.params.empty()
+            ? hev::StrategyParams::defaults(hev::strategy_kind(o.strategy, "--strategy"), problem)
+            : hev::StrategyParams::load(o.params);
+        if (!o.strategy.empty() && hev::strategy_kind(o.strategy, "--strategy") != params.kind)
+            throw hev::InputError(o.params, "strategy", "is " + hev::to_string(params.kind) + ", not " + o.strategy);
+        hev::Run run;
+        run.vehicle = name_of(problem);
+        run.architecture = architecture_of(problem);
+        run.result = hev::simulate_strategy(problem, params, run.history);
+        return run;
+    });
 }
 
 int cmd_run(const Options& o) {
@@ -486,8 +500,8 @@ int cmd_optimize(const Options& o) {
 }
 
 /// `hevsim calibrate`: the GA over the strategy's free parameters, then the SOC shot.
-int cmd_calibrate(const Options& o) {
-    const auto problem = parallel_problem(o, "calibrate");
+template <class Problem>
+int calibrate(const Options& o, const Problem& problem) {
     const auto kind = hev::strategy_kind(o.strategy, "calibrate");
     const auto base = hev::StrategyParams::defaults(kind, problem);
     hev::StrategyParams best = base;
@@ -518,7 +532,7 @@ int cmd_calibrate(const Options& o) {
         runs = r.history.empty() ? 0 : r.history.back().evaluations;
         seconds = r.wall_seconds;
     }
-    const auto name = hev::soc_parameter(kind);
+    const auto name = hev::soc_parameter(kind, architecture_of(problem));
     double lower = 0.1, upper = 3.0;
     for (const auto& f : free)
         if (f.name == name) lower = f.lower, upper = f.upper;
@@ -528,7 +542,7 @@ int cmd_calibrate(const Options& o) {
     if (o.json) {
         nlohmann::json j;
         j["strategy"] = o.strategy;
-        j["vehicle"] = problem.car().drivetrain.name;
+        j["vehicle"] = name_of(problem);
         j["cycle"] = problem.cycle().name;
         j["target"] = o.target;
         j["parameters"] = nlohmann::json::object();
@@ -546,11 +560,15 @@ int cmd_calibrate(const Options& o) {
         return 0;
     }
     std::printf("%s calibrated on %s / %s (%s target): %lld runs, %.1f s\n", o.strategy.c_str(),
-                problem.car().drivetrain.name.c_str(), problem.cycle().name.c_str(), o.target.c_str(), runs + shot.runs, seconds);
+                name_of(problem).c_str(), problem.cycle().name.c_str(), o.target.c_str(), runs + shot.runs, seconds);
     for (const auto& n : shot.params.names()) std::printf("  %-16s %14.6g\n", n.c_str(), shot.params.get(n));
     std::printf("  fuel %.2f g, NOx %.1f mg, SOC %.4f -> %.4f; written to %s\n", ev.fuel_kg * 1e3, ev.nox_kg * 1e6,
                 problem.soc_start(), ev.final_soc, o.out.c_str());
     return 0;
+}
+
+int cmd_calibrate(const Options& o) {
+    return with_hybrid(o, "calibrate", [&](const auto& problem) { return calibrate(o, problem); });
 }
 
 int cmd_list() {
