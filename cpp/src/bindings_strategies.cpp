@@ -84,6 +84,8 @@ void bind_strategies(py::module_& m) {
         .def_readwrite("architecture", &StrategyParams::architecture)
         .def_property_readonly("name", [](const StrategyParams& p) { return to_string(p.kind); })
         .def_readwrite("cs_start_soc", &StrategyParams::cs_start_soc)
+        .def_readwrite("hybrid_depleting", &StrategyParams::hybrid_depleting,
+                       "Plug-in: the law also drives the charge-depleting phase, aiming at the SOC floor.")
         .def_property("candidates", [](const StrategyParams& p) { return p.tlm.candidates; },
                       [](StrategyParams& p, int n) { p.tlm.candidates = p.ecms.candidates = n; })
         .def("names", &StrategyParams::names)

@@ -232,6 +232,19 @@ TEST_CASE("plug-in: charge depleting drives electrically until SOC_CS,start, the
     CHECK(depleting_on == forced);
     CHECK(h.soc.back() == Approx(0.55).epsilon(0.06));
     CHECK(h.soc.back() < 0.75 - 0.1);
+
+    // Hybrid charge depleting: the same law runs the engine in the depleting phase too, so the
+    // depletion is slower than driving electrically.
+    params.hybrid_depleting = true;
+    params.set("s", 3.5);  // battery energy dear: ECMS runs the engine where it pays
+    History hh;
+    simulate_strategy(p, params, hh);
+    int on = 0;
+    for (std::size_t i = 0; i < hh.soc.size() && hh.soc[i] > 0.55; ++i) on += hh.engine_mode[i] != 0;
+    CHECK(on > depleting_on);
+    const auto file = test::temp_dir() / "plugin.json";
+    params.save(file);
+    CHECK(StrategyParams::load(file).hybrid_depleting);
 }
 
 TEST_CASE("parameter files: round trip and clear errors") {

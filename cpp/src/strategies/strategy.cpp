@@ -173,6 +173,8 @@ StrategyParams StrategyParams::load(const std::filesystem::path& path) {
         if (q.has("candidates")) p.tlm.candidates = p.ecms.candidates = q.integer("candidates", 2);
     }
     q.finish();
+    if (r.has("charge_depleting"))
+        p.hybrid_depleting = r.choice("charge_depleting", {"electric", "hybrid"}) == "hybrid";
     if (r.has("target")) (void)r.text("target");  // what it was calibrated for: free text kept with it
     if (r.has("vehicle")) (void)r.text("vehicle");
     if (r.has("cycle")) (void)r.text("cycle");
@@ -191,6 +193,7 @@ void StrategyParams::save(const std::filesystem::path& path) const {
     j["format_version"] = 1;
     j["strategy"] = to_string(kind);
     j["architecture"] = to_string(architecture);
+    if (cs_start_soc) j["charge_depleting"] = hybrid_depleting ? "hybrid" : "electric";
     auto& q = j["parameters"];
     for (const auto& n : names()) q[n] = get(n);
     if (is_tlm(kind)) q["candidates"] = tlm.candidates;
@@ -236,7 +239,9 @@ std::unique_ptr<Law> law_for(const StrategyParams& p, const Problem& problem, Ar
                          "these parameters steer a " + to_string(p.architecture) + " hybrid, the vehicle is " +
                              to_string(architecture));
     if (p.cs_start_soc && problem.car().plug_in)
-        return std::make_unique<BasicChargeDepleting<Law>>(*p.cs_start_soc, sustaining_law(p, problem, *p.cs_start_soc));
+        return std::make_unique<BasicChargeDepleting<Law>>(
+            *p.cs_start_soc, sustaining_law(p, problem, *p.cs_start_soc),
+            p.hybrid_depleting ? sustaining_law(p, problem, problem.soc_target()) : nullptr);
     return sustaining_law(p, problem, problem.soc_target());
 }
 }  // namespace

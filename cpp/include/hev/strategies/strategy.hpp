@@ -40,6 +40,9 @@ struct StrategyParams {
     TlstParams tlst;
     EcmsParams ecms;
     std::optional<double> cs_start_soc;  ///< plug-in: SOC_CS,start; none: charge sustaining from the start
+    /// Plug-in, hybrid charge depleting: down to SOC_CS,start the same law with the same
+    /// parameters aims at the trip's final target (the SOC floor) instead of driving electrically.
+    bool hybrid_depleting = false;
 
     /// Defaults for `kind` on `problem` (SOC knots around its target; plug-in: SOC_CS,start
     /// 0.05 above the battery's SOC floor).
