@@ -133,3 +133,10 @@ def test_benchmark_optimizer_keeps_a_strategy_seed(problem):
     start = problem.evaluate(seed).objective
     bo = hevcpp.benchmark_optimize(problem, population=20, generations=3, seeds=seed, progress=False)
     assert bo.objective <= start  # elitism keeps the seed or something better
+
+
+def test_recalibration_study_table(tmp_path):
+    rows = hevcpp.recalibration_study("parallel-ci", "artemis-urban", strategies=("ecms",), seeds=(1,),
+                                      out=tmp_path / "recal")
+    assert len(rows) == 1 and rows[0]["searches"] > 50
+    assert "| ecms | 1 |" in (tmp_path / "recal.md").read_text()

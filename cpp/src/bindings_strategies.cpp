@@ -48,6 +48,14 @@ void bind_problem_functions(py::module_& m) {
           py::arg("problem"), py::arg("params"), py::arg("lower"), py::arg("upper"), py::arg("tolerance") = 1e-3,
           py::arg("max_runs") = 40, py::call_guard<py::gil_scoped_release>(),
           "Adjusts the SOC-steering parameter until the final SOC meets the target.");
+    m.def("steer_soc",
+          [](const Problem& problem, const StrategyParams& params, const Calibration& calibration, double tolerance) {
+              py::gil_scoped_release release;
+              return steer_soc(problem, params, calibration.parameters(), tolerance);
+          },
+          py::arg("problem"), py::arg("params"), py::arg("calibration"), py::arg("tolerance") = 1e-3,
+          "The end of a calibration: shoot_soc on the SOC parameter, then (TLM) on the SOC band's edges, "
+          "within the calibration's bounds.");
 }
 
 template <class Problem>

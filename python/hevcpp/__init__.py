@@ -74,7 +74,7 @@ from .strategies import (
     strategy_genes,
     strategy_params,
 )
-from .studies import oop_variant_study, strategy_comparison
+from .studies import oop_variant_study, recalibration_study, strategy_comparison
 
 _packaged = Path(__file__).resolve().parent / "data"
 if (_packaged / "maps" / "vehicles").is_dir():
@@ -137,6 +137,7 @@ __all__ = [
     "load_vehicle",
     "nlopt_optimize",
     "oop_variant_study",
+    "recalibration_study",
     "strategy_comparison",
     "parallel_problem",
     "series_problem",

@@ -73,7 +73,8 @@ def calibrate(problem, strategy: str, *, method: str = "ga", population: int = 4
     ``method="ga"`` runs the genetic algorithm over the strategy's free parameters (``free``:
     (name, lower, upper) tuples; default per strategy, see hev/strategies/calibration.hpp),
     seeded with the defaults; ``method="nlopt"`` runs ``algorithm`` from the defaults. Then the
-    parameter that steers the final SOC is shot so that, not plug-in, the final SOC meets the
+    parameter that steers the final SOC is shot (TLM: then the SOC band's edges, see steer_soc)
+    so that, not plug-in, the final SOC meets the
     target (within 0.001; the search itself keeps it within ``soc_window``). ECMS has only that
     parameter: it is shot directly. A-ECMS needs no calibration; it is calibrated like the
     others when asked."""
@@ -122,16 +123,8 @@ def calibrate(problem, strategy: str, *, method: str = "ga", population: int = 4
         best, evaluations = r.best, r.evaluations
     else:
         raise ValueError(f"calibrate: method: must be 'ga' or 'nlopt' (got {method!r})")
-    params = cal.params(best)
-    lower, upper = cal.bounds()
-    name = _core.soc_parameter(kind, base.architecture)
-    if name in cal.names:
-        i = cal.names.index(name)
-        shot = _core.shoot_soc(problem, params, lower[i], upper[i])
-        params, evaluation, converged, evaluations = shot.params, shot.evaluation, shot.converged, evaluations + shot.runs
-    else:
-        evaluation = _core.evaluate_strategy(problem, params)
-        converged = abs(evaluation.final_soc - problem.soc_target) <= 1e-3
+    shot = _core.steer_soc(problem, cal.params(best), cal)
+    params, evaluation, converged, evaluations = shot.params, shot.evaluation, shot.converged, evaluations + shot.runs
     return CalibrationResult(params, evaluation, method, evaluations, time.perf_counter() - t0, converged, history)
 
 

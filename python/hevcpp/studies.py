@@ -131,3 +131,31 @@ def strategy_comparison(out: str | Path | None = None, *, vehicles=COMPARISON_VE
                                        ("nox_mg", "NOx [mg]", ".0f"), ("final_soc", "final SOC", ".4f"),
                                        ("gap_pct", "gap to DP [%]", "+.2f"), ("wall_s", "time [s]", ".1f")])
     return rows
+
+
+def recalibration_study(vehicle: str = "parallel-ci", cycle: str = "nedc", *, strategies=("tlm-tot", "tlst", "ecms"),
+                        seeds=(1, 2, 3, 4, 5), hot_start: bool = True, out: str | Path | None = None) -> list[dict]:
+    """SPEC §6.5: each strategy calibrated on the reference ``cycle``, then driven over achieved
+    cycles (:func:`hevcpp.achieved_cycle`, one per seed) with and without the on-road
+    recalibration of its SOC-steering coefficient every 10 s. With ``out``, writes ``out``.csv
+    and ``out``.md."""
+    from .strategies import calibrate, recalibrate_on_road
+
+    reference = parallel_problem(vehicle, cycle, hot_start=hot_start)
+    rows = []
+    for name in strategies:
+        params = calibrate(reference, name, progress=False).params
+        for seed in seeds:
+            achieved = _core.ParallelProblem(reference.car, _core.achieved_cycle(reference.cycle, seed=seed),
+                                             reference.options)
+            r = recalibrate_on_road(reference, achieved, params)
+            w, wo = r.with_recalibration, r.without_recalibration
+            rows.append({"strategy": name, "seed": seed, "fuel_g_without": wo.fuel_kg * 1e3,
+                         "soc_without": wo.final_soc, "fuel_g_with": w.fuel_kg * 1e3, "soc_with": w.final_soc,
+                         "searches": len(r.time_s), "wall_s": r.wall_seconds})
+    if out is not None:
+        _write_table(rows, Path(out), [("strategy", "strategy", ""), ("seed", "seed", ""),
+                                       ("fuel_g_without", "fuel without [g]", ".1f"),
+                                       ("soc_without", "SOC without", ".4f"), ("fuel_g_with", "fuel with [g]", ".1f"),
+                                       ("soc_with", "SOC with", ".4f"), ("wall_s", "time [s]", ".2f")])
+    return rows

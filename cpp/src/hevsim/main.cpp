@@ -532,11 +532,7 @@ int calibrate(const Options& o, const Problem& problem) {
         runs = r.history.empty() ? 0 : r.history.back().evaluations;
         seconds = r.wall_seconds;
     }
-    const auto name = hev::soc_parameter(kind, architecture_of(problem));
-    double lower = 0.1, upper = 3.0;
-    for (const auto& f : free)
-        if (f.name == name) lower = f.lower, upper = f.upper;
-    const auto shot = hev::shoot_soc(problem, best, lower, upper);
+    const auto shot = hev::steer_soc(problem, best, free);
     shot.params.save(o.out);
     const auto& ev = shot.evaluation;
     if (o.json) {

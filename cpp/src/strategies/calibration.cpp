@@ -1,5 +1,6 @@
 #include "hev/strategies/calibration.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -57,8 +58,10 @@ std::vector<Calibration::Parameter> defaults_of(StrategyKind kind, const Problem
     std::vector<Parameter> f;
     if (is_tlm(kind)) {
         const double mid = 0.5 * (d.tlm.soc.low + d.tlm.soc.high);
-        f = {{"c1", 0.1, 3.0}, {"c4", 0.0, 5.0}, {"soc_low", d.tlm.soc.bottom + 0.005, mid - 0.001},
-             {"soc_high", mid + 0.001, d.tlm.soc.top - 0.005}, {"shift_bottom_w", -30000, 0}, {"shift_top_w", 0, 30000}};
+        // The free band may sit below the target: a cycle that ends braking from speed (motorway)
+        // returns SOC the strategy cannot refuse. Knots out of order get the worst fitness.
+        f = {{"c1", 0.1, 3.0}, {"c4", 0.0, 5.0}, {"soc_low", d.tlm.soc.bottom + 0.005, mid + 0.05},
+             {"soc_high", mid - 0.05, d.tlm.soc.top - 0.005}, {"shift_bottom_w", -30000, 0}, {"shift_top_w", 0, 30000}};
         if (cold) f.push_back({"c2", 0.0, 3.0});
         if (nox) f.push_back({"c5", 0.0, 5.0});
         if (nox && series) {
@@ -141,11 +144,10 @@ void Calibration::evaluate_batch(std::span<const double> population, std::span<E
 
 namespace {
 template <class Problem>
-ShootResult shoot(const Problem& problem, StrategyParams params, double lower, double upper, double tolerance,
-                  int max_runs) {
+ShootResult shoot(const Problem& problem, StrategyParams params, const std::string& name, double lower, double upper,
+                  double tolerance, int max_runs) {
     if (!(lower < upper)) throw InputError("shoot_soc", "lower, upper", "must satisfy lower < upper");
     ShootResult r;
-    const std::string name = soc_parameter(params.kind, params.architecture);
     const double target = problem.soc_target();
     if (params.cs_start_soc && problem.car().plug_in) {
         r.params = params;
@@ -193,16 +195,62 @@ ShootResult shoot(const Problem& problem, StrategyParams params, double lower, d
     return r;
 }
 
+template <class Problem>
+ShootResult steer(const Problem& problem, StrategyParams params, const std::vector<Calibration::Parameter>& bounds,
+                  double tolerance) {
+    std::vector<std::string> names{soc_parameter(params.kind, params.architecture)};
+    if (is_tlm(params.kind))  // the SOC cost's free band moves the final SOC where c1 cannot
+        for (const char* n : {"soc_high", "soc_low"})
+            if (names.front() != n) names.emplace_back(n);
+    const double target = problem.soc_target();
+    ShootResult best;
+    int runs = 0;
+    bool have = false;
+    for (const auto& n : names) {
+        const auto b = std::find_if(bounds.begin(), bounds.end(), [&](const auto& f) { return f.name == n; });
+        if (b == bounds.end()) continue;
+        const StrategyParams& from = have ? best.params : params;
+        // the band's edges keep their order: soc_low < soc_high
+        const double lower = n == "soc_high" ? std::max(b->lower, from.get("soc_low") + 1e-3) : b->lower;
+        const double upper = n == "soc_low" ? std::min(b->upper, from.get("soc_high") - 1e-3) : b->upper;
+        if (!(lower < upper)) continue;
+        auto r = shoot(problem, from, n, lower, upper, tolerance, 40);
+        runs += r.runs;
+        if (!have || std::abs(r.evaluation.final_soc - target) < std::abs(best.evaluation.final_soc - target)) best = r;
+        have = true;
+        if (best.converged) break;
+    }
+    if (!have) {
+        best.params = params;
+        best.evaluation = evaluate_strategy(problem, params);
+        best.converged = std::abs(best.evaluation.final_soc - target) <= tolerance;
+        runs += 1;
+    }
+    best.runs = runs;
+    return best;
+}
 }  // namespace
 
 ShootResult shoot_soc(const ParallelProblem& problem, StrategyParams params, double lower, double upper,
                       double tolerance, int max_runs) {
-    return shoot(problem, std::move(params), lower, upper, tolerance, max_runs);
+    const auto name = soc_parameter(params.kind, params.architecture);
+    return shoot(problem, std::move(params), name, lower, upper, tolerance, max_runs);
 }
 
 ShootResult shoot_soc(const SeriesProblem& problem, StrategyParams params, double lower, double upper,
                       double tolerance, int max_runs) {
-    return shoot(problem, std::move(params), lower, upper, tolerance, max_runs);
+    const auto name = soc_parameter(params.kind, params.architecture);
+    return shoot(problem, std::move(params), name, lower, upper, tolerance, max_runs);
+}
+
+ShootResult steer_soc(const ParallelProblem& problem, StrategyParams params,
+                      const std::vector<Calibration::Parameter>& bounds, double tolerance) {
+    return steer(problem, std::move(params), bounds, tolerance);
+}
+
+ShootResult steer_soc(const SeriesProblem& problem, StrategyParams params,
+                      const std::vector<Calibration::Parameter>& bounds, double tolerance) {
+    return steer(problem, std::move(params), bounds, tolerance);
 }
 
 }  // namespace hev

@@ -83,4 +83,12 @@ ShootResult shoot_soc(const ParallelProblem& problem, StrategyParams params, dou
 ShootResult shoot_soc(const SeriesProblem& problem, StrategyParams params, double lower, double upper,
                       double tolerance = 1e-3, int max_runs = 40);
 
+/// The end of a calibration: shoot_soc on the SOC-steering parameter within its `bounds`
+/// (a calibration's parameters); for TLM, where that leaves the final SOC off the target, then
+/// on the SOC cost's band edges soc_high and soc_low (within theirs). The best run is kept.
+ShootResult steer_soc(const ParallelProblem& problem, StrategyParams params,
+                      const std::vector<Calibration::Parameter>& bounds, double tolerance = 1e-3);
+ShootResult steer_soc(const SeriesProblem& problem, StrategyParams params,
+                      const std::vector<Calibration::Parameter>& bounds, double tolerance = 1e-3);
+
 }  // namespace hev
