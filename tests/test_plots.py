@@ -40,3 +40,20 @@ def test_convergence_hybrid_trace_and_time_independence_plots(tmp_path):
     assert list(fig.axes[0].lines[0].get_xdata()) == [row["genes"] for row in table]
     fig.savefig(tmp_path / "ti.png")
     assert all((tmp_path / f).stat().st_size > 10_000 for f in ("conv.png", "trace.png", "ti.png"))
+
+
+def test_strategy_gap_bars_and_recalibration_plot(tmp_path):
+    rows = [{"vehicle": "v", "cycle": "c", "target": "fuel", "method": m, "gap_pct": g}
+            for m, g in (("DP", 0.0), ("BO", 0.3), ("ECMS", 0.1))]
+    fig = plots.strategy_gaps(rows)
+    heights = sorted(p.get_height() for p in fig.axes[0].patches)
+    np.testing.assert_allclose(heights, [0.1, 0.3])
+    fig.savefig(tmp_path / "gaps.png")
+    problem = hevcpp.parallel_problem("parallel-ci", "artemis-urban", hot_start=True)
+    params = hevcpp.calibrate(problem, "ecms", progress=False).params
+    achieved = hevcpp.ParallelProblem(problem.car, hevcpp.achieved_cycle(problem.cycle, seed=2), problem.options)
+    r = hevcpp.recalibrate_on_road(problem, achieved, params)
+    fig = plots.recalibration(r)
+    np.testing.assert_allclose(fig.axes[0].lines[0].get_ydata(), r.coefficient)
+    fig.savefig(tmp_path / "recal.png")
+    assert (tmp_path / "recal.png").stat().st_size > 10_000

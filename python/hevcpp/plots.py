@@ -1,4 +1,5 @@
-"""Plots people would rather look at than read: the speed trace and the engine operating points.
+"""Plots people would rather look at than read: traces, operating points, convergence, and the
+strategy studies.
 
 Every function takes a :class:`hevcpp.Run` and returns the matplotlib Figure, leaving saving
 and showing to the caller.
@@ -121,5 +122,39 @@ def time_independence(table):
     ax.set_xlabel("genes (control held over `hold` steps)")
     ax.set_ylabel("fuel [g]")
     ax.legend()
+    fig.tight_layout()
+    return fig
+
+
+def strategy_gaps(rows):
+    """Thesis Tab. 5.2 at a glance: each method's gap to DP [%] per case (rows of
+    :func:`hevcpp.strategy_comparison`), one group of bars per vehicle, cycle and target."""
+    cases = list(dict.fromkeys((r["vehicle"], r["cycle"], r["target"]) for r in rows))
+    methods = [m for m in dict.fromkeys(r["method"] for r in rows) if m != "DP"]
+    gap = {(r["vehicle"], r["cycle"], r["target"], r["method"]): r["gap_pct"] for r in rows}
+    fig = _figure(figsize=(max(8.0, 0.9 * len(cases) + 2), 5))
+    ax = fig.subplots()
+    width = 0.8 / max(len(methods), 1)
+    x = np.arange(len(cases))
+    for i, m in enumerate(methods):
+        ax.bar(x + (i - (len(methods) - 1) / 2) * width, [gap.get((*c, m), np.nan) for c in cases], width, label=m)
+    ax.axhline(0.0, color="black", lw=0.8)
+    ax.set_xticks(x, [f"{v}\n{c}\n{t}" for v, c, t in cases], fontsize=7)
+    ax.set_ylabel("gap to DP [%]")
+    ax.legend(ncol=len(methods), fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def recalibration(result):
+    """On-road recalibration (:func:`hevcpp.recalibrate_on_road`): the SOC-steering coefficient
+    chosen at each search."""
+    fig = _figure(figsize=(9, 3.5))
+    ax = fig.subplots()
+    ax.step(result.time_s, result.coefficient, where="post", color="tab:blue")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("coefficient")
+    w, wo = result.with_recalibration, result.without_recalibration
+    ax.set_title(f"final SOC {wo.final_soc:.3f} without, {w.final_soc:.3f} with recalibration")
     fig.tight_layout()
     return fig
