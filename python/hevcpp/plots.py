@@ -1,8 +1,7 @@
 """Plots people would rather look at than read: traces, operating points, convergence, and the
 strategy studies.
 
-Every function takes a :class:`hevcpp.Run` and returns the matplotlib Figure, leaving saving
-and showing to the caller.
+Every function returns the matplotlib Figure, leaving saving and showing to the caller.
 """
 from __future__ import annotations
 
