@@ -10,6 +10,7 @@
 
 #include "hev/data.hpp"
 #include "hev/errors.hpp"
+#include "hev/strategies/candidates.hpp"
 #include "hev/optim/benchmark.hpp"
 #include "hev/strategies/calibration.hpp"
 #include "hev/strategies/strategy.hpp"

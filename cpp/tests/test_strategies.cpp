@@ -9,6 +9,7 @@
 
 #include "hev/data.hpp"
 #include "hev/errors.hpp"
+#include "hev/strategies/candidates.hpp"
 #include "hev/optim/benchmark.hpp"
 #include "hev/strategies/calibration.hpp"
 #include "hev/strategies/recalibration.hpp"
@@ -144,11 +145,10 @@ TEST_CASE("TLM chooses the least loss among its candidates, engine-off included"
         p.evaluate_law(rec);
         int electric = 0;
         for (const auto& [k, now] : rec.seen) {
-            const auto& s = p.demand()[k];
             const double best = tlm.loss(p, now, p.candidate(now, rec.chosen[k]));
             CHECK(best <= tlm.loss(p, now, p.candidate(now, now.p_need)));
-            const double step = (s.hi - s.lo) / (t.candidates - 1);  // the law's own grid
-            for (int i = 0; i < t.candidates; ++i) CHECK(best <= tlm.loss(p, now, p.candidate(now, s.lo + i * step)));
+            for (int i = 0; i < t.candidates; ++i)
+                CHECK(best <= tlm.loss(p, now, p.candidate(now, parallel_candidate_power(p, k, i, t.candidates))));
             electric += !p.candidate(now, rec.chosen[k]).engine_on;
         }
         CHECK(electric > 0);

@@ -1,7 +1,7 @@
 #include "hev/strategies/ecms.hpp"
 
 #include "hev/errors.hpp"
-#include "hev/strategies/tlm.hpp"
+#include "hev/strategies/candidates.hpp"
 
 namespace hev {
 
@@ -23,68 +23,48 @@ EcmsParams adaptive_ecms_defaults() {
     return p;
 }
 
-EcmsParallel::EcmsParallel(const EcmsParams& p, const ParallelProblem& problem, double soc_target)
-    : params(p), soc_target_(soc_target),
-      kinetic_soc_(p.regen_credit * 0.5 * problem.car().drivetrain.body.equivalent_mass() /
-                   problem.car().battery.nominal_energy_j()) {
-    if (params.candidates < 2) throw InputError("parameters", "candidates", "must be >= 2");
+EquivalenceFactor::EquivalenceFactor(const EcmsParams& p, double soc_target, double mass_eq, double battery_energy)
+    : s_(p.s), kp_(p.kp), ki_(p.ki), soc_target_(soc_target),
+      kinetic_soc_(p.regen_credit * 0.5 * mass_eq / battery_energy) {
+    if (p.candidates < 2) throw InputError("parameters", "candidates", "must be >= 2");
 }
 
+double EquivalenceFactor::at(int k, double soc, double v, double dt) {
+    const double error = soc_target_ - kinetic_soc_ * v * v - soc;  // SOC* − SOC (Eq. 3.28)
+    if (last_k_ >= 0) integral_ += error * dt * (k - last_k_);    // the error held over the steps between calls
+    last_k_ = k;
+    return s_ + kp_ * error + ki_ * integral_;
+}
+
+namespace {
+/// ṁ_eq of one candidate, in the objective's units per second.
+template <class Candidate>
+double equivalent_rate(const Objective& obj, const EcmsParams& p, double s_eq, const Candidate& c) {
+    return obj.fuel_weight * 1e3 * c.fuel + obj.nox_weight * 1e3 * c.nox + s_eq * c.p_chem + p.not_supplied_cost * c.not_supplied;
+}
+}  // namespace
+
+EcmsParallel::EcmsParallel(const EcmsParams& p, const ParallelProblem& problem, double soc_target)
+    : params_(p), factor_(p, soc_target, problem.car().drivetrain.body.equivalent_mass(), problem.car().battery.nominal_energy_j()) {}
+
 double EcmsParallel::control(const ParallelProblem& problem, const ParallelNow& now) {
-    const double dt = problem.cycle().dt;
-    const auto& s = problem.demand()[static_cast<std::size_t>(now.k)];
-    if (last_k_ >= 0)  // the error held over the steps between calls
-        integral_ += (soc_target_ - kinetic_soc_ * s.v * s.v - now.soc) * dt * (now.k - last_k_);
-    last_k_ = now.k;
     const auto& obj = problem.options().objective;
-    const double w_fuel = obj.fuel_weight * 1e3, w_nox = obj.nox_weight * 1e3;  // per kg
-    const double q_hv = problem.car().drivetrain.engine.lhv_j_per_kg;
-    const double s_eq = factor(now.soc, s.v) * per_joule(obj, q_hv);
-    auto cost = [&](double u) {
-        const auto c = problem.candidate(now, u);
-        return w_fuel * c.fuel + w_nox * c.nox + s_eq * c.p_chem + params.not_supplied_cost * c.not_supplied;
-    };
-    double best = now.p_need, best_cost = cost(best);
-    const double step = (s.hi - s.lo) / (params.candidates - 1);
-    for (int i = 0; i < params.candidates; ++i) {
-        const double u = s.lo + i * step;
-        const double c = cost(u);
-        if (c < best_cost) {
-            best_cost = c;
-            best = u;
-        }
-    }
-    return best;
+    const double v = problem.demand()[static_cast<std::size_t>(now.k)].v;
+    const double s_eq = factor_.at(now.k, now.soc, v, problem.cycle().dt) *
+                        per_joule(obj, problem.car().drivetrain.engine.lhv_j_per_kg);
+    return least(problem, now, params_.candidates,
+                 [&](double u) { return equivalent_rate(obj, params_, s_eq, problem.candidate(now, u)); });
 }
 
 EcmsSeries::EcmsSeries(const EcmsParams& p, const SeriesProblem& problem, double soc_target)
-    : params(p), soc_target_(soc_target),
-      kinetic_soc_(p.regen_credit * 0.5 * problem.car().body.equivalent_mass() / problem.car().battery.nominal_energy_j()) {
-    if (params.candidates < 2) throw InputError("parameters", "candidates", "must be >= 2");
-}
+    : params_(p), factor_(p, soc_target, problem.car().body.equivalent_mass(), problem.car().battery.nominal_energy_j()) {}
 
 double EcmsSeries::control(const SeriesProblem& problem, const SeriesNow& now) {
-    const double dt = problem.cycle().dt;
-    const double v = problem.demand()[static_cast<std::size_t>(now.k)].v;
-    if (last_k_ >= 0) integral_ += (soc_target_ - kinetic_soc_ * v * v - now.soc) * dt * (now.k - last_k_);
-    last_k_ = now.k;
     const auto& obj = problem.options().objective;
-    const double w_fuel = obj.fuel_weight * 1e3, w_nox = obj.nox_weight * 1e3;  // per kg
-    const double s_eq = factor(now.soc, v) * per_joule(obj, problem.car().engine.lhv_j_per_kg);
-    auto cost = [&](double w) {
-        const auto c = problem.candidate(now, w);
-        return w_fuel * c.fuel + w_nox * c.nox + s_eq * c.p_chem + params.not_supplied_cost * c.not_supplied;
-    };
-    double best = 0.0, best_cost = cost(best);  // engine off: always a candidate
-    for (int i = 0; i < params.candidates; ++i) {
-        const double w = series_candidate_speed(problem, i, params.candidates);
-        const double c = cost(w);
-        if (c < best_cost) {
-            best_cost = c;
-            best = w;
-        }
-    }
-    return best;
+    const double v = problem.demand()[static_cast<std::size_t>(now.k)].v;
+    const double s_eq = factor_.at(now.k, now.soc, v, problem.cycle().dt) * per_joule(obj, problem.car().engine.lhv_j_per_kg);
+    return least(problem, now, params_.candidates,
+                 [&](double w) { return equivalent_rate(obj, params_, s_eq, problem.candidate(now, w)); });
 }
 
 }  // namespace hev

@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "hev/errors.hpp"
+#include "hev/strategies/candidates.hpp"
 
 namespace hev {
 
@@ -62,29 +63,12 @@ double TlmParallel::loss(const ParallelProblem& problem, const ParallelNow& now,
 }
 
 double TlmParallel::control(const ParallelProblem& problem, const ParallelNow& now) {
-    const auto& s = problem.demand()[static_cast<std::size_t>(now.k)];
-    double best = now.p_need;  // electric-only: always a candidate
-    double best_loss = loss(problem, now, problem.candidate(now, best));
-    const double step = (s.hi - s.lo) / (p_.candidates - 1);
-    for (int i = 0; i < p_.candidates; ++i) {
-        const double u = s.lo + i * step;
-        const double l = loss(problem, now, problem.candidate(now, u));
-        if (l < best_loss) {
-            best_loss = l;
-            best = u;
-        }
-    }
-    return best;
+    return least(problem, now, p_.candidates, [&](double u) { return loss(problem, now, problem.candidate(now, u)); });
 }
 
 TlmSeries::TlmSeries(const TlmParams& params) : p_(params) {
     p_.soc.check();
     if (p_.candidates < 2) throw InputError("parameters", "candidates", "must be >= 2");
-}
-
-double series_candidate_speed(const SeriesProblem& problem, int i, int count) {
-    const double idle = problem.idle_speed();
-    return idle + i * (problem.max_engine_speed() - idle) / (count - 1);
 }
 
 double TlmSeries::loss(const SeriesProblem& problem, const SeriesNow& now, const SeriesCandidate& c) const {
@@ -108,17 +92,7 @@ double TlmSeries::loss(const SeriesProblem& problem, const SeriesNow& now, const
 }
 
 double TlmSeries::control(const SeriesProblem& problem, const SeriesNow& now) {
-    double best = 0.0;  // engine off: always a candidate
-    double best_loss = loss(problem, now, problem.candidate(now, best));
-    for (int i = 0; i < p_.candidates; ++i) {
-        const double w = series_candidate_speed(problem, i, p_.candidates);
-        const double l = loss(problem, now, problem.candidate(now, w));
-        if (l < best_loss) {
-            best_loss = l;
-            best = w;
-        }
-    }
-    return best;
+    return least(problem, now, p_.candidates, [&](double w) { return loss(problem, now, problem.candidate(now, w)); });
 }
 
 }  // namespace hev

@@ -31,20 +31,29 @@ struct EcmsParams {
 /// Defaults of A-ECMS (the same for every cycle).
 EcmsParams adaptive_ecms_defaults();
 
+/// The equivalence factor of ECMS (constant s) and A-ECMS (the PI law on SOC* above); one per
+/// run, as it integrates the SOC error.
+class EquivalenceFactor {
+public:
+    /// `mass_eq`, `battery_energy`: the car's M_eq [kg] and E_batt [J] for SOC*.
+    EquivalenceFactor(const EcmsParams& params, double soc_target, double mass_eq, double battery_energy);
+    /// The factor at step k (the integral advanced over the steps since the last call).
+    double at(int k, double soc, double v, double dt);
+
+private:
+    double s_, kp_, ki_, soc_target_, kinetic_soc_, integral_ = 0;
+    int last_k_ = -1;
+};
+
 class EcmsParallel final : public ParallelLaw {
 public:
-    EcmsParams params;
     /// `soc_target`: the SOC the PI law steers to (A-ECMS).
     EcmsParallel(const EcmsParams& params, const ParallelProblem& problem, double soc_target);
     double control(const ParallelProblem& problem, const ParallelNow& now) override;
-    /// The equivalence factor now.
-    double factor(double soc, double v) const {
-        return params.s + params.kp * (soc_target_ - kinetic_soc_ * v * v - soc) + params.ki * integral_;
-    }
 
 private:
-    double soc_target_, kinetic_soc_, integral_ = 0;
-    int last_k_ = -1;
+    EcmsParams params_;
+    EquivalenceFactor factor_;
 };
 
 /// ECMS/A-ECMS for the series hybrid: the same equivalent rate and PI law (Eq. 3.28 with the
@@ -55,16 +64,12 @@ private:
 /// constant s jumps over a narrow band of s.
 class EcmsSeries final : public SeriesLaw {
 public:
-    EcmsParams params;
     EcmsSeries(const EcmsParams& params, const SeriesProblem& problem, double soc_target);
     double control(const SeriesProblem& problem, const SeriesNow& now) override;
-    double factor(double soc, double v) const {
-        return params.s + params.kp * (soc_target_ - kinetic_soc_ * v * v - soc) + params.ki * integral_;
-    }
 
 private:
-    double soc_target_, kinetic_soc_, integral_ = 0;
-    int last_k_ = -1;
+    EcmsParams params_;
+    EquivalenceFactor factor_;
 };
 
 }  // namespace hev

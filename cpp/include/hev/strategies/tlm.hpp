@@ -90,8 +90,4 @@ private:
     TlmParams p_;
 };
 
-/// The engine speeds a series strategy weighs at a step: off, then `count` speeds evenly over
-/// [idle, ω_max] (TLM, ECMS).
-double series_candidate_speed(const SeriesProblem& problem, int i, int count);
-
 }  // namespace hev
