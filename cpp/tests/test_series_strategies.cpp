@@ -15,12 +15,16 @@
 #include "hev/strategies/calibration.hpp"
 #include "hev/strategies/strategy.hpp"
 #include "hev/units.hpp"
-#include "test_util.hpp"
+#include "law_util.hpp"
 
 using namespace hev;
 using doctest::Approx;
 
 namespace {
+using Recorder = test::Recorder<SeriesLaw, SeriesProblem, SeriesNow>;
+using Constant = test::Constant<SeriesLaw, SeriesProblem, SeriesNow>;
+using test::nedc;
+using test::options;
 const SeriesCar& car(const std::string& name = "series-ci") {
     static std::map<std::string, SeriesCar> cache;
     data::set_root(test::source(""));
@@ -35,13 +39,6 @@ std::shared_ptr<const OopCube> cube(const SeriesCar& c) {
     if (!p) p = std::make_shared<const OopCube>(OopCube::generate(c.engine, c.generator, c.oop_options(OopTarget::fuel)));
     return p;
 }
-Cycle nedc() { return Cycle::load(test::source("cycles/nedc.csv")); }
-HybridOptions options(bool hot, bool quasi_static = false) {
-    HybridOptions o;
-    o.sim.hot_start = hot;
-    o.quasi_static = quasi_static;
-    return o;
-}
 SeriesProblem problem(bool hot, bool quasi_static = false, const std::string& name = "series-ci") {
     return SeriesProblem(car(name), nedc(), options(hot, quasi_static), cube(car(name)));
 }
@@ -52,23 +49,6 @@ const SeriesProblem& hot_nedc() {
 const std::vector<StrategyKind> kAll{StrategyKind::tlm_tot, StrategyKind::tlm_rec, StrategyKind::tlst, StrategyKind::ecms,
                                      StrategyKind::aecms};
 
-/// Wraps a law: records what the kernel gave it and what it chose.
-struct Recorder final : SeriesLaw {
-    SeriesLaw* inner;
-    std::map<int, SeriesNow> seen;
-    std::map<int, double> chosen;
-    explicit Recorder(SeriesLaw* l) : inner(l) {}
-    double control(const SeriesProblem& p, const SeriesNow& now) override {
-        seen[now.k] = now;
-        return chosen[now.k] = inner->control(p, now);
-    }
-};
-
-struct Constant final : SeriesLaw {
-    double w;
-    explicit Constant(double v) : w(v) {}
-    double control(const SeriesProblem&, const SeriesNow&) override { return w; }
-};
 }  // namespace
 
 TEST_CASE("candidate() is what the kernel applies, starts, curtailment and clamping included") {

@@ -14,45 +14,25 @@
 #include "hev/strategies/calibration.hpp"
 #include "hev/strategies/recalibration.hpp"
 #include "hev/strategies/strategy.hpp"
-#include "test_util.hpp"
+#include "law_util.hpp"
 
 using namespace hev;
 using doctest::Approx;
 
 namespace {
+using Recorder = test::Recorder<ParallelLaw, ParallelProblem, ParallelNow>;
+using Constant = test::Constant<ParallelLaw, ParallelProblem, ParallelNow>;
+using test::nedc;
+using test::options;
 ParallelCar car(const std::string& name = "parallel-ci") {
     data::set_root(test::source(""));
     return ParallelCar::load(data::vehicle_path(name));
-}
-Cycle nedc() { return Cycle::load(test::source("cycles/nedc.csv")); }
-HybridOptions options(bool hot, bool quasi_static = false) {
-    HybridOptions o;
-    o.sim.hot_start = hot;
-    o.quasi_static = quasi_static;
-    return o;
 }
 const ParallelProblem& hot_nedc() {
     static const ParallelProblem p(car(), nedc(), options(true, true));
     return p;
 }
 
-/// Wraps a law: records what the kernel gave it and what it chose.
-struct Recorder final : ParallelLaw {
-    ParallelLaw* inner;
-    std::map<int, ParallelNow> seen;
-    std::map<int, double> chosen;
-    explicit Recorder(ParallelLaw* l) : inner(l) {}
-    double control(const ParallelProblem& p, const ParallelNow& now) override {
-        seen[now.k] = now;
-        return chosen[now.k] = inner->control(p, now);
-    }
-};
-
-struct Constant final : ParallelLaw {
-    double u;
-    explicit Constant(double v) : u(v) {}
-    double control(const ParallelProblem&, const ParallelNow&) override { return u; }
-};
 }  // namespace
 
 TEST_CASE("SocCost: zero between the inner knots, linear weight and shift outside (SPEC §6.2)") {
