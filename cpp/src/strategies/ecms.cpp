@@ -45,24 +45,25 @@ double equivalent_rate(const Objective& obj, const EcmsParams& p, double s_eq, c
 }  // namespace
 
 EcmsParallel::EcmsParallel(const EcmsParams& p, const ParallelProblem& problem, double soc_target)
-    : params_(p), factor_(p, soc_target, problem.car().drivetrain.body.equivalent_mass(), problem.car().battery.nominal_energy_j()) {}
+    : params_(p), factor_(p, soc_target, problem.car().drivetrain.body.equivalent_mass(), problem.car().battery.nominal_energy_j()),
+      per_joule_(per_joule(problem.options().objective, problem.car().drivetrain.engine.lhv_j_per_kg)) {}
 
 double EcmsParallel::control(const ParallelProblem& problem, const ParallelNow& now) {
     const auto& obj = problem.options().objective;
     const double v = problem.demand()[static_cast<std::size_t>(now.k)].v;
-    const double s_eq = factor_.at(now.k, now.soc, v, problem.cycle().dt) *
-                        per_joule(obj, problem.car().drivetrain.engine.lhv_j_per_kg);
+    const double s_eq = factor_.at(now.k, now.soc, v, problem.cycle().dt) * per_joule_;
     return least(problem, now, params_.candidates,
                  [&](double u) { return equivalent_rate(obj, params_, s_eq, problem.candidate(now, u)); });
 }
 
 EcmsSeries::EcmsSeries(const EcmsParams& p, const SeriesProblem& problem, double soc_target)
-    : params_(p), factor_(p, soc_target, problem.car().body.equivalent_mass(), problem.car().battery.nominal_energy_j()) {}
+    : params_(p), factor_(p, soc_target, problem.car().body.equivalent_mass(), problem.car().battery.nominal_energy_j()),
+      per_joule_(per_joule(problem.options().objective, problem.car().engine.lhv_j_per_kg)) {}
 
 double EcmsSeries::control(const SeriesProblem& problem, const SeriesNow& now) {
     const auto& obj = problem.options().objective;
     const double v = problem.demand()[static_cast<std::size_t>(now.k)].v;
-    const double s_eq = factor_.at(now.k, now.soc, v, problem.cycle().dt) * per_joule(obj, problem.car().engine.lhv_j_per_kg);
+    const double s_eq = factor_.at(now.k, now.soc, v, problem.cycle().dt) * per_joule_;
     return least(problem, now, params_.candidates,
                  [&](double w) { return equivalent_rate(obj, params_, s_eq, problem.candidate(now, w)); });
 }

@@ -54,6 +54,7 @@ public:
 private:
     EcmsParams params_;
     EquivalenceFactor factor_;
+    double per_joule_;  ///< objective units per joule of battery chemical energy at s = 1
 };
 
 /// ECMS/A-ECMS for the series hybrid: the same equivalent rate and PI law (Eq. 3.28 with the
@@ -70,6 +71,7 @@ public:
 private:
     EcmsParams params_;
     EquivalenceFactor factor_;
+    double per_joule_;
 };
 
 }  // namespace hev
