@@ -31,6 +31,10 @@ public:
     Axis(std::vector<double> points, const std::string& what = "axis");
 
     AxisPos locate(double x, OutOfRange policy) const noexcept;
+    /// locate(x, policy), bit for bit, for an x that most likely lies in cell `near` (where a
+    /// slowly changing state was a step ago). On that path the cell index is a predicted branch,
+    /// not a result of x, so the float-to-int conversions leave the state's step-to-step chain.
+    AxisPos locate_near(double x, OutOfRange policy, int near) const noexcept;
     bool contains(double x) const noexcept { return x >= x_.front() && x <= x_.back(); }
     double front() const noexcept { return x_.front(); }
     double back() const noexcept { return x_.back(); }
@@ -110,6 +114,7 @@ public:
         const double* r0 = v_.data() + (static_cast<std::ptrdiff_t>(px.i) * ny_ + py.i) * N;
         const double* r1 = r0 + static_cast<std::ptrdiff_t>(ny_) * N;
         std::array<double, N> out;
+#pragma omp simd
         for (int n = 0; n < N; ++n) {
             const double a = r0[n] + py.w * (r0[N + n] - r0[n]);
             const double b = r1[n] + py.w * (r1[N + n] - r1[n]);
@@ -158,6 +163,17 @@ private:
     double w = s - i;
     if (policy == OutOfRange::clamp) w = std::clamp(w, 0.0, 1.0);
     return {i, w};
+}
+
+[[gnu::always_inline]] inline AxisPos Axis::locate_near(double x, OutOfRange policy, int near) const noexcept {
+    if (uniform_) [[likely]] {
+        // Within cell `near` (0 ≤ near ≤ last cell) locate() computes exactly this.
+        const double s = (x - x0_) * inv_step_;
+        const double lo = near;
+        if (s >= lo && s < lo + 1.0) [[likely]]
+            return {near, s - lo};
+    }
+    return locate(x, policy);
 }
 
 }  // namespace hev

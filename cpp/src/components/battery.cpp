@@ -111,7 +111,7 @@ Battery::Step Battery::advance(State& s, double power, double dt, double ambient
     return out;
 }
 
-PackKernel::PackKernel(const Battery& b, double dt, double ambient_k) : dt_(dt), ambient_(ambient_k) {
+PackKernel::PackKernel(const Battery& b, double dt, double ambient_k) : dt_(dt) {
     const Cell& c = b.cell();
     const double sp = static_cast<double>(b.layout().series) / b.layout().parallel;
     auto scaled = [&](const Table2D& t, double k) {
@@ -128,15 +128,10 @@ PackKernel::PackKernel(const Battery& b, double dt, double ambient_k) : dt_(dt),
     rated_discharge_ = c.max_discharge_power * b.cells();
     rated_charge_ = c.max_charge_power * b.cells();
     const double heat_capacity = b.mass_kg() * c.specific_heat;
-    inv_heat_capacity_ = 1.0 / heat_capacity;
     const auto& l = b.layout();
     fan_on_k_ = l.fan_on_temperature_k;
-    fan_h_ = l.fan_conductance_w_per_k;
-    passive_h_ = l.passive_conductance_w_per_k;
-    fan_decay_ = std::exp(-fan_h_ * dt / heat_capacity);
-    passive_decay_ = std::exp(-passive_h_ * dt / heat_capacity);
-    inv_fan_h_ = fan_h_ > 0 ? 1.0 / fan_h_ : 0.0;
-    inv_passive_h_ = passive_h_ > 0 ? 1.0 / passive_h_ : 0.0;
+    fan_ = ThermalStep::exact(l.fan_conductance_w_per_k, heat_capacity, ambient_k, dt);
+    passive_ = ThermalStep::exact(l.passive_conductance_w_per_k, heat_capacity, ambient_k, dt);
     soc_min_ = l.soc_min;
     soc_max_ = l.soc_max;
     band_soc_ = l.soc_derating_band;

@@ -112,7 +112,7 @@ void ParallelProblem::build() {
     friction_factor_ = detail::tabulate(std::min(150.0, options_.sim.ambient_k), e.warmup.warm_temperature_k,
                                         [&](double th) { return e.cold_friction_factor(th); });
     gearbox_weight_ = detail::tabulate(150.0, 500.0, [&](double th) { return gb.temperature_weight(th); });
-    engine_decay_ = e.temperature_decay(dt);
+    engine_thermal_ = ThermalStep::exact(e.warmup.heat_loss_w_per_k, e.warmup.thermal_capacity_j_per_k, options_.sim.ambient_k, dt);
     fixed_audit_ = {};
     required_energy_ = 0;
 
@@ -130,11 +130,7 @@ void ParallelProblem::build() {
         fixed_audit_.aero += f.aero * s.v * dt;
         fixed_audit_.potential += f.grade * s.v * dt;
         required_energy_ += std::max(s.p_wheel, 0.0) * dt;
-        const double g_cond = gb.conductance(s.v);
-        s.inv_gb_conductance = 1.0 / g_cond;
-        s.gb_engine_share = gb.thermal.engine_conductance_w_per_k / g_cond;
-        s.gb_air_share = 1.0 - s.gb_engine_share;
-        s.gb_decay = std::exp(-g_cond * dt / gb.thermal.thermal_capacity_j_per_k);
+        s.gearbox_thermal = ThermalStep::exact(gb.conductance(s.v), gb.thermal.thermal_capacity_j_per_k, options_.sim.ambient_k, dt);
 
         double wi0 = 0, wi1 = 0;
         if (!(v0 == 0.0 && v1 == 0.0)) {
@@ -431,8 +427,7 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h,
     const double lhv = e.lhv_j_per_kg;
     const double amb = options_.sim.ambient_k;
     const double x_heat = e.warmup.heat_fraction;
-    const double h_ice = e.warmup.heat_loss_w_per_k;
-    const double inv_h_ice = h_ice > 0 ? 1.0 / h_ice : 0.0;
+    const double k_engine_gb = d.gearbox.thermal.engine_conductance_w_per_k;
     const double th_warm = e.warmup.warm_temperature_k;
     const double p_aux = d.auxiliary_power;
     const double regen = car_.regen_share;
@@ -449,15 +444,19 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h,
     double gb_j = 0, fd_j = 0, slip_j = 0, brake_j = 0, machine_j = 0, batt_chem_j = 0, batt_loss_j = 0,
            engine_speed_j = 0;
     Battery::Step bs;
+    // Where the slowly changing states lay on their tables a step ago (Axis::locate_near).
+    PackKernel::Point lim;
+    AxisPos gb_pos;
 
     const int n = k1 < 0 ? steps() : k1;
     for (int k = k0; k < n; ++k) {
         const Step& s = steps_[static_cast<std::size_t>(k)];
-        const auto lim = pack_.at(batt);
+        lim = pack_.at(batt, lim);
         double p_em = 0, p_el = 0, p_brake = 0, eps = 1, p_gb_loss = 0, p_ice = 0, torque = 0, fuel = 0, nox = 0;
         bool on = false;
         if (s.kind != Kind::standstill) {
-            eps = Gearbox::blend(s.eps_1, s.eps_2, gearbox_weight_.at(gearbox_weight_.axis().locate(th_gb, OutOfRange::linear)));
+            gb_pos = gearbox_weight_.axis().locate_near(th_gb, OutOfRange::linear, gb_pos.i);
+            eps = Gearbox::blend(s.eps_1, s.eps_2, gearbox_weight_.at(gb_pos));
             const double p_mesh_req = s.p_gear >= 0 ? s.p_gear / eps : s.p_gear * eps;
             const double p_need = p_mesh_req + s.p_in_inertia;  // power at the machine's shaft
             // The machine's power as asked, then its torque and the battery's limits.
@@ -553,13 +552,10 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h,
             h->battery_temperature_k[i] = batt.temperature;
         }
 
-        const double heat = x_heat * (fuel * lhv - p_ice);
-        double th_e_next = h_ice > 0 ? (amb + heat * inv_h_ice) + (th_e - (amb + heat * inv_h_ice)) * engine_decay_
-                                     : th_e + heat * dt / e.warmup.thermal_capacity_j_per_k;
-        th_e_next = std::min(th_e_next, std::max(th_e, th_warm));
-        const double eq_gb = s.gb_engine_share * th_e + s.gb_air_share * amb + p_gb_loss * s.inv_gb_conductance;
+        // Thermal states; the thermostat holds θ_warm once reached.
+        const double th_e_next = std::min(engine_thermal_.next(th_e, x_heat * (fuel * lhv - p_ice)), std::max(th_e, th_warm));
         if (!qs) {
-            th_gb = eq_gb + (th_gb - eq_gb) * s.gb_decay;
+            th_gb = s.gearbox_thermal.next(th_gb, p_gb_loss + k_engine_gb * (th_e - amb));
             th_e = th_e_next;
         }
     }

@@ -13,6 +13,7 @@
 #include <cmath>
 #include <string>
 
+#include "hev/components/thermal.hpp"
 #include "hev/table.hpp"
 
 namespace hev {
@@ -103,7 +104,9 @@ public:
         double discharge = 0;  ///< largest terminal power now [W]: ratings × derating, and e²/(4R)
         double charge = 0;     ///< largest charging power magnitude now [W]
     };
-    Point at(const Battery::State& s) const noexcept;
+    Point at(const Battery::State& s) const noexcept { return at(s, Point{}); }
+    /// The same, faster when the state still lies in the grid cells of `previous` (a step ago).
+    Point at(const Battery::State& s, const Point& previous) const noexcept;
     /// Advances `s` by one step at terminal power P (clipped to the circuit's limit, flagged in
     /// `out.feasible`); fills current, OCV, chemical power and heat.
     void advance(Battery::State& s, const Point& p, double power, Battery::Step& out) const noexcept;
@@ -113,20 +116,20 @@ public:
     static double current(const Point& p, double v_ct, double& power, bool& feasible) noexcept;
 
 private:
-    double dt_, ambient_;
+    double dt_;
     Table2DSet<4> circuit_;                // V_oc, R_ohm, R_ct, exp(−dt/τ) over temperature × SOC, pack level
     double inv_capacity_ = 0;              // 1/Q [1/C]
     double rated_discharge_ = 0, rated_charge_ = 0;
-    double inv_heat_capacity_ = 0;
-    double fan_on_k_ = 0, fan_h_ = 0, passive_h_ = 0, fan_decay_ = 1, passive_decay_ = 1, inv_fan_h_ = 0, inv_passive_h_ = 0;
+    double fan_on_k_ = 0;
+    ThermalStep fan_, passive_;            // Eq. 3.5/3.6 with the fan on and off
     double soc_min_ = 0, soc_max_ = 1, band_soc_ = 0, inv_soc_band_ = 0, temp_max_ = 0, band_temp_ = 0, inv_temp_band_ = 0;
 };
 
 // The kernels' per-step calls: defined here so that they inline.
-inline PackKernel::Point PackKernel::at(const Battery::State& s) const noexcept {
+inline PackKernel::Point PackKernel::at(const Battery::State& s, const Point& previous) const noexcept {
     Point p;
-    p.temperature = circuit_.x().locate(s.temperature, OutOfRange::clamp);
-    p.soc = circuit_.y().locate(s.soc, OutOfRange::clamp);
+    p.temperature = circuit_.x().locate_near(s.temperature, OutOfRange::clamp, previous.temperature.i);
+    p.soc = circuit_.y().locate_near(s.soc, OutOfRange::clamp, previous.soc.i);
     const auto c = circuit_.at(p.temperature, p.soc);
     p.ocv = c[0];
     p.r_ohm = c[1];
@@ -157,30 +160,31 @@ inline double PackKernel::current(const Point& p, double v_ct, double& power, bo
         power = e * e / (4.0 * p.r_ohm);
         disc = 0;
     }
-    // The small root of R·i² − e·i + P = 0 in its cancellation-free form.
-    return 2.0 * power / (e + std::sqrt(disc));
+    // The small root of R·i² − e·i + P = 0. The form (e − √disc)/(2R) lets 1/(2R) be ready before
+    // the square root, keeping a division off the SOC's step-to-step chain; its cancellation at
+    // small discharge costs at most a few ulp(e)/(2R), about 1e-13 A on the shipped packs.
+    return (e - std::sqrt(disc)) * (0.5 / p.r_ohm);
 }
 
+// A state's step-to-step chain (θ → circuit → current → heat → θ, and SOC, v_ct alike) sets the
+// kernels' speed, not their instruction count: the updates below are arranged so that the
+// current and the heat enter last, and no division waits on them.
 inline void PackKernel::advance(Battery::State& s, const Point& p, double power, Battery::Step& out) const noexcept {
     const double e = p.ocv - s.v_ct;
+    const double g_ct = 1.0 / p.r_ct;
+    // v_ct relaxes exactly towards R_ct·i: v_end = d·v_ct + (1 − d)·R_ct·i, with its mean over the step
+    const double v_gain = (1.0 - p.decay) * p.r_ct;
+    const double v_rest = s.v_ct * p.decay, v_mean_rest = 0.5 * (s.v_ct + v_rest);
     const double i = current(p, s.v_ct, power, out.feasible);
-    const double v_inf = i * p.r_ct;
-    const double v_end = v_inf + (s.v_ct - v_inf) * p.decay;
-    const double v_mean = 0.5 * (s.v_ct + v_end);
+    const double v_mean = v_mean_rest + 0.5 * v_gain * i;
     out.current = i;
     out.ocv = p.ocv;
     out.voltage = e - p.r_ohm * i;
     out.chemical_power = p.ocv * i;
-    out.heat = p.r_ohm * i * i + v_mean * v_mean / p.r_ct;  // R_ct·i_ct² with i_ct = v_ct/R_ct
-    s.v_ct = v_end;
-    s.soc -= i * dt_ * inv_capacity_;
-    if (s.temperature > fan_on_k_ ? fan_h_ > 0 : passive_h_ > 0) {
-        const bool fan = s.temperature > fan_on_k_;
-        const double eq = ambient_ + out.heat * (fan ? inv_fan_h_ : inv_passive_h_);
-        s.temperature = eq + (s.temperature - eq) * (fan ? fan_decay_ : passive_decay_);
-    } else {
-        s.temperature += out.heat * dt_ * inv_heat_capacity_;
-    }
+    out.heat = p.r_ohm * i * i + v_mean * v_mean * g_ct;  // R_ct·i_ct² with i_ct = v_ct/R_ct
+    s.v_ct = v_rest + v_gain * i;
+    s.soc -= i * (dt_ * inv_capacity_);
+    s.temperature = (s.temperature > fan_on_k_ ? fan_ : passive_).next(s.temperature, out.heat);
 }
 
 }  // namespace hev

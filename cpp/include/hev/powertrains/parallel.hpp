@@ -21,6 +21,7 @@
 
 #include "hev/components/battery.hpp"
 #include "hev/components/machine.hpp"
+#include "hev/components/thermal.hpp"
 #include "hev/powertrains/conventional.hpp"
 #include "hev/powertrains/hybrid.hpp"
 
@@ -157,8 +158,7 @@ public:
         double t_max = 0, t_mot = 0, t_fr_extra = 0;
         double p_engine_inertia = 0;     ///< within-step engine rotational power when running
         double e_start = 0, e_end = 0;   ///< engine rotational energy at the step's ends when running
-        // gearbox thermal
-        double gb_engine_share = 0, gb_air_share = 0, inv_gb_conductance = 0, gb_decay = 1;
+        ThermalStep gearbox_thermal;     ///< Eq. 3.10 at this step's speed; heat: loss + k_1·(θ_ICE − θ_amb)
         // control bounds [W]
         double lo = 0, hi = 0;
         bool hi_is_demand = false;       ///< hi is the demand itself: asking for hi means electric-only
@@ -193,7 +193,7 @@ private:
     std::vector<double> lower_, upper_;
     PackKernel pack_;
     Table1D friction_factor_, gearbox_weight_;
-    double engine_decay_ = 1;
+    ThermalStep engine_thermal_;    ///< Eq. 3.1, capped at θ_warm by the thermostat
     double soc_start_ = 0.6, soc_target_ = 0.6;
     EnergyAudit fixed_audit_;
     double required_energy_ = 0;
