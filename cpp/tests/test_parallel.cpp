@@ -172,6 +172,21 @@ TEST_CASE("bad controls: wrong length and NaN are errors, out-of-bounds values a
     CHECK(a.fuel_kg == b.fuel_kg);
     std::vector<Evaluation> out(1);
     CHECK_THROWS_AS(p.evaluate_batch(std::vector<double>(5, 0.0), out), InputError);
+
+    // The batch checks rows as its threads read them, and names the first bad value of all.
+    const auto dim = static_cast<std::size_t>(p.dimension());
+    std::vector<double> pop;
+    for (unsigned i = 0; i < 40; ++i) {
+        const auto row = random_controls(p, i);
+        pop.insert(pop.end(), row.begin(), row.end());
+    }
+    pop[33 * dim + 1] = std::nan("");
+    pop[17 * dim + 9] = -std::numeric_limits<double>::infinity();
+    pop[17 * dim + 4] = std::nan("");
+    std::vector<Evaluation> rows(40);
+    for (int threads : {1, 2})
+        CHECK_THROWS_WITH_AS(p.evaluate_batch(pop, rows, threads), doctest::Contains("population: [17][4]: must be finite"),
+                             InputError);
 }
 
 TEST_CASE("genome map: held genes and bounds") {

@@ -110,7 +110,7 @@ public:
             for (int j = 0; j < ny_; ++j)
                 for (int n = 0; n < N; ++n) v_[(static_cast<std::size_t>(i) * ny_ + j) * N + n] = tables[n]->value(i, j);
     }
-    std::array<double, N> at(AxisPos px, AxisPos py) const noexcept {
+    [[gnu::always_inline]] std::array<double, N> at(AxisPos px, AxisPos py) const noexcept {
         const double* r0 = v_.data() + (static_cast<std::ptrdiff_t>(px.i) * ny_ + py.i) * N;
         const double* r1 = r0 + static_cast<std::ptrdiff_t>(ny_) * N;
         std::array<double, N> out;

@@ -1,5 +1,6 @@
 #include "hev/powertrains/hybrid.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include "hev/errors.hpp"
@@ -46,11 +47,12 @@ std::size_t check_population(std::span<const double> population, std::size_t out
         throw InputError("population", "size", "must be a multiple of the dimension " + std::to_string(dim));
     const std::size_t n = dim == 0 ? out_size : population.size() / dim;
     if (out_size != n) throw InputError("population", "output", "needs one result slot per individual");
-    for (std::size_t i = 0; i < population.size(); ++i)
-        if (!std::isfinite(population[i]))
-            throw InputError("population", "[" + std::to_string(i / dim) + "][" + std::to_string(i % dim) + "]",
-                             "must be finite");
     return n;
+}
+
+void refuse_row(std::span<const double> row, std::size_t index) {
+    const auto j = static_cast<std::size_t>(std::find_if(row.begin(), row.end(), [](double v) { return !std::isfinite(v); }) - row.begin());
+    throw InputError("population", "[" + std::to_string(index) + "][" + std::to_string(j) + "]", "must be finite");
 }
 
 }  // namespace detail

@@ -276,7 +276,7 @@ void SeriesProblem::build() {
     steps_.assign(static_cast<std::size_t>(n), Step{});
     friction_factor_ = detail::tabulate(std::min(150.0, options_.sim.ambient_k), e.warmup.warm_temperature_k,
                                         [&](double th) { return e.cold_friction_factor(th); });
-    engine_decay_ = e.temperature_decay(dt);
+    engine_thermal_ = ThermalStep::exact(e.warmup.heat_loss_w_per_k, e.warmup.thermal_capacity_j_per_k, options_.sim.ambient_k, dt);
     fixed_audit_ = {};
     required_energy_ = 0;
     fixed_not_supplied_ = 0;
@@ -680,9 +680,6 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h, RunState* 
     const double lhv = e.lhv_j_per_kg;
     const double amb = options_.sim.ambient_k;
     const double x_heat = e.warmup.heat_fraction;
-    const double h_ice = e.warmup.heat_loss_w_per_k;
-    const double inv_h_ice = h_ice > 0 ? 1.0 / h_ice : 0.0;
-    const double dt_over_c = dt / e.warmup.thermal_capacity_j_per_k;
     const double th_warm = e.warmup.warm_temperature_k;
     const double p_aux = car_.auxiliary_power;
     const Lookups& l = *lookups_;
@@ -700,11 +697,12 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h, RunState* 
     double fuel_j = 0, work_j = 0, speed_j = 0, gen_loss_j = 0, batt_chem_j = 0, batt_loss_j = 0;
     double em1_loss_delta = 0, brake_delta = 0, fd_delta = 0;  // regeneration cut by the charge limit
     Battery::Step bs;
+    PackKernel::Point lim;  // the circuit and its limits, once per step (near a step ago's cells)
 
     const int n = k1 < 0 ? steps() : k1;
     for (int k = k0; k < n; ++k) {
         const Step& s = steps_[static_cast<std::size_t>(k)];
-        const auto lim = pack_.at(batt);  // the circuit and its limits, once per step
+        lim = pack_.at(batt, lim);
 
         // EM1: the precomputed demand; regeneration within the battery's charge limit.
         double p_m1 = s.p_mech, p_el1 = s.p_el, p_brake = s.p_brake;
@@ -782,9 +780,7 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h, RunState* 
         }
 
         // Warm-up balance, exact over the step, held at θ_warm by the thermostat (SPEC §2.1).
-        const double heat = x_heat * (fuel * lhv - p_ice);
-        const double th_e_next = h_ice > 0 ? (amb + heat * inv_h_ice) + (th_e - (amb + heat * inv_h_ice)) * engine_decay_
-                                           : th_e + heat * dt_over_c;
+        const double th_e_next = engine_thermal_.next(th_e, x_heat * (fuel * lhv - p_ice));
         if (!qs) th_e = lo(th_e_next, hi(th_e, th_warm));
     }
 

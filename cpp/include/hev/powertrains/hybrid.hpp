@@ -1,6 +1,8 @@
 #pragma once
 // What every hybrid problem shares: the objective (Eq. 3.16), the result of one evaluation,
 // and the genome map that ties optimizer genes to cycle steps.
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <limits>
 #include <span>
@@ -63,11 +65,15 @@ private:
 namespace detail {
 /// Throws InputError unless `controls` holds `dimension` finite values.
 void check_controls(std::span<const double> controls, int dimension);
-/// Throws InputError unless `population` is rows × dimension finite values with one slot per
-/// row in `out`; returns the number of rows.
+/// Throws InputError unless `population` is rows × dimension values with one slot per row in
+/// `out`; returns the number of rows.
 std::size_t check_population(std::span<const double> population, std::size_t out_size, int dimension);
+/// Throws InputError naming population[row][column], its first value that is not finite.
+[[noreturn]] void refuse_row(std::span<const double> row, std::size_t index);
 /// out[i] = evaluate(row i) for every row, OpenMP over rows (each row alone: the result does not
-/// depend on the thread count or the schedule).
+/// depend on the thread count or the schedule). A row with a NaN or infinite value is refused
+/// with InputError once all rows are done; each row is checked as its thread reads it, so the
+/// check runs in parallel too.
 template <class Evaluate>
 void evaluate_rows(std::span<const double> population, std::span<Evaluation> out, int dimension, int threads,
                    const Evaluate& evaluate);
@@ -83,9 +89,20 @@ void hev::detail::evaluate_rows(std::span<const double> population, std::span<Ev
     const auto rows = static_cast<long long>(check_population(population, out.size(), dimension));
     const auto dim = static_cast<std::size_t>(dimension);
     const int nt = threads > 0 ? threads : omp_get_max_threads();
+    long long first_bad = rows;
     // Rows are independent, so any schedule gives the same results; small dynamic chunks keep
     // both cores busy when one of them is slowed by other work.
-#pragma omp parallel for schedule(dynamic, 8) num_threads(nt)
-    for (long long i = 0; i < rows; ++i)
-        out[static_cast<std::size_t>(i)] = evaluate(population.data() + static_cast<std::size_t>(i) * dim);
+#pragma omp parallel for schedule(dynamic, 8) num_threads(nt) reduction(min : first_bad)
+    for (long long i = 0; i < rows; ++i) {
+        const double* row = population.data() + static_cast<std::size_t>(i) * dim;
+        bool finite = true;
+        for (std::size_t j = 0; j < dim; ++j) finite &= std::isfinite(row[j]);
+        if (!finite) {
+            first_bad = std::min(first_bad, i);
+            continue;
+        }
+        out[static_cast<std::size_t>(i)] = evaluate(row);
+    }
+    if (first_bad < rows)
+        refuse_row(population.subspan(static_cast<std::size_t>(first_bad) * dim, dim), static_cast<std::size_t>(first_bad));
 }

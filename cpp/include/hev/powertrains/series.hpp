@@ -81,6 +81,7 @@
 #include <vector>
 
 #include "hev/components/battery.hpp"
+#include "hev/components/thermal.hpp"
 #include "hev/components/engine.hpp"
 #include "hev/components/machine.hpp"
 #include "hev/components/vehicle.hpp"
@@ -331,7 +332,7 @@ private:
     std::vector<double> line_power_, line_speed_;  ///< optimal operating line, power rising (rule)
     LineBest line_best_;
     std::shared_ptr<const Lookups> lookups_;  ///< the kernel's axis locators (shared: immutable)
-    double engine_decay_ = 1;
+    ThermalStep engine_thermal_;    ///< Eq. 3.1, capped at θ_warm by the thermostat
     double w_max_ = 0;
     double soc_start_ = 0.6, soc_target_ = 0.6;
     EnergyAudit fixed_audit_;        ///< road load, stored energy, and the control-independent EM1 and final-drive terms
