@@ -50,7 +50,7 @@ void ConventionalProblem::build() {
     friction_factor_ = detail::tabulate(std::min(150.0, options_.ambient_k), wu.warm_temperature_k,
                                 [&](double th) { return e.cold_friction_factor(th); });
     gearbox_weight_ = detail::tabulate(150.0, 500.0, [&](double th) { return gb.temperature_weight(th); });
-    engine_decay_ = e.temperature_decay(dt);
+    engine_thermal_ = ThermalStep::exact(wu.heat_loss_w_per_k, wu.thermal_capacity_j_per_k, options_.ambient_k, dt);
 
     auto w_in_at = [&](int g, double v) { return v / radius * car_.overall_ratio(g); };
     auto schedule = [&](double v, double p_wheel) { return detail::schedule_gear(car_, v, p_wheel); };
@@ -145,13 +145,8 @@ void ConventionalProblem::build() {
             (t == 0 ? s.eps_1 : s.eps_2) = eps;
         }
     }
-    for (auto& s : steps_) {
-        s.gb_conductance = gb.conductance(s.v);
-        s.inv_gb_conductance = 1.0 / s.gb_conductance;
-        s.gb_engine_share = gb.thermal.engine_conductance_w_per_k * s.inv_gb_conductance;
-        s.gb_air_share = 1.0 - s.gb_engine_share;
-        s.gb_decay = std::exp(-s.gb_conductance * dt / gb.thermal.thermal_capacity_j_per_k);
-    }
+    for (auto& s : steps_)
+        s.gearbox_thermal = ThermalStep::exact(gb.conductance(s.v), gb.thermal.thermal_capacity_j_per_k, options_.ambient_k, dt);
     const double m_eq = car_.body.equivalent_mass();
     const double vb = cycle_.speed.back(), va = cycle_.speed.front();
     fixed_audit_.kinetic = 0.5 * m_eq * (vb * vb - va * va);
@@ -175,8 +170,7 @@ Result ConventionalProblem::run(History* h) const {
     const double lhv = e.lhv_j_per_kg;
     const double amb = options_.ambient_k;
     const double x_heat = e.warmup.heat_fraction;
-    const double h_ice = e.warmup.heat_loss_w_per_k;
-    const double inv_h_ice = h_ice > 0 ? 1.0 / h_ice : 0.0;
+    const double k_engine_gb = gb.thermal.engine_conductance_w_per_k;
     const double th_warm = e.warmup.warm_temperature_k;
     const Axis& torque_axis = e.fuel.y();
 
@@ -257,18 +251,10 @@ Result ConventionalProblem::run(History* h) const {
             h->engine_mode[i] = static_cast<int>(s.mode);
         }
 
-        // Thermal states: exact one-step updates with the step's constant heat inputs.
-        const double heat = x_heat * (fuel * lhv - p_e);
-        double th_e_next;
-        if (h_ice > 0) {
-            const double eq = amb + heat * inv_h_ice;
-            th_e_next = eq + (th_e - eq) * engine_decay_;
-        } else {
-            th_e_next = th_e + heat * dt / e.warmup.thermal_capacity_j_per_k;
-        }
-        th_e_next = std::min(th_e_next, std::max(th_e, th_warm));
-        const double eq_gb = s.gb_engine_share * th_e + s.gb_air_share * amb + p_gb_loss * s.inv_gb_conductance;
-        th_gb = eq_gb + (th_gb - eq_gb) * s.gb_decay;
+        // Thermal states: exact one-step updates with the step's constant heat inputs; the
+        // thermostat holds θ_warm once reached.
+        const double th_e_next = std::min(engine_thermal_.next(th_e, x_heat * (fuel * lhv - p_e)), std::max(th_e, th_warm));
+        th_gb = s.gearbox_thermal.next(th_gb, p_gb_loss + k_engine_gb * (th_e - amb));
         th_e = th_e_next;
     }
 

@@ -23,6 +23,7 @@
 
 #include "hev/components/engine.hpp"
 #include "hev/components/gearbox.hpp"
+#include "hev/components/thermal.hpp"
 #include "hev/components/vehicle.hpp"
 #include "hev/cycle.hpp"
 #include "hev/kernel.hpp"
@@ -84,11 +85,7 @@ public:
         double p_wheel = 0;         ///< P_req at the wheels [W]
         double eps_1 = 1, eps_2 = 1;///< gearbox efficiency at θ_1 and θ_2
         double slip = 1;            ///< ω_e/ω_in (> 1 while the launch clutch slips)
-        double gb_conductance = 0;  ///< k_1 + k_3 + k_4(v) [W/K]
-        double gb_air_share = 0;    ///< (k_3 + k_4(v))/G: the ambient's weight in the equilibrium
-        double gb_engine_share = 0; ///< k_1/G
-        double inv_gb_conductance = 0;
-        double gb_decay = 1;        ///< exp(−G·dt/C_gb)
+        ThermalStep gearbox_thermal;///< Eq. 3.10 with G = k_1 + k_3 + k_4(v); heat: loss + k_1·(θ_ICE − θ_amb)
         double v = 0;               ///< mean speed [m/s]
         int gear = 0;               ///< from 1, 0 = neutral
         EngineMode mode = EngineMode::idle;
@@ -107,7 +104,7 @@ private:
     std::vector<Step> steps_;
     Table1D friction_factor_;       ///< cold-friction factor over θ_ICE, tabulated at 0.05 K
     Table1D gearbox_weight_;        ///< Eq. 3.9 weight over θ_gb, tabulated at 0.05 K
-    double engine_decay_ = 1;       ///< exp(−h·dt/C_ICE)
+    ThermalStep engine_thermal_;    ///< Eq. 3.1, capped at θ_warm by the thermostat
     EnergyAudit fixed_audit_;       ///< the control-independent terms (road load, stored energy)
     double required_energy_ = 0;
     double auxiliary_energy_ = 0;
