@@ -56,7 +56,9 @@ if(HEV_BUILD_PYTHON)
   # The CLI and the shipped data travel inside the package; the `hevsim` console script runs it.
   install(TARGETS hevsim DESTINATION hevcpp/bin)
   install(DIRECTORY ${PROJECT_SOURCE_DIR}/maps/ DESTINATION hevcpp/data/maps FILES_MATCHING PATTERN "*.json")
-  install(DIRECTORY ${PROJECT_SOURCE_DIR}/cycles/ DESTINATION hevcpp/data/cycles FILES_MATCHING PATTERN "*.csv")
+  # The cycles travel with their README (sources) and the licence texts of the packages they come from.
+  install(DIRECTORY ${PROJECT_SOURCE_DIR}/cycles/ DESTINATION hevcpp/data/cycles
+          FILES_MATCHING PATTERN "*.csv" PATTERN "README.md" PATTERN "*.txt")
 endif()
 
 if(HEV_BUILD_TESTS)

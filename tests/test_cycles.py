@@ -96,3 +96,22 @@ def test_shipped_file_valid_and_matches_provenance(name):
 
 def test_exactly_nine_shipped_cycles():
     assert sorted(p.name for p in CYCLES.glob("*.csv")) == sorted(PROVENANCE)
+
+
+def test_every_third_party_trace_ships_with_its_licence_text():
+    """Each shipped trace but the NEDC (built here) is named in the README's licence table beside
+    a licence text in cycles/LICENSES/ that names its copyright holder."""
+    readme = (CYCLES / "README.md").read_text()
+    rows = [line for line in readme.splitlines() if line.startswith("| `") and "LICENSES/" in line]
+    covered = {}
+    for row in rows:
+        files, _, texts = (cell.strip() for cell in row.strip("|").split("|"))
+        for text in [t.strip("`") for t in texts.split() if t.startswith("`LICENSES/")]:
+            assert (CYCLES / text).read_text().strip(), text
+        for pattern in [f.strip("`,") for f in files.split() if f.startswith("`")]:
+            for path in CYCLES.glob(pattern):
+                covered[path.name] = texts
+    shipped = {p.name for p in CYCLES.glob("*.csv")}
+    assert shipped - set(covered) == {"nedc.csv"}
+    assert "Paul Scherrer Institut" in (CYCLES / "LICENSES/carculator_utils-BSD-3-Clause.txt").read_text()
+    assert "Alliance for Sustainable Energy" in (CYCLES / "LICENSES/fastsim-NOTICE.txt").read_text()
