@@ -140,6 +140,11 @@ public:
         return at(x_.locate(x, policy), y_.locate(y, policy), z_.locate(z, policy));
     }
     double at(AxisPos px, AxisPos py, AxisPos pz) const noexcept;
+    /// The value at node (i, j, k).
+    double value(int i, int j, int k) const noexcept {
+        return v_[(static_cast<std::size_t>(i) * static_cast<std::size_t>(ny_) + static_cast<std::size_t>(j)) *
+                      static_cast<std::size_t>(nz_) + static_cast<std::size_t>(k)];
+    }
     const Axis& x() const noexcept { return x_; }
     const Axis& y() const noexcept { return y_; }
     const Axis& z() const noexcept { return z_; }

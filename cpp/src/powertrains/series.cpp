@@ -380,11 +380,14 @@ void SeriesProblem::build() {
     std::vector<double> eta(static_cast<std::size_t>(nw) * gt.size());
     for (int i = 0; i < nw; ++i) {
         const double w = speed_grid_[i];
+        // The cube's nodes in dω/dt and θ, interpolated in ω only (a table position must not sit
+        // on an axis' last node: its cell's far side would be read).
         const AxisPos cp = cs.locate(w, OutOfRange::clamp);
+        const Table3D& cube_t = cube.torque_table();
         for (int j = 0; j < oop_na_; ++j)
             for (int t = 0; t < oop_nt_; ++t)
                 oop_torque_[(static_cast<std::size_t>(i) * oop_na_ + j) * oop_nt_ + t] =
-                    cube.torque_table().at(cp, {j, 0.0}, {t, 0.0});
+                    lerp(cube_t.value(cp.i, j, t), cube_t.value(cp.i + 1, j, t), cp.w);
         double* c = speed_curves_.data() + static_cast<std::size_t>(i) * 4;
         c[0] = e.max_torque(w);
         c[1] = e.motoring_torque(w);
@@ -401,10 +404,14 @@ void SeriesProblem::build() {
     generator_efficiency_ = Table2D(speed_grid_, gt, std::move(eta));
     const AxisPos warm = cube.temperature_axis().locate(e.warmup.warm_temperature_k, OutOfRange::clamp);
     oop_warm_.resize(static_cast<std::size_t>(nw) * oop_na_);
-    for (int i = 0; i < nw; ++i)
-        for (int j = 0; j < oop_na_; ++j)
-            oop_warm_[static_cast<std::size_t>(i) * oop_na_ + j] =
-                cube.torque_table().at(cs.locate(speed_grid_[i], OutOfRange::clamp), {j, 0.0}, warm);
+    for (int i = 0; i < nw; ++i) {
+        const AxisPos cp = cs.locate(speed_grid_[i], OutOfRange::clamp);
+        const Table3D& cube_t = cube.torque_table();
+        for (int j = 0; j < oop_na_; ++j) {
+            auto at_warm = [&](int si) { return lerp(cube_t.value(si, j, warm.i), cube_t.value(si, j, warm.i + 1), warm.w); };
+            oop_warm_[static_cast<std::size_t>(i) * oop_na_ + j] = lerp(at_warm(cp.i), at_warm(cp.i + 1), cp.w);
+        }
+    }
     generator_inverse_ = detail::GeneratorInverse(generator_efficiency_);
 
     // The optimal operating line for the rule, kept where its electric power rises.
