@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "hev/components/battery.hpp"
+#include "hev/components/thermal.hpp"
 #include "hev/errors.hpp"
 #include "test_util.hpp"
 
@@ -101,4 +102,67 @@ TEST_CASE("bad pack layouts are rejected") {
     l.soc_min = 0.8;
     l.soc_max = 0.2;
     CHECK_THROWS_AS(Battery(Cell::load(test::data("cell_test.json")), l), InputError);
+}
+
+TEST_CASE("the kernels' pack step equals Battery::advance, and locating near the last cells changes nothing") {
+    // A constant-parameter cell: the kernel's tabulated RC decay is then exact, and the two
+    // must agree to rounding through heating, the fan switching on, charge and discharge.
+    PackLayout l;
+    l.series = 110;
+    l.fan_on_temperature_k = 299.0;
+    l.fan_conductance_w_per_k = 20.0;
+    l.passive_conductance_w_per_k = 2.0;
+    const Battery b(Cell::load(test::data("cell_test.json")), l);
+    const double amb = 298.15;
+    const PackKernel kernel(b, 1.0, amb);
+    Battery::State ref, plain, near;
+    ref.temperature = plain.temperature = near.temperature = 298.5;
+    PackKernel::Point lim;
+    Battery::Step out;
+    bool fan_seen = false;
+    for (int k = 0; k < 600; ++k) {
+        const double p = 5000.0 + 30000.0 * std::sin(0.37 * k);
+        b.advance(ref, p, 1.0, amb);
+        kernel.advance(plain, p, out);
+        lim = kernel.at(near, lim);
+        kernel.advance(near, lim, p, out);
+        fan_seen |= ref.temperature > l.fan_on_temperature_k;
+        CHECK(near.soc == plain.soc);
+        CHECK(near.v_ct == plain.v_ct);
+        CHECK(near.temperature == plain.temperature);
+    }
+    CHECK(fan_seen);
+    CHECK(plain.soc == Approx(ref.soc).epsilon(1e-12));
+    CHECK(plain.v_ct == Approx(ref.v_ct).epsilon(1e-9));
+    CHECK(plain.temperature == Approx(ref.temperature).epsilon(1e-12));
+
+    // The shipped cell, discharged across several SOC cells: near or not, bit for bit.
+    const Battery shipped(Cell::load(test::source("maps/cell_liion_4p5ah.json")), PackLayout{110, 1});
+    const PackKernel pk(shipped, 1.0, amb);
+    Battery::State a, c;
+    a.soc = c.soc = 0.75;
+    PackKernel::Point pc;
+    int cells_crossed = 0;
+    for (int k = 0; k < 1200; ++k) {
+        const int before = pc.soc.i;
+        pk.advance(a, 2500.0, out);
+        pc = pk.at(c, pc);
+        pk.advance(c, pc, 2500.0, out);
+        cells_crossed += k > 0 && pc.soc.i != before;
+        CHECK(a.soc == c.soc);
+        CHECK(a.temperature == c.temperature);
+    }
+    CHECK(cells_crossed >= 2);
+}
+
+TEST_CASE("ThermalStep: the exact one-step solution, by hand") {
+    // H = 10 W/K, C = 1000 J/K, θ_amb = 300 K, dt = 5 s, 50 W of heat from θ = 320 K:
+    // θ_eq = 300 + 50/10 = 305 K, θ' = 305 + 15·exp(−0.05) = 319.268441367511 K.
+    const ThermalStep cooled = ThermalStep::exact(10.0, 1000.0, 300.0, 5.0);
+    CHECK(cooled.next(320.0, 50.0) == Approx(319.268441367511).epsilon(1e-14));
+    CHECK(cooled.next(305.0, 50.0) == Approx(305.0).epsilon(1e-15));  // the equilibrium holds
+    // Without a conductance: θ' = θ + heat·dt/C = 320 + 50·5/1000.
+    const ThermalStep adiabatic = ThermalStep::exact(0.0, 1000.0, 300.0, 5.0);
+    CHECK(adiabatic.next(320.0, 50.0) == Approx(320.25).epsilon(1e-15));
+    CHECK(adiabatic.decay == 1.0);
 }

@@ -40,6 +40,20 @@ TEST_CASE("locating a huge or NaN argument stays inside the table") {
     CHECK(q.w == 0.0);
 }
 
+TEST_CASE("locate_near is locate, bit for bit, wherever x and the hint lie") {
+    const Axis uniform({-2.0, -0.5, 1.0, 2.5, 4.0}), irregular({0.0, 0.3, 1.0, 4.0});
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    for (const Axis* a : {&uniform, &irregular})
+        for (OutOfRange policy : {OutOfRange::clamp, OutOfRange::linear})
+            for (double x : {-1e300, -3.0, -2.0, -1.7, -0.5, 0.0, 0.29, 0.3, 0.999, 2.5, 3.99, 4.0, 4.5, 1e300, nan})
+                for (int near = 0; near <= a->size() - 2; ++near) {
+                    const AxisPos p = a->locate(x, policy), q = a->locate_near(x, policy, near);
+                    CHECK(p.i == q.i);
+                    if (std::isnan(p.w)) CHECK(std::isnan(q.w));
+                    else CHECK(p.w == q.w);
+                }
+}
+
 TEST_CASE("2-D bilinear interpolation matches the hand value") {
     // f(x, y) = 2x + 3y + xy is reproduced exactly at nodes; bilinear is exact for it.
     std::vector<double> v;
