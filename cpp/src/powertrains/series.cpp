@@ -145,29 +145,6 @@ inline double lo(double a, double b) { return a < b ? a : b; }
 inline double hi(double a, double b) { return a > b ? a : b; }
 inline double lerp(double a, double b, double w) { return a + w * (b - a); }
 
-/// Axis::locate with the clamp policy, inlined into the kernel: arithmetic on a uniform axis (the
-/// same constants and rounding as Axis), Axis::locate on any other (its own copy: no pointer
-/// into the problem, which may be moved).
-class Grid {
-public:
-    Grid() = default;
-    explicit Grid(const Axis& a)
-        : x0_(a.front()), inv_step_(1.0 / ((a.back() - a.front()) / static_cast<double>(a.size() - 1))),
-          last_cell_(static_cast<double>(a.size() - 2)), uniform_(a.uniform()), axis_(a) {}
-    [[gnu::always_inline]] AxisPos operator()(double x) const noexcept {
-        if (!uniform_) [[unlikely]]
-            return axis_.locate(x, OutOfRange::clamp);
-        const double s = (x - x0_) * inv_step_;
-        const int i = static_cast<int>(lo(hi(s, 0.0), last_cell_));
-        return {i, lo(hi(s - i, 0.0), 1.0)};
-    }
-
-private:
-    double x0_ = 0, inv_step_ = 0, last_cell_ = 0;
-    bool uniform_ = false;
-    Axis axis_;
-};
-
 /// The speed of a rising line of electric powers `p` at speeds `w` for power `x`, held within its ends.
 double line_speed_at(const double* p, const double* w, int n, double x) {
     if (x <= p[0]) return w[0];
@@ -220,7 +197,8 @@ struct SeriesProblem::Output {
 
 /// The kernel's locators and constants, built once per problem.
 struct SeriesProblem::Lookups {
-    Grid speed, engine_torque, m1_torque, m2_torque, oop_acc, oop_temp, friction;
+    // Copies of the axes the kernel locates on (clamped): no pointer into the problem, which may be moved.
+    Axis speed, engine_torque, m1_torque, m2_torque, oop_acc, oop_temp, friction;
     double inv_dt = 1, half_inertia = 0, rot_half_inertia = 0, idle = 0, w_max = 0, th_warm = 0, p_aux = 0;
     bool qs = false;
 };
@@ -437,13 +415,13 @@ void SeriesProblem::build() {
     }
 
     auto l = std::make_shared<Lookups>();
-    l->speed = Grid(speed_grid_);
-    l->engine_torque = Grid(e.fuel.y());
-    l->m1_torque = Grid(m.efficiency.y());
-    l->m2_torque = Grid(m2.efficiency.y());
-    l->oop_acc = Grid(cube.acceleration_axis());
-    l->oop_temp = Grid(cube.temperature_axis());
-    l->friction = Grid(friction_factor_.axis());
+    l->speed = speed_grid_;
+    l->engine_torque = e.fuel.y();
+    l->m1_torque = m.efficiency.y();
+    l->m2_torque = m2.efficiency.y();
+    l->oop_acc = cube.acceleration_axis();
+    l->oop_temp = cube.temperature_axis();
+    l->friction = friction_factor_.axis();
     l->inv_dt = 1.0 / dt;
     l->half_inertia = 0.5 * (e.inertia + m2.inertia);
     l->qs = options_.quasi_static;
@@ -582,15 +560,15 @@ double SeriesProblem::terminal_cost(double soc) const {
         a.e_now = l.rot_half_inertia * w * w;
         a.p_rot = (a.e_now - e_prev) * l.inv_dt;  // spin-up from rest after a start (0 when quasi-static)
         // One location on the kernel's speed grid serves every map read at ω.
-        const AxisPos pw = l.speed(w);
+        const AxisPos pw = l.speed.locate(w, OutOfRange::clamp);
         const double* sc = curves + static_cast<std::ptrdiff_t>(pw.i) * 4;  // T_max, T_mot, T_fr,extra, T_gen,max
         // OOP torque (trilinear over ω, dω/dt, θ; clamped at the cube's edges), within full
         // load. Once warm the cube's warm slice (bilinear) serves, and there is no cold friction.
-        const AxisPos pa = l.oop_acc(l.qs ? 0.0 : (w - w_prev) * l.inv_dt);
+        const AxisPos pa = l.oop_acc.locate(l.qs ? 0.0 : (w - w_prev) * l.inv_dt, OutOfRange::clamp);
         double t_oop, fr = 0;
         if (th_e < l.th_warm) {
-            const AxisPos pt = l.oop_temp(th_e);
-            fr = lerp(sc[2], sc[6], pw.w) * friction_factor_.at(l.friction(th_e));
+            const AxisPos pt = l.oop_temp.locate(th_e, OutOfRange::clamp);
+            fr = lerp(sc[2], sc[6], pw.w) * friction_factor_.at(l.friction.locate(th_e, OutOfRange::clamp));
             const double* c = oop_t + pw.i * oop_si + pa.i * oop_sj + pt.i;
             const double c0 = lerp(lerp(c[0], c[oop_si], pw.w), lerp(c[oop_sj], c[oop_si + oop_sj], pw.w), pa.w);
             const double c1 =
@@ -633,12 +611,12 @@ double SeriesProblem::terminal_cost(double soc) const {
             }
         }
         if (!curtailed) {
-            const double eta = generator_efficiency_.at(pw, l.m2_torque(p2m * inv_w));
+            const double eta = generator_efficiency_.at(pw, l.m2_torque.locate(p2m * inv_w, OutOfRange::clamp));
             p2e = p2m * eta;  // EM2 electric, motoring positive (Eq. 3.13, generating: Eq. 3.2)
             if (p2m > 0) [[unlikely]]
                 p2e = p2m / eta;  // the spin-up beyond the engine's work: EM2 motors (Eq. 3.1)
         }
-        const auto fn = fuel_nox_.at(pw, l.engine_torque(torque + fr));
+        const auto fn = fuel_nox_.at(pw, l.engine_torque.locate(torque + fr, OutOfRange::clamp));
         const bool firing = torque > t_overrun;
         a.fuel = firing ? hi(fn[0], 0.0) : 0.0;
         a.nox = firing ? hi(fn[1], 0.0) : 0.0;
@@ -719,7 +697,7 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h, RunState* 
             const double el_new = lo(-lim.charge - p_aux, 0.0);
             double eta = p_el1 / p_m1;
             for (int it = 0; it < 2; ++it)
-                eta = m1.efficiency.at(s.machine_speed_pos, l.m1_torque(el_new / eta * s.inv_w_m));
+                eta = m1.efficiency.at(s.machine_speed_pos, l.m1_torque.locate(el_new / eta * s.inv_w_m, OutOfRange::clamp));
             const double p_new = el_new / eta;
             const double dp = p_new - p_m1;
             if constexpr (Full) {
