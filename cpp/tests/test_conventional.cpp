@@ -155,3 +155,26 @@ TEST_CASE("Stop&Start saves fuel on NEDC") {
         CHECK(ss < base * 0.99);
     }
 }
+
+TEST_CASE("the gear schedule never turns the engine beyond its limit within a step") {
+    // A hard acceleration can cross the limit between a step's ends in a gear whose mean speed
+    // is still below it (US06 at 139 s in first gear): the schedule takes the next gear up.
+    data::set_root(test::source(""));
+    for (const char* v : {"conventional-ci", "conventional-si"}) {
+        const auto car = ConventionalCar::load(data::vehicle_path(v));
+        for (const auto& c : data::cycle_presets()) {
+            const Cycle cycle = Cycle::load(data::cycle_path(c));
+            const ConventionalProblem p(car, cycle, SimOptions{});
+            for (int k = 0; k < p.steps(); ++k) {
+                const auto& s = p.demand()[static_cast<std::size_t>(k)];
+                if (s.mode != EngineMode::drive && s.mode != EngineMode::slip) continue;
+                const double top = std::max(cycle.speed[static_cast<std::size_t>(k)], cycle.speed[static_cast<std::size_t>(k) + 1]);
+                CHECK(top / car.wheel.dynamic_radius * car.overall_ratio(s.gear - 1) <= car.engine.max_speed());
+            }
+        }
+    }
+    const auto ci = ConventionalCar::load(data::vehicle_path("conventional-ci"));
+    const ConventionalProblem us06(ci, Cycle::load(data::cycle_path("us06")), SimOptions{});
+    CHECK(us06.demand()[139].mode == EngineMode::drive);
+    CHECK(us06.demand()[139].gear == 2);
+}

@@ -53,7 +53,7 @@ void ConventionalProblem::build() {
     engine_thermal_ = ThermalStep::exact(wu.heat_loss_w_per_k, wu.thermal_capacity_j_per_k, options_.ambient_k, dt);
 
     auto w_in_at = [&](int g, double v) { return v / radius * car_.overall_ratio(g); };
-    auto schedule = [&](double v, double p_wheel) { return detail::schedule_gear(car_, v, p_wheel); };
+    auto schedule = [&](double v, double p_wheel, double v_top) { return detail::schedule_gear(car_, v, p_wheel, v_top); };
 
     fixed_audit_ = {};
     required_energy_ = auxiliary_energy_ = 0;
@@ -78,7 +78,7 @@ void ConventionalProblem::build() {
             s.mode = car_.stop_start ? EngineMode::off : EngineMode::idle;
         } else {
             const int prescribed = cycle_.gear.empty() ? 0 : cycle_.gear[static_cast<std::size_t>(k)];
-            g = prescribed > 0 ? std::min(prescribed, gb.gears()) - 1 : schedule(s.v, s.p_wheel);
+            g = prescribed > 0 ? std::min(prescribed, gb.gears()) - 1 : schedule(s.v, s.p_wheel, std::max(v0, v1));
             wi0 = w_in_at(g, v0);
             wi1 = w_in_at(g, v1);
             if (std::max(wi0, wi1) > e.max_speed()) {

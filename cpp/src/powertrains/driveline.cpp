@@ -4,11 +4,12 @@
 
 namespace hev::detail {
 
-int schedule_gear(const ConventionalCar& car, double v, double p_wheel) {
+int schedule_gear(const ConventionalCar& car, double v, double p_wheel, double v_top) {
     const auto& e = car.engine;
     const auto& gb = car.gearbox;
     const double radius = car.wheel.dynamic_radius;
     auto w_in = [&](int g) { return v / radius * car.overall_ratio(g); };
+    auto overspeeds = [&](int g) { return v_top / radius * car.overall_ratio(g) > e.max_speed(); };
     auto load_ok = [&](int g) {
         const double w = w_in(g);
         const double p = std::max(p_wheel, 0.0) / (car.final_drive_efficiency * 0.95) + car.auxiliary_power;
@@ -16,14 +17,14 @@ int schedule_gear(const ConventionalCar& car, double v, double p_wheel) {
     };
     for (int g = gb.gears() - 1; g >= 0; --g) {
         const double w = w_in(g);
-        if (w <= e.max_speed() && w >= car.shift.min_engine_speed && load_ok(g)) return g;
+        if (!overspeeds(g) && w >= car.shift.min_engine_speed && load_ok(g)) return g;
     }
     if (w_in(0) < car.shift.min_engine_speed) return 0;  // launch speeds
     int best = 0;
     double best_p = -1;
     for (int g = 0; g < gb.gears(); ++g) {
         const double w = w_in(g);
-        if (w < e.idle_speed || w > e.max_speed()) continue;
+        if (w < e.idle_speed || overspeeds(g)) continue;
         const double p = e.max_torque(w) * w;
         if (p > best_p) best_p = p, best = g;
     }

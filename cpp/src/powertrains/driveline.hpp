@@ -10,8 +10,9 @@ namespace hev::detail {
 
 /// The gear schedule of docs/models.md: highest gear keeping the engine above the shift speed
 /// with torque within the load fraction; first gear at launch speeds; the gear with most power
-/// when none meets the load. Gears count from 0.
-int schedule_gear(const ConventionalCar& car, double v, double p_wheel);
+/// when none meets the load. Gears count from 0. `v_top` is the step's highest speed: no gear
+/// may turn the engine beyond its limit anywhere in the step.
+int schedule_gear(const ConventionalCar& car, double v, double p_wheel, double v_top);
 
 /// Gearbox efficiency at one reference map for mesh power flowing out at p_gear (reverse when
 /// negative), with `extra_power` on the input shaft: the fixed point of the map over input

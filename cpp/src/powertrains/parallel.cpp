@@ -135,7 +135,7 @@ void ParallelProblem::build() {
         double wi0 = 0, wi1 = 0;
         if (!(v0 == 0.0 && v1 == 0.0)) {
             s.kind = s.p_wheel >= 0 ? Kind::traction : Kind::braking;
-            const int g = detail::schedule_gear(d, s.v, s.p_wheel);
+            const int g = detail::schedule_gear(d, s.v, s.p_wheel, std::max(v0, v1));
             s.gear = g + 1;
             wi0 = v0 / radius * d.overall_ratio(g);
             wi1 = v1 / radius * d.overall_ratio(g);
