@@ -114,7 +114,9 @@ public:
         const double* r0 = v_.data() + (static_cast<std::ptrdiff_t>(px.i) * ny_ + py.i) * N;
         const double* r1 = r0 + static_cast<std::ptrdiff_t>(ny_) * N;
         std::array<double, N> out;
+#ifdef _OPENMP  // one vectorised pass over the N tables (hevcore builds with OpenMP)
 #pragma omp simd
+#endif
         for (int n = 0; n < N; ++n) {
             const double a = r0[n] + py.w * (r0[N + n] - r0[n]);
             const double b = r1[n] + py.w * (r1[N + n] - r1[n]);
