@@ -251,15 +251,11 @@ double ParallelProblem::stage(int k, double soc, double control, double& soc_nex
     };
     const auto o = run<Constant, false, false>(Constant{control}, nullptr, &st, k, k + 1);
     soc_next = st.battery.soc;
-    const auto& obj = options_.objective;
-    return obj.fuel_weight * o.evaluation.fuel_kg * 1e3 + obj.nox_weight * o.evaluation.nox_kg * 1e3 +
-           obj.not_supplied_weight * o.evaluation.not_supplied_share;
+    return options_.objective.value(o.evaluation.fuel_kg, o.evaluation.nox_kg, o.evaluation.not_supplied_share);
 }
 
 double ParallelProblem::terminal_cost(double soc) const {
-    const auto& obj = options_.objective;
-    if (car_.plug_in && soc >= soc_target_) return 0.0;
-    return obj.soc_weight * std::max(0.0, std::abs(soc - soc_target_) - obj.soc_tolerance);
+    return options_.objective.soc_term(soc, soc_target_, car_.plug_in);
 }
 
 ParallelProblem::State ParallelProblem::initial_state() const {
@@ -600,8 +596,7 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h,
     ev.final_soc = batt.soc;
     ev.not_supplied_share = required_energy_ > 0 ? not_supplied / required_energy_ : 0.0;
     ev.saturated_j = saturated;
-    ev.objective = obj.fuel_weight * fuel_kg * 1e3 + obj.nox_weight * nox_kg * 1e3 + terminal_cost(batt.soc) +
-                   obj.not_supplied_weight * ev.not_supplied_share;
+    ev.objective = obj.value(fuel_kg, nox_kg, ev.not_supplied_share, terminal_cost(batt.soc));
     return o;
 }
 

@@ -60,9 +60,8 @@ RecalibrationResult recalibrate_on_road(const ParallelProblem& reference, const 
         total.saturated_j += part.saturated_j;
     }
     total.final_soc = state.battery.soc;
-    const auto& obj = achieved.options().objective;
-    total.objective = obj.fuel_weight * total.fuel_kg * 1e3 + obj.nox_weight * total.nox_kg * 1e3 +
-                      achieved.terminal_cost(total.final_soc) + obj.not_supplied_weight * total.not_supplied_share;
+    total.objective = achieved.options().objective.value(total.fuel_kg, total.nox_kg, total.not_supplied_share,
+                                                         achieved.terminal_cost(total.final_soc));
     r.with = total;
     r.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     return r;

@@ -22,6 +22,17 @@ struct Objective {
     double not_supplied_weight = 1.0e4;  ///< w_4 [g-equivalent per unit share]
     double soc_target = std::numeric_limits<double>::quiet_NaN();  ///< NaN: the vehicle's default
     double soc_tolerance = 0.0;
+
+    /// J from its parts (masses in kg); `soc_term` is w_3·ΔSOC (soc_term()), 0 for one stage.
+    double value(double fuel_kg, double nox_kg, double not_supplied_share, double soc_term = 0.0) const {
+        return fuel_weight * fuel_kg * 1e3 + nox_weight * nox_kg * 1e3 + soc_term + not_supplied_weight * not_supplied_share;
+    }
+    /// w_3·ΔSOC for a run ending at `soc`; a plug-in car ending at or above its target (the
+    /// depletion floor) pays nothing.
+    double soc_term(double soc, double target, bool plug_in) const {
+        if (plug_in && soc >= target) return 0.0;
+        return soc_weight * std::max(0.0, std::abs(soc - target) - soc_tolerance);
+    }
 };
 
 struct HybridOptions {
