@@ -13,54 +13,23 @@
 #include "hev/data.hpp"
 #include "hev/errors.hpp"
 #include "hev/forward/hybrid.hpp"
+#include "hev/optim/benchmark.hpp"
 #include "hev/units.hpp"
+#include "hybrid_util.hpp"
 #include "test_util.hpp"
 
 using namespace hev;
 using doctest::Approx;
 
 namespace {
-Cycle nedc() { return Cycle::load(test::source("cycles/nedc.csv")); }
+using test::nedc;
 Cycle constant(double kmh, int samples) {
     return Cycle::from_speeds("constant", 1.0, std::vector<double>(static_cast<std::size_t>(samples), kmh / 3.6));
 }
-HybridOptions start(bool hot) {
-    HybridOptions o;
-    o.sim.hot_start = hot;
-    return o;
-}
-ParallelCar parallel_car(const std::string& name) {
-    data::set_root(test::source(""));
-    return ParallelCar::load(data::vehicle_path(name));
-}
-const SeriesCar& series_car(const std::string& name) {
-    static std::map<std::string, SeriesCar> cache;
-    data::set_root(test::source(""));
-    auto it = cache.find(name);
-    if (it == cache.end()) it = cache.emplace(name, SeriesCar::load(data::vehicle_path(name))).first;
-    return it->second;
-}
-/// One fuel-target OOP cube per car (its generation is the costly part).
-std::shared_ptr<const OopCube> cube(const SeriesCar& c) {
-    static std::map<std::string, std::shared_ptr<const OopCube>> cache;
-    auto& p = cache[c.engine.name + "|" + c.generator.name];
-    if (!p)
-        p = std::make_shared<const OopCube>(OopCube::generate(c.engine, c.generator, c.oop_options(OopTarget::fuel)));
-    return p;
-}
-
-/// Genes from a per-step control history: the value of each gene's first step.
-std::vector<double> genes_from(const GenomeMap& g, const std::vector<double>& per_step) {
-    std::vector<double> u(static_cast<std::size_t>(g.genes()), 0.0);
-    std::vector<bool> seen(u.size(), false);
-    for (int k = 0; k < g.steps(); ++k) {
-        const int i = g.gene(k);
-        if (i < 0 || seen[static_cast<std::size_t>(i)]) continue;
-        u[static_cast<std::size_t>(i)] = per_step[static_cast<std::size_t>(k)];
-        seen[static_cast<std::size_t>(i)] = true;
-    }
-    return u;
-}
+HybridOptions start(bool hot) { return test::options(hot); }
+using test::parallel_car;
+using test::series_car;
+std::shared_ptr<const OopCube> cube(const SeriesCar& c) { return test::fuel_cube(c); }
 
 /// Forward against kernel for one control vector: fuel (relative), final SOC, speed tracking.
 template <class Problem>
@@ -185,7 +154,7 @@ TEST_CASE("parallel hybrid on NEDC: forward and kernel agree for the rule's cont
             History rule;
             Evaluation rule_ev;
             p.simulate_rule({}, rule, &rule_ev);
-            const auto u_rule = genes_from(p.genome(), rule.machine_power_w);
+            const auto u_rule = optim::genes_from_steps(p.genome(), rule.machine_power_w);
             CHECK(p.evaluate(u_rule).fuel_kg == Approx(rule_ev.fuel_kg).epsilon(1e-12));
             compare(p, u_rule, tag + ", rule");
             // (b) constant load shifts: the engine charges 2 kW (the SOC reaches the top of its window,
@@ -206,7 +175,7 @@ TEST_CASE("series hybrid on NEDC: forward and kernel agree for the rule's and a 
             History rule;
             Evaluation rule_ev;
             p.simulate_rule({}, rule, &rule_ev);
-            const auto u_rule = genes_from(p.genome(), rule.engine_speed_rad_s);
+            const auto u_rule = optim::genes_from_steps(p.genome(), rule.engine_speed_rad_s);
             CHECK(p.evaluate(u_rule).fuel_kg == Approx(rule_ev.fuel_kg).epsilon(1e-12));
             compare(p, u_rule, tag + ", rule");
             // (b) a constant engine speed, the one that sustains the charge on the kernel (bisection)

@@ -12,6 +12,7 @@
 #include "hev/errors.hpp"
 #include "hev/powertrains/series.hpp"
 #include "hev/units.hpp"
+#include "hybrid_util.hpp"
 #include "test_util.hpp"
 
 using namespace hev;
@@ -21,20 +22,8 @@ using nlohmann::json;
 namespace {
 const std::vector<std::string> kPresets{"series-ci", "series-ci-plugin", "series-si", "series-si-plugin"};
 
-const SeriesCar& car(const std::string& name = "series-ci") {
-    static std::map<std::string, SeriesCar> cache;
-    data::set_root(test::source(""));
-    auto it = cache.find(name);
-    if (it == cache.end()) it = cache.emplace(name, SeriesCar::load(data::vehicle_path(name))).first;
-    return it->second;
-}
-/// One fuel-target cube per engine–generator pair (the OOP generation is the costly part).
-std::shared_ptr<const OopCube> cube(const SeriesCar& c) {
-    static std::map<std::string, std::shared_ptr<const OopCube>> cache;
-    auto& p = cache[c.engine.name + "|" + c.generator.name];
-    if (!p) p = std::make_shared<const OopCube>(OopCube::generate(c.engine, c.generator, c.oop_options(OopTarget::fuel)));
-    return p;
-}
+const SeriesCar& car(const std::string& name = "series-ci") { return test::series_car(name); }
+std::shared_ptr<const OopCube> cube(const SeriesCar& c) { return test::fuel_cube(c); }
 SeriesProblem problem(const SeriesCar& c, const Cycle& cycle, const HybridOptions& o = {}) {
     return SeriesProblem(c, cycle, o, cube(c));
 }

@@ -15,7 +15,7 @@
 #include "hev/strategies/calibration.hpp"
 #include "hev/strategies/strategy.hpp"
 #include "hev/units.hpp"
-#include "law_util.hpp"
+#include "hybrid_util.hpp"
 
 using namespace hev;
 using doctest::Approx;
@@ -25,20 +25,8 @@ using Recorder = test::Recorder<SeriesLaw, SeriesProblem, SeriesNow>;
 using Constant = test::Constant<SeriesLaw, SeriesProblem, SeriesNow>;
 using test::nedc;
 using test::options;
-const SeriesCar& car(const std::string& name = "series-ci") {
-    static std::map<std::string, SeriesCar> cache;
-    data::set_root(test::source(""));
-    auto it = cache.find(name);
-    if (it == cache.end()) it = cache.emplace(name, SeriesCar::load(data::vehicle_path(name))).first;
-    return it->second;
-}
-/// One fuel-target cube per engine–generator pair (the OOP generation is the costly part).
-std::shared_ptr<const OopCube> cube(const SeriesCar& c) {
-    static std::map<std::string, std::shared_ptr<const OopCube>> cache;
-    auto& p = cache[c.engine.name + "|" + c.generator.name];
-    if (!p) p = std::make_shared<const OopCube>(OopCube::generate(c.engine, c.generator, c.oop_options(OopTarget::fuel)));
-    return p;
-}
+const SeriesCar& car(const std::string& name = "series-ci") { return test::series_car(name); }
+std::shared_ptr<const OopCube> cube(const SeriesCar& c) { return test::fuel_cube(c); }
 SeriesProblem problem(bool hot, bool quasi_static = false, const std::string& name = "series-ci") {
     return SeriesProblem(car(name), nedc(), options(hot, quasi_static), cube(car(name)));
 }

@@ -14,7 +14,7 @@
 #include "hev/strategies/calibration.hpp"
 #include "hev/strategies/recalibration.hpp"
 #include "hev/strategies/strategy.hpp"
-#include "law_util.hpp"
+#include "hybrid_util.hpp"
 
 using namespace hev;
 using doctest::Approx;
@@ -24,10 +24,7 @@ using Recorder = test::Recorder<ParallelLaw, ParallelProblem, ParallelNow>;
 using Constant = test::Constant<ParallelLaw, ParallelProblem, ParallelNow>;
 using test::nedc;
 using test::options;
-ParallelCar car(const std::string& name = "parallel-ci") {
-    data::set_root(test::source(""));
-    return ParallelCar::load(data::vehicle_path(name));
-}
+ParallelCar car(const std::string& name = "parallel-ci") { return test::parallel_car(name); }
 const ParallelProblem& hot_nedc() {
     static const ParallelProblem p(car(), nedc(), options(true, true));
     return p;
