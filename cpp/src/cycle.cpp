@@ -10,24 +10,42 @@
 
 #include "hev/errors.hpp"
 #include "hev/units.hpp"
+#include "json_reader.hpp"
 
 namespace hev {
 
 namespace {
 
-std::vector<std::string> split(const std::string& line) {
+std::string trim(const std::string& cell) {
+    const auto b = cell.find_first_not_of(" \t\r");
+    const auto e = cell.find_last_not_of(" \t\r");
+    return b == std::string::npos ? "" : cell.substr(b, e - b + 1);
+}
+
+std::vector<std::string> split(const std::string& line, char separator) {
     std::vector<std::string> out;
     std::stringstream s(line);
     std::string cell;
-    while (std::getline(s, cell, ',')) {
-        const auto b = cell.find_first_not_of(" \t\r");
-        const auto e = cell.find_last_not_of(" \t\r");
-        out.push_back(b == std::string::npos ? "" : cell.substr(b, e - b + 1));
-    }
+    while (std::getline(s, cell, separator)) out.push_back(trim(cell));
+    if (!line.empty() && line.back() == separator) out.emplace_back();  // a trailing empty field
     return out;
 }
 
-double parse_number(const std::string& text, const std::string& where, const std::string& field) {
+/// How a CSV writes its fields: `,` with a decimal point, or (spreadsheets in many locales) `;`,
+/// where a decimal comma may appear as well.
+struct CsvDialect {
+    char separator = ',';
+    bool decimal_comma = false;
+};
+
+double parse_number(std::string text, const CsvDialect& dialect, const std::string& where, const std::string& field) {
+    if (dialect.decimal_comma && text.find(',') != std::string::npos) {
+        // "12,5" is unambiguous; "1.234,5" or "1,2,3" could be a thousands separator or a typo.
+        if (text.find('.') != std::string::npos || text.find(',') != text.rfind(','))
+            throw InputError(where, field,
+                             "is ambiguous (\"" + text + "\" mixes decimal and thousands separators); write it as 1234.5");
+        text[text.find(',')] = '.';
+    }
     double v = 0;
     const auto* end = text.data() + text.size();
     auto [p, ec] = std::from_chars(text.data(), end, v);
@@ -36,15 +54,39 @@ double parse_number(const std::string& text, const std::string& where, const std
     return v;
 }
 
+using io::show;
+
+/// Splits `bytes` into lines (\n, \r\n or a lone \r, as old spreadsheets write).
+std::vector<std::string> lines_of(const std::string& bytes) {
+    std::vector<std::string> out;
+    std::string line;
+    for (std::size_t i = 0; i < bytes.size(); ++i) {
+        const char c = bytes[i];
+        if (c == '\n' || c == '\r') {
+            out.push_back(line);
+            line.clear();
+            if (c == '\r' && i + 1 < bytes.size() && bytes[i + 1] == '\n') ++i;
+        } else {
+            line += c;
+        }
+    }
+    if (!line.empty()) out.push_back(line);
+    return out;
+}
+
 }  // namespace
 
 Cycle Cycle::load(const std::filesystem::path& path) {
-    std::ifstream in(path);
     const std::string file = path.string();
-    if (!in) throw InputError(file, "(file)", "cannot be opened (missing or unreadable)");
-    std::string line;
-    if (!std::getline(in, line)) throw InputError(file, "line 1", "the file is empty (expected a header)");
-    const auto header = split(line);
+    const auto lines = lines_of(io::read_text_file(path));
+    if (lines.empty()) throw InputError(file, "line 1", "the file is empty (expected a header)");
+    CsvDialect dialect;
+    if (lines[0].find(';') != std::string::npos) {
+        if (lines[0].find(',') != std::string::npos)
+            throw InputError(file, "line 1", "mixes , and ; as separators");
+        dialect = {';', true};
+    }
+    const auto header = split(lines[0], dialect.separator);
     int col_t = -1, col_v = -1, col_grade = -1, col_gear = -1;
     for (int i = 0; i < static_cast<int>(header.size()); ++i) {
         const auto& h = header[static_cast<std::size_t>(i)];
@@ -59,22 +101,32 @@ Cycle Cycle::load(const std::filesystem::path& path) {
     if (col_t < 0 || col_v < 0) throw InputError(file, "line 1", "the header needs time_s and speed_kmh");
 
     std::vector<double> time, speed, grade;
-    std::vector<int> gear;
-    int line_no = 1;
-    while (std::getline(in, line)) {
-        ++line_no;
-        if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
-        const auto cells = split(line);
+    std::vector<int> gear, sample_line;
+    for (std::size_t n = 1; n < lines.size(); ++n) {
+        const std::string& line = lines[n];
+        const int line_no = static_cast<int>(n) + 1;
+        if (line.find_first_not_of(" \t") == std::string::npos) continue;
+        const auto cells = split(line, dialect.separator);
         const std::string at = "line " + std::to_string(line_no);
         if (cells.size() != header.size())
             throw InputError(file, at, "has " + std::to_string(cells.size()) + " fields, the header has " +
                                            std::to_string(header.size()));
-        const double t = parse_number(cells[static_cast<std::size_t>(col_t)], file, at + ", time_s");
-        const double v = parse_number(cells[static_cast<std::size_t>(col_v)], file, at + ", speed_kmh");
-        if (v < 0) throw InputError(file, at + ", speed_kmh", "must be >= 0 (got " + cells[static_cast<std::size_t>(col_v)] + ")");
+        auto cell = [&](int col) { return cells[static_cast<std::size_t>(col)]; };
+        const double t = parse_number(cell(col_t), dialect, file, at + ", time_s");
+        if (t < 0 || t > max_cycle_time_s)
+            throw InputError(file, at + ", time_s", "must be in [0, " + show(max_cycle_time_s) + "] s (got " + cell(col_t) + ")");
+        const double v = parse_number(cell(col_v), dialect, file, at + ", speed_kmh");
+        if (v < 0) throw InputError(file, at + ", speed_kmh", "must be >= 0 (got " + cell(col_v) + ")");
+        if (v > max_cycle_speed_kmh)
+            throw InputError(file, at + ", speed_kmh",
+                             "must be <= " + show(max_cycle_speed_kmh) + " (got " + cell(col_v) + ")");
         if (!time.empty()) {
             const double step = t - time.back();
             if (!(step > 0)) throw InputError(file, at + ", time_s", "must increase");
+            if (time.size() == 1 && !(step >= min_cycle_dt && step <= max_cycle_dt))
+                throw InputError(file, at + ", time_s",
+                                 "the time step must be in [" + show(min_cycle_dt) + ", " + show(max_cycle_dt) +
+                                     "] s (got " + show(step) + " s)");
             if (time.size() >= 2) {
                 const double dt0 = time[1] - time[0];
                 if (std::abs(step - dt0) > 1e-6 * dt0)
@@ -84,14 +136,18 @@ Cycle Cycle::load(const std::filesystem::path& path) {
         }
         time.push_back(t);
         speed.push_back(units::kmh_to_m_s(v));
+        sample_line.push_back(line_no);
         if (col_grade >= 0) {
-            const double gp = parse_number(cells[static_cast<std::size_t>(col_grade)], file, at + ", grade_pct");
+            const double gp = parse_number(cell(col_grade), dialect, file, at + ", grade_pct");
             if (std::abs(gp) > 30) throw InputError(file, at + ", grade_pct", "must be within ±30 %");
             grade.push_back(std::atan(gp / 100.0));
         }
         if (col_gear >= 0) {
-            const double g = parse_number(cells[static_cast<std::size_t>(col_gear)], file, at + ", gear");
-            if (g < 0 || g != std::floor(g)) throw InputError(file, at + ", gear", "must be a whole number >= 0");
+            const double g = parse_number(cell(col_gear), dialect, file, at + ", gear");
+            if (g < 0 || g > max_cycle_gear || g != std::floor(g))
+                throw InputError(file, at + ", gear",
+                                 "must be a whole number in [0, " + std::to_string(max_cycle_gear) + "] (got " +
+                                     cell(col_gear) + ")");
             gear.push_back(static_cast<int>(g));
         }
         if (speed.size() >= 2 && time.size() >= 2) {
@@ -104,16 +160,44 @@ Cycle Cycle::load(const std::filesystem::path& path) {
     }
     if (time.size() < 2) throw InputError(file, "(data)", "needs at least two samples");
     auto c = from_speeds(path.stem().string(), time[1] - time[0], std::move(speed), std::move(grade), std::move(gear));
+    c.file = file;
+    c.line = std::move(sample_line);
     return c;
+}
+
+void check_gears(const Cycle& cycle, int gear_count) {
+    for (std::size_t i = 0; i < cycle.gear.size(); ++i) {
+        if (cycle.gear[i] <= gear_count) continue;
+        const std::string where = cycle.file.empty() ? cycle.name : cycle.file;
+        const std::string at = i < cycle.line.size() ? "line " + std::to_string(cycle.line[i]) + ", gear"
+                                                     : "gear[" + std::to_string(i) + "]";
+        throw InputError(where, at,
+                         "names gear " + std::to_string(cycle.gear[i]) + ", the gearbox has " +
+                             std::to_string(gear_count) + " gears");
+    }
 }
 
 Cycle Cycle::from_speeds(std::string name, double dt, std::vector<double> speed_m_s, std::vector<double> grade_rad,
                          std::vector<int> gear) {
-    if (!(dt > 0) || !std::isfinite(dt)) throw InputError(name, "dt", "must be > 0");
+    if (!(dt >= min_cycle_dt && dt <= max_cycle_dt))
+        throw InputError(name, "dt", "must be in [" + show(min_cycle_dt) + ", " + show(max_cycle_dt) + "] s (got " +
+                                         show(dt) + ")");
     if (speed_m_s.size() < 2) throw InputError(name, "speed", "needs at least two samples");
-    for (std::size_t i = 0; i < speed_m_s.size(); ++i)
+    const double max_speed = units::kmh_to_m_s(max_cycle_speed_kmh);
+    for (std::size_t i = 0; i < speed_m_s.size(); ++i) {
         if (!std::isfinite(speed_m_s[i]) || speed_m_s[i] < 0)
             throw InputError(name, "speed[" + std::to_string(i) + "]", "must be finite and >= 0");
+        if (speed_m_s[i] > max_speed)
+            throw InputError(name, "speed[" + std::to_string(i) + "]",
+                             "must be <= " + show(max_speed) + " m/s (" + show(max_cycle_speed_kmh) + " km/h)");
+    }
+    for (std::size_t i = 0; i < grade_rad.size(); ++i)
+        if (!(std::abs(grade_rad[i]) <= std::atan(0.3)))
+            throw InputError(name, "grade[" + std::to_string(i) + "]", "must be finite and within ±0.2915 rad (±30 %)");
+    for (std::size_t i = 0; i < gear.size(); ++i)
+        if (gear[i] < 0 || gear[i] > max_cycle_gear)
+            throw InputError(name, "gear[" + std::to_string(i) + "]",
+                             "must be in [0, " + std::to_string(max_cycle_gear) + "]");
     if (grade_rad.empty()) grade_rad.assign(speed_m_s.size(), 0.0);
     if (grade_rad.size() != speed_m_s.size()) throw InputError(name, "grade", "must have one value per sample");
     if (!gear.empty() && gear.size() != speed_m_s.size()) throw InputError(name, "gear", "must have one value per sample");

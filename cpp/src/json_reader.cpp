@@ -1,27 +1,84 @@
 #include "json_reader.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
-#include <sstream>
+#include <iterator>
+#include <system_error>
 
 namespace hev::io {
 
 namespace {
 const std::set<std::string> free_text = {"name", "description", "provenance", "notes"};
 
-std::string show(double v) {
-    std::ostringstream s;
-    s << v;
-    return s.str();
-}
+std::string index(const std::string& key, std::size_t i) { return key + "[" + std::to_string(i) + "]"; }
 }  // namespace
 
+std::string show(double v) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.10g", v);
+    return buf;
+}
+
+bool Range::contains(double v) const {
+    const bool above = lo_open ? v > lo : v >= lo;
+    const bool below = hi_open ? v < hi : v <= hi;
+    return above && below;  // false for NaN
+}
+
+std::string Range::text() const {
+    return std::string(lo_open ? "(" : "[") + show(lo) + ", " + show(hi) + (hi_open ? ")" : "]");
+}
+
+std::string Range::rule(double v) const {
+    // The side that is broken first, then the whole range: "must be > 0 (range (0, 100000]; got -5)".
+    const bool low = lo_open ? !(v > lo) : !(v >= lo);
+    const std::string side = low ? std::string(lo_open ? "> " : ">= ") + show(lo)
+                                 : std::string(hi_open ? "< " : "<= ") + show(hi);
+    std::string r = "must be " + side + " (range " + text() + "; got " + show(v) + ")";
+    // Below 150 K nothing in a car works; such a value is almost always a Celsius reading.
+    if (kelvin && v > -100 && v < 150)
+        r += "; this looks like degrees Celsius, the key is in kelvin (K = °C + 273.15)";
+    return r;
+}
+
+std::string read_text_file(const std::filesystem::path& path) {
+    const std::string file = path.string();
+    std::error_code ec;
+    const auto status = std::filesystem::status(path, ec);
+    if (ec || !std::filesystem::exists(status)) throw InputError(file, "(file)", "cannot be opened (no such file)");
+    if (std::filesystem::is_directory(status)) throw InputError(file, "(file)", "is a directory, not a file");
+    // A FIFO or a device could block or never end.
+    if (!std::filesystem::is_regular_file(status)) throw InputError(file, "(file)", "is not a regular file");
+    std::ifstream in(path, std::ios::binary);
+    if (!in) throw InputError(file, "(file)", "cannot be opened (unreadable)");
+    std::string bytes;
+    try {
+        bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+    } catch (const std::exception& e) {
+        throw InputError(file, "(file)", std::string("cannot be read: ") + e.what());
+    }
+    if (in.bad()) throw InputError(file, "(file)", "cannot be read");
+    const std::size_t bad = first_invalid_utf8(bytes);
+    if (bad != std::string::npos) {
+        const auto line_start = bytes.rfind('\n', bad == 0 ? 0 : bad - 1);
+        const auto line = 1 + std::count(bytes.begin(), bytes.begin() + static_cast<std::ptrdiff_t>(bad), '\n');
+        const auto column = bad - (line_start == std::string::npos || bad == 0 ? 0 : line_start + 1) + 1;
+        throw InputError(file, "line " + std::to_string(line) + ", byte " + std::to_string(column),
+                         "is not valid UTF-8 (byte " + escape_invalid_utf8(bytes.substr(bad, 1)) +
+                             "); save the file as UTF-8");
+    }
+    // Spreadsheets and some editors write a byte-order mark; it carries no data.
+    if (bytes.rfind("\xEF\xBB\xBF", 0) == 0) bytes.erase(0, 3);
+    return bytes;
+}
+
 JsonReader JsonReader::open(const std::filesystem::path& path) {
-    std::ifstream in(path);
-    if (!in) throw InputError(path.string(), "(file)", "cannot be opened (missing or unreadable)");
+    const std::string bytes = read_text_file(path);
     auto doc = std::make_shared<nlohmann::json>();
     try {
-        in >> *doc;
+        *doc = nlohmann::json::parse(bytes);
     } catch (const nlohmann::json::exception& e) {
         throw InputError(path.string(), "(file)", std::string("is not valid JSON: ") + e.what());
     }
@@ -49,7 +106,7 @@ const nlohmann::json& JsonReader::node(const std::string& key) const {
 void JsonReader::expect_format(const std::string& format, int version) {
     const std::string got = text("format");
     if (got != format) fail("format", "must be \"" + format + "\" (got \"" + got + "\")");
-    const int v = integer("format_version", 1);
+    const int v = integer_in("format_version", 1, 1000000);
     if (v != version)
         fail("format_version", "must be " + std::to_string(version) + " (got " + std::to_string(v) + ")");
 }
@@ -68,29 +125,19 @@ double JsonReader::number(const std::string& key) const {
     return v;
 }
 
-double JsonReader::positive(const std::string& key) const {
+double JsonReader::in_range(const std::string& key, const Range& range) const {
     const double v = number(key);
-    if (!(v > 0)) fail(key, "must be > 0 (got " + show(v) + ")");
+    if (!range.contains(v)) fail(key, range.rule(v));
     return v;
 }
 
-double JsonReader::non_negative(const std::string& key) const {
-    const double v = number(key);
-    if (!(v >= 0)) fail(key, "must be >= 0 (got " + show(v) + ")");
-    return v;
-}
-
-double JsonReader::fraction(const std::string& key) const {
-    const double v = number(key);
-    if (!(v > 0 && v <= 1)) fail(key, "must be in (0, 1] (got " + show(v) + ")");
-    return v;
-}
-
-int JsonReader::integer(const std::string& key, int min_value) const {
+int JsonReader::integer_in(const std::string& key, int lo, int hi) const {
     const auto& n = node(key);
-    if (!n.is_number_integer()) fail(key, "must be an integer");
-    const auto v = n.get<long long>();
-    if (v < min_value) fail(key, "must be >= " + std::to_string(min_value) + " (got " + std::to_string(v) + ")");
+    if (!n.is_number()) fail(key, "must be a whole number");
+    // Compared as a double before any conversion, so that 1e9 or 1e300 cannot overflow an int.
+    const double v = n.get<double>();
+    if (!std::isfinite(v) || v != std::floor(v)) fail(key, "must be a whole number (got " + n.dump() + ")");
+    if (v < lo || v > hi) fail(key, Range::closed(lo, hi).rule(v));
     return static_cast<int>(v);
 }
 
@@ -116,31 +163,33 @@ std::string JsonReader::choice(const std::string& key, const std::vector<std::st
     fail(key, "must be one of " + list + " (got \"" + v + "\")");
 }
 
-std::vector<double> JsonReader::vector(const std::string& key) const {
+double JsonReader::element(const nlohmann::json& e, const std::string& at, const Range& range) const {
+    // JSON has no NaN; files written by tools often carry null or the string "NaN" instead.
+    if (!e.is_number()) fail(at, "must be a finite number (got " + e.dump() + ")");
+    const double v = e.get<double>();
+    if (!std::isfinite(v)) fail(at, "must be finite");
+    if (!range.contains(v)) fail(at, range.rule(v));
+    return v;
+}
+
+std::vector<double> JsonReader::vector_in(const std::string& key, const Range& range) const {
     const auto& n = node(key);
     if (!n.is_array()) fail(key, "must be an array of numbers");
     std::vector<double> out;
     out.reserve(n.size());
-    for (std::size_t i = 0; i < n.size(); ++i) {
-        const auto& e = n[i];
-        const std::string at = key + "[" + std::to_string(i) + "]";
-        // JSON has no NaN; files written by tools often carry null or the string "NaN" instead.
-        if (!e.is_number()) fail(at, "must be a finite number (got " + e.dump() + ")");
-        const double v = e.get<double>();
-        if (!std::isfinite(v)) fail(at, "must be finite");
-        out.push_back(v);
-    }
+    for (std::size_t i = 0; i < n.size(); ++i) out.push_back(element(n[i], index(key, i), range));
     return out;
 }
 
-std::vector<double> JsonReader::vector(const std::string& key, std::size_t n) const {
-    auto v = vector(key);
-    if (v.size() != n)
-        fail(key, "must have " + std::to_string(n) + " values (got " + std::to_string(v.size()) + ")");
-    return v;
+std::vector<double> JsonReader::vector_in(const std::string& key, std::size_t n, const Range& range) const {
+    const auto& node_n = node(key);
+    if (node_n.is_array() && node_n.size() != n)
+        fail(key, "must have " + std::to_string(n) + " values (got " + std::to_string(node_n.size()) + ")");
+    return vector_in(key, range);
 }
 
-std::vector<double> JsonReader::matrix(const std::string& key, std::size_t rows, std::size_t cols) const {
+std::vector<double> JsonReader::matrix_in(const std::string& key, std::size_t rows, std::size_t cols,
+                                          const Range& range) const {
     const auto& n = node(key);
     if (!n.is_array()) fail(key, "must be an array of rows");
     if (n.size() != rows)
@@ -149,28 +198,20 @@ std::vector<double> JsonReader::matrix(const std::string& key, std::size_t rows,
     out.reserve(rows * cols);
     for (std::size_t i = 0; i < rows; ++i) {
         const auto& row = n[i];
-        const std::string at = key + "[" + std::to_string(i) + "]";
+        const std::string at = index(key, i);
         if (!row.is_array() || row.size() != cols)
             fail(at, "must be a row of " + std::to_string(cols) + " numbers (ragged table)");
-        for (std::size_t j = 0; j < cols; ++j) {
-            const auto& e = row[j];
-            const std::string atj = at + "[" + std::to_string(j) + "]";
-            if (!e.is_number()) fail(atj, "must be a finite number (got " + e.dump() + ")");
-            const double v = e.get<double>();
-            if (!std::isfinite(v)) fail(atj, "must be finite");
-            out.push_back(v);
-        }
+        for (std::size_t j = 0; j < cols; ++j) out.push_back(element(row[j], index(at, j), range));
     }
     return out;
 }
 
-Axis JsonReader::axis(const std::string& key, double scale) const {
-    auto v = vector(key);
+Axis JsonReader::axis_in(const std::string& key, const Range& range, double scale) const {
+    auto v = vector_in(key, range);
     if (v.size() < 2) fail(key, "needs at least 2 points");
     for (std::size_t i = 1; i < v.size(); ++i)
         if (!(v[i] > v[i - 1]))
-            fail(key + "[" + std::to_string(i) + "]", "must be strictly increasing (" + show(v[i - 1]) +
-                                                          " then " + show(v[i]) + ")");
+            fail(index(key, i), "must be strictly increasing (" + show(v[i - 1]) + " then " + show(v[i]) + ")");
     for (double& x : v) x *= scale;
     return Axis(std::move(v), file_ + ": " + field(key));
 }
@@ -186,10 +227,15 @@ std::filesystem::path JsonReader::path(const std::string& key) const {
     return p.is_absolute() ? p : std::filesystem::path(file_).parent_path() / p;
 }
 
+void JsonReader::check_each(const std::string& key, const std::vector<double>& v, const Range& range) const {
+    for (std::size_t i = 0; i < v.size(); ++i)
+        if (!range.contains(v[i])) fail(index(key, i), range.rule(v[i]));
+}
+
 void JsonReader::check_each(const std::string& key, const std::vector<double>& v,
                             const std::function<bool(double)>& ok, const std::string& rule) const {
     for (std::size_t i = 0; i < v.size(); ++i)
-        if (!ok(v[i])) fail(key + "[" + std::to_string(i) + "]", rule + " (got " + show(v[i]) + ")");
+        if (!ok(v[i])) fail(index(key, i), rule + " (got " + show(v[i]) + ")");
 }
 
 }  // namespace hev::io

@@ -1,34 +1,41 @@
 #include "vehicle_reader.hpp"
 
+#include <string>
+
 #include "hev/units.hpp"
 
 namespace hev::io {
 
+void read_body(const JsonReader& r, Body& body) {
+    body.mass_kg = r.in_range("mass_kg", vehicle_range::mass_kg);
+    body.cw_a_m2 = r.in_range("cw_a_m2", vehicle_range::cw_a_m2);
+    body.rolling_resistance = r.in_range("rolling_resistance", vehicle_range::rolling_resistance);
+    body.air_density = r.in_range("air_density_kg_per_m3", vehicle_range::air_density_kg_per_m3);
+}
+
 ConventionalCar read_drivetrain(const JsonReader& r, const std::filesystem::path& path) {
     ConventionalCar c;
     c.name = r.has("name") ? r.text("name") : path.stem().string();
-    c.body.mass_kg = r.positive("mass_kg");
-    c.body.cw_a_m2 = r.positive("cw_a_m2");
-    c.body.rolling_resistance = r.non_negative("rolling_resistance");
-    c.body.air_density = r.positive("air_density_kg_per_m3");
+    read_body(r, c.body);
     c.engine = load_component<Engine>(r, "engine");
     c.gearbox = load_component<Gearbox>(r, "gearbox");
     c.wheel = load_component<Wheel>(r, "wheel");
-    c.wheel_count = r.integer("wheel_count", 1);
-    c.final_drive_ratio = r.positive("final_drive_ratio");
-    c.final_drive_efficiency = r.fraction("final_drive_efficiency");
-    c.auxiliary_power = r.non_negative("auxiliary_power_w");
+    c.wheel_count = r.integer_in("wheel_count", 1, vehicle_range::max_wheels);
+    c.final_drive_ratio = r.in_range("final_drive_ratio", vehicle_range::final_drive_ratio);
+    c.final_drive_efficiency = r.in_range("final_drive_efficiency", vehicle_range::final_drive_efficiency);
+    c.auxiliary_power = r.in_range("auxiliary_power_w", vehicle_range::auxiliary_power_w);
     c.stop_start = r.has("stop_start") ? r.boolean("stop_start") : false;
     const auto s = r.object("shift_schedule");
-    c.shift.min_engine_speed = units::rpm_to_rad_s(s.positive("min_engine_speed_rpm"));
-    c.shift.max_load_fraction = s.fraction("max_load_fraction");
+    c.shift.min_engine_speed = units::rpm_to_rad_s(s.in_range("min_engine_speed_rpm", vehicle_range::engine_speed_rpm));
+    c.shift.max_load_fraction = s.in_range("max_load_fraction", Range::left_open(0, 1));
     s.finish();
     const auto l = r.object("launch");
-    c.clutch_engage_speed = units::rpm_to_rad_s(l.positive("clutch_engage_speed_rpm"));
-    if (c.clutch_engage_speed < c.engine.idle_speed)
-        l.fail("clutch_engage_speed_rpm", "must be at or above the engine's idle speed");
+    c.clutch_engage_speed = units::rpm_to_rad_s(l.in_range("clutch_engage_speed_rpm", vehicle_range::engine_speed_rpm));
+    if (c.clutch_engage_speed < c.engine.idle_speed || c.clutch_engage_speed > c.engine.max_speed())
+        l.fail("clutch_engage_speed_rpm", "must lie within the engine's speed range, from its idle speed up");
     l.finish();
-    c.fuel_cutoff_min_speed = units::rpm_to_rad_s(r.non_negative("fuel_cutoff_min_speed_rpm"));
+    c.fuel_cutoff_min_speed =
+        units::rpm_to_rad_s(r.in_range("fuel_cutoff_min_speed_rpm", vehicle_range::engine_speed_rpm));
     // Gearbox output and final drive always turn with the wheels: lumped into M_eq.
     const double radius = c.wheel.dynamic_radius;
     c.body.wheel_inertia_mass =
@@ -42,23 +49,38 @@ Battery read_battery(const JsonReader& r) {
     const auto cell_path = b.path("cell");
     if (!std::filesystem::exists(cell_path)) b.fail("cell", "refers to a file that does not exist: " + cell_path.string());
     PackLayout l;
-    l.series = b.integer("cells_in_series", 1);
-    l.parallel = b.integer("strings_in_parallel", 1);
-    l.soc_min = b.fraction("soc_min");
-    l.soc_max = b.fraction("soc_max");
+    l.series = b.integer_in("cells_in_series", 1, 10000);
+    l.parallel = b.integer_in("strings_in_parallel", 1, 10000);
+    l.soc_min = b.in_range("soc_min", Range::right_open(0, 1));
+    l.soc_max = b.in_range("soc_max", Range::left_open(0, 1));
     if (!(l.soc_min < l.soc_max)) b.fail("soc_max", "must be above soc_min");
-    l.soc_derating_band = b.non_negative("soc_derating_band");
-    l.temperature_max_k = b.positive("temperature_max_k");
-    l.temperature_derating_k = b.non_negative("temperature_derating_band_k");
-    l.fan_on_temperature_k = b.positive("fan_on_temperature_k");
-    l.fan_conductance_w_per_k = b.non_negative("fan_conductance_w_per_k");
-    l.passive_conductance_w_per_k = b.non_negative("passive_conductance_w_per_k");
+    l.soc_derating_band = b.in_range("soc_derating_band", Range::closed(0, 0.5));
+    l.temperature_max_k = b.in_range("temperature_max_k", Range::kelvin_closed(250, 400));
+    l.temperature_derating_k = b.in_range("temperature_derating_band_k", Range::closed(0, 100));
+    l.fan_on_temperature_k = b.in_range("fan_on_temperature_k", Range::kelvin_closed(200, 400));
+    l.fan_conductance_w_per_k = b.in_range("fan_conductance_w_per_k", Range::closed(0, 10000));
+    l.passive_conductance_w_per_k = b.in_range("passive_conductance_w_per_k", Range::closed(0, 10000));
     b.finish();
     try {
         return Battery(Cell::load(cell_path), l);
     } catch (const InputError& e) {
         b.fail("(layout)", e.what());
     }
+}
+
+double read_soc_start(const JsonReader& r, const Battery& battery) {
+    const double soc = r.in_range("soc_start", vehicle_range::soc_start);
+    const auto& l = battery.layout();
+    if (soc < l.soc_min || soc > l.soc_max) r.fail("soc_start", "must lie within battery.soc_min..soc_max");
+    return soc;
+}
+
+bool read_plug_in(const JsonReader& r, const Battery& battery) {
+    const bool plug_in = r.boolean("plug_in");
+    if (plug_in && battery.nominal_energy_j() < 3.0 * 3.6e6)
+        r.fail("plug_in", "needs a battery of at least 3 kWh nominal (this one holds " +
+                              show(battery.nominal_energy_j() / 3.6e6) + " kWh)");
+    return plug_in;
 }
 
 }  // namespace hev::io

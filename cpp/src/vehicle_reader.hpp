@@ -17,10 +17,35 @@ Component load_component(const JsonReader& r, const std::string& key) {
     return Component::load(p);
 }
 
+/// The physical ranges of the vehicle file's keys that every architecture shares
+/// (docs/file-formats.md lists the same numbers).
+namespace vehicle_range {
+inline const Range mass_kg = Range::left_open(0, 100000);
+inline const Range cw_a_m2 = Range::left_open(0, 20);
+inline const Range rolling_resistance = Range::closed(0, 0.1);
+inline const Range air_density_kg_per_m3 = Range::closed(0.5, 2);
+inline constexpr int max_wheels = 64;
+inline const Range final_drive_ratio = Range::left_open(0, 30);
+inline const Range final_drive_efficiency = Range::closed(0.5, 1);
+inline const Range auxiliary_power_w = Range::closed(0, 50000);
+inline const Range engine_speed_rpm = Range::closed(0, 30000);
+inline const Range soc_start = Range::closed(0, 1);
+inline const Range regenerative_braking_share = Range::left_open(0, 1);
+}  // namespace vehicle_range
+
+/// Mass, drag, rolling resistance and air density into `body` (wheel inertia not yet).
+void read_body(const JsonReader& r, Body& body);
+
 /// Body, wheels, engine, gearbox, final drive, auxiliaries and driver settings.
 ConventionalCar read_drivetrain(const JsonReader& r, const std::filesystem::path& path);
 
 /// The `battery` object: cell file, layout, SOC window, thermal and derating settings.
 Battery read_battery(const JsonReader& r);
+
+/// `soc_start`, within [0, 1] and the battery's SOC window.
+double read_soc_start(const JsonReader& r, const Battery& battery);
+
+/// `plug_in`: a plug-in car must store enough to drive on electricity, at least 3 kWh nominal.
+bool read_plug_in(const JsonReader& r, const Battery& battery);
 
 }  // namespace hev::io

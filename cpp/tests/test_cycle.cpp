@@ -4,6 +4,7 @@
 
 #include "hev/cycle.hpp"
 #include "hev/errors.hpp"
+#include "hev/powertrains/conventional.hpp"
 #include "hev/units.hpp"
 #include <algorithm>
 #include <cmath>
@@ -52,6 +53,46 @@ TEST_CASE("bad cycle files name the file, the line and the rule") {
     fails("grade.csv", "time_s,speed_kmh,grade_pct\n0,0,0\n1,1,45\n", "within ±30 %");
     CHECK_THROWS_WITH_AS(Cycle::load(test::temp_dir() / "missing.csv"), doctest::Contains("cannot be opened"),
                          InputError);
+}
+
+TEST_CASE("spreadsheet exports: a byte-order mark, ';' as separator, a decimal comma") {
+    const auto bom = Cycle::load(test::write_file("cyc_bom.csv", "\xEF\xBB\xBFtime_s,speed_kmh\n0,0\n1,3.6\n"));
+    CHECK(bom.speed[1] == Approx(1.0));
+    const auto semi = Cycle::load(test::write_file("cyc_semi.csv", "time_s;speed_kmh;grade_pct\r\n0;0;0\r\n0,5;1,8;2,5\r\n"));
+    CHECK(semi.dt == Approx(0.5));
+    CHECK(semi.speed[1] == Approx(0.5));
+    CHECK(semi.grade[1] == Approx(std::atan(0.025)));
+    const auto amb = test::write_file("cyc_amb.csv", "time_s;speed_kmh\n0;0\n1;1.234,5\n");
+    CHECK_THROWS_WITH_AS(Cycle::load(amb), doctest::Contains((amb.string() + ": line 3, speed_kmh: is ambiguous").c_str()),
+                         InputError);
+    const auto mixed = test::write_file("cyc_mixed.csv", "time_s;speed_kmh,gear\n0;0\n");
+    CHECK_THROWS_WITH_AS(Cycle::load(mixed), doctest::Contains("mixes , and ;"), InputError);
+}
+
+TEST_CASE("cycle ranges: time step, speed, gear; a directory and bytes that are not UTF-8") {
+    auto fails = [](const std::string& name, const std::string& text, const std::string& rule) {
+        const auto p = test::write_file(name, text);
+        CHECK_THROWS_WITH_AS(Cycle::load(p), doctest::Contains((p.string() + ": " + rule).c_str()), InputError);
+    };
+    fails("cyc_dt.csv", "time_s,speed_kmh\n0,0\n1000000,0\n", "line 3, time_s: the time step must be in [0.001, 10] s");
+    fails("cyc_fast.csv", "time_s,speed_kmh\n0,600\n1,600\n", "line 2, speed_kmh: must be <= 500");
+    fails("cyc_gear.csv", "time_s,speed_kmh,gear\n0,0,0\n1,1,31\n", "line 3, gear: must be a whole number in [0, 30]");
+    fails("cyc_utf8.csv", "time_s,speed_kmh\n0,0\n1,\xFF\n", "line 3, byte 3: is not valid UTF-8 (byte \\xFF)");
+    const auto dir = test::temp_dir() / "cyc_dir.csv";
+    std::filesystem::create_directories(dir);
+    CHECK_THROWS_WITH_AS(Cycle::load(dir), doctest::Contains("is a directory, not a file"), InputError);
+    CHECK_THROWS_WITH_AS(Cycle::from_speeds("a", 1e6, {0, 1}), doctest::Contains("a: dt: must be in [0.001, 10] s"),
+                         InputError);
+}
+
+TEST_CASE("a gear the gearbox does not have is an error naming the cycle file, the line and the gear count") {
+    const auto p = test::write_file("cyc_gear99.csv", "time_s,speed_kmh,gear\n0,0,0\n1,3.6,1\n2,7.2,7\n");
+    const auto c = Cycle::load(p);
+    CHECK_NOTHROW(check_gears(c, 7));
+    CHECK_THROWS_WITH_AS(check_gears(c, 6), (p.string() + ": line 4, gear: names gear 7, the gearbox has 6 gears").c_str(),
+                         InputError);
+    const auto car = ConventionalCar::load(test::source("maps/vehicles/conventional-ci.json"));
+    CHECK_THROWS_WITH_AS(ConventionalProblem(car, c), doctest::Contains("the gearbox has 6 gears"), InputError);
 }
 
 namespace {

@@ -1,5 +1,7 @@
 #pragma once
 // Driving cycle [3.1.6], SPEC §2.6: CSV `time_s,speed_kmh[,grade_pct][,gear]`, uniform step.
+// Separated by `,` or (spreadsheet exports) `;`, where a decimal comma is accepted too; UTF-8,
+// with or without a byte-order mark.
 //
 // A step k runs from sample k to k + 1; its speed is the mean of the two samples and its
 // acceleration their difference over dt (SPEC §1).
@@ -22,6 +24,8 @@ struct Cycle {
     std::vector<double> speed;       ///< per sample [m/s]
     std::vector<double> grade;       ///< per sample, road angle [rad] (all zero when absent)
     std::vector<int> gear;           ///< per sample, prescribed gear from 1, 0 = free; empty when absent
+    std::string file;                ///< the CSV it was read from (named in errors); empty when built
+    std::vector<int> line;           ///< per sample, its line in `file`; empty when built
 
     int samples() const { return static_cast<int>(speed.size()); }
     int steps() const { return samples() - 1; }
@@ -34,6 +38,18 @@ struct Cycle {
 
 /// Largest acceleration magnitude a car can follow [m/s²]; steeper steps are input errors.
 inline constexpr double max_cycle_acceleration = 10.0;
+/// Range of the time step [s]: 1 kHz bench data up to one sample every 10 s.
+inline constexpr double min_cycle_dt = 0.001, max_cycle_dt = 10.0;
+/// Latest time a cycle file may name [s] (about 116 days).
+inline constexpr double max_cycle_time_s = 1e7;
+/// Highest cycle speed [km/h].
+inline constexpr double max_cycle_speed_kmh = 500.0;
+/// Highest gear a cycle's gear column may name before the gearbox is known.
+inline constexpr int max_cycle_gear = 30;
+
+/// Throws InputError when the cycle's gear column names a gear above `gear_count`, naming the
+/// cycle file, the line and the gearbox's gear count (a prescribed gear is never clamped).
+void check_gears(const Cycle& cycle, int gear_count);
 
 /// How an achieved cycle departs from its reference (SPEC §6.5); all ≥ 0, periods > 0.
 struct AchievedCycleOptions {

@@ -11,28 +11,27 @@ namespace hev {
 
 Cell Cell::load(const std::filesystem::path& path) {
     auto r = io::JsonReader::open(path);
+    // Physical ranges per cell: docs/file-formats.md lists the same numbers.
+    using io::Range;
     r.expect_format("hevcpp-cell", 1);
     Cell c;
     c.name = r.has("name") ? r.text("name") : path.stem().string();
-    c.capacity_c = units::ah_to_coulomb(r.positive("capacity_ah"));
-    c.nominal_voltage = r.positive("nominal_voltage_v");
-    c.mass_kg = r.positive("mass_kg");
-    c.specific_heat = r.positive("specific_heat_j_per_kg_k");
-    c.max_discharge_power = r.positive("max_discharge_power_w");
-    c.max_charge_power = r.positive("max_charge_power_w");
-    const Axis soc = r.axis("soc");
-    if (soc.front() < 0 || soc.back() > 1) r.fail("soc", "must lie within [0, 1]");
-    const Axis temp = r.axis("temperature_k");
+    c.capacity_c = units::ah_to_coulomb(r.in_range("capacity_ah", Range::left_open(0, 1000)));
+    c.nominal_voltage = r.in_range("nominal_voltage_v", Range::closed(0.5, 60));
+    c.mass_kg = r.in_range("mass_kg", Range::left_open(0, 100));
+    c.specific_heat = r.in_range("specific_heat_j_per_kg_k", Range::closed(100, 5000));
+    c.max_discharge_power = r.in_range("max_discharge_power_w", Range::left_open(0, 100000));
+    c.max_charge_power = r.in_range("max_charge_power_w", Range::left_open(0, 100000));
+    const Axis soc = r.axis_in("soc", Range::closed(0, 1));
+    const Axis temp = r.axis_in("temperature_k", Range::kelvin_closed(200, 400));
     const auto nt = static_cast<std::size_t>(temp.size()), ns = static_cast<std::size_t>(soc.size());
-    auto table = [&](const std::string& key) {
-        auto v = r.matrix(key, nt, ns);
-        r.check_each(key, v, [](double x) { return x > 0; }, "must be > 0 (flattened index)");
-        return Table2D(temp, soc, std::move(v), r.file() + ": " + key);
+    auto table = [&](const std::string& key, const Range& range) {
+        return Table2D(temp, soc, r.matrix_in(key, nt, ns, range), r.file() + ": " + key);
     };
-    c.ocv = table("ocv_v");
-    c.r_ohm = table("r_ohm_ohm");
-    c.r_ct = table("r_ct_ohm");
-    c.c_dl = table("c_dl_f");
+    c.ocv = table("ocv_v", Range::closed(0.5, 60));
+    c.r_ohm = table("r_ohm_ohm", Range::left_open(0, 10));
+    c.r_ct = table("r_ct_ohm", Range::left_open(0, 10));
+    c.c_dl = table("c_dl_f", Range::left_open(0, 1e7));
     r.finish();
     return c;
 }

@@ -10,58 +10,65 @@
 namespace hev {
 
 namespace {
-// A torque-like quantity may come as N·m or as BMEP [bar]; exactly one of the two keys.
-std::vector<double> torque_values(const io::JsonReader& r, const std::string& nm_key,
-                                  const std::string& bar_key, std::size_t n, double vd) {
+// Physical ranges of the engine file (docs/file-formats.md lists the same numbers): wide enough
+// for any passenger car, truck or bench engine, narrow enough to catch a wrong unit.
+const io::Range speed_range = io::Range::closed(0, 30000);         // rpm
+const io::Range torque_range = io::Range::closed(-10000, 10000);   // N·m
+const io::Range bmep_range = io::Range::closed(-50, 50);           // bar
+const io::Range temperature_range = io::Range::kelvin_closed(200, 450);
+
+// A torque-like quantity may come as N·m or as BMEP [bar]; exactly one of the two keys. The
+// ranges apply to the file's values, in the file's unit.
+std::vector<double> torque_values(const io::JsonReader& r, const std::string& nm_key, const io::Range& nm_range,
+                                  const std::string& bar_key, const io::Range& bar_range, std::size_t n, double vd) {
     const bool nm = r.has(nm_key), bar = r.has(bar_key);
     if (nm == bar) r.fail(nm_key, "give exactly one of " + nm_key + " and " + bar_key);
-    if (nm) return r.vector(nm_key, n);
-    auto v = r.vector(bar_key, n);
+    if (nm) return r.vector_in(nm_key, n, nm_range);
+    auto v = r.vector_in(bar_key, n, bar_range);
     for (double& x : v) x = units::bmep_to_torque(units::bar_to_pa(x), vd);
     return v;
 }
 }  // namespace
 
 Engine Engine::load(const std::filesystem::path& path) {
+    using io::Range;
     auto r = io::JsonReader::open(path);
     r.expect_format("hevcpp-engine", 1);
     Engine e;
     e.name = r.has("name") ? r.text("name") : path.stem().string();
     e.fuel_type = r.choice("fuel_type", {"diesel", "gasoline"}) == "diesel" ? FuelType::diesel : FuelType::gasoline;
-    e.lhv_j_per_kg = units::mj_to_j(r.positive("fuel_lhv_mj_per_kg"));
-    e.density_kg_per_m3 = r.positive("fuel_density_kg_per_l") * 1e3;
-    e.displacement_m3 = units::litre_to_m3(r.positive("displacement_l"));
-    e.inertia = r.non_negative("inertia_kg_m2");
+    e.lhv_j_per_kg = units::mj_to_j(r.in_range("fuel_lhv_mj_per_kg", Range::closed(10, 150)));
+    e.density_kg_per_m3 = r.in_range("fuel_density_kg_per_l", Range::closed(0.01, 1.5)) * 1e3;
+    e.displacement_m3 = units::litre_to_m3(r.in_range("displacement_l", Range::left_open(0, 30)));
+    e.inertia = r.in_range("inertia_kg_m2", Range::closed(0, 50));
 
-    const Axis speed = r.axis("speed_rpm", units::rpm_to_rad_s(1.0));
+    const Axis speed = r.axis_in("speed_rpm", speed_range, units::rpm_to_rad_s(1.0));
     const auto ns = static_cast<std::size_t>(speed.size());
     Axis torque;
     if (r.has("torque_nm") == r.has("bmep_bar")) r.fail("torque_nm", "give exactly one of torque_nm and bmep_bar");
     if (r.has("torque_nm")) {
-        torque = r.axis("torque_nm");
+        torque = r.axis_in("torque_nm", torque_range);
     } else {
-        torque = r.axis("bmep_bar", units::bmep_to_torque(units::bar_to_pa(1.0), e.displacement_m3));
+        torque = r.axis_in("bmep_bar", bmep_range, units::bmep_to_torque(units::bar_to_pa(1.0), e.displacement_m3));
     }
     const auto nt = static_cast<std::size_t>(torque.size());
     const std::string where = r.file();
 
-    auto fuel = r.matrix("fuel_g_per_s", ns, nt);
-    r.check_each("fuel_g_per_s", fuel, [](double v) { return v >= 0; }, "must be >= 0 (flattened index)");
+    auto fuel = r.matrix_in("fuel_g_per_s", ns, nt, Range::closed(0, 100));
     for (double& v : fuel) v = units::g_to_kg(v);
     std::vector<double> nox(ns * nt, 0.0);
     if (r.has("nox_mg_per_s")) {
-        nox = r.matrix("nox_mg_per_s", ns, nt);
-        r.check_each("nox_mg_per_s", nox, [](double v) { return v >= 0; }, "must be >= 0 (flattened index)");
+        nox = r.matrix_in("nox_mg_per_s", ns, nt, Range::closed(0, 10000));
         for (double& v : nox) v = units::mg_to_kg(v);
     }
     e.fuel = Table2D(speed, torque, std::move(fuel), where + ": fuel_g_per_s");
     e.nox = Table2D(speed, torque, std::move(nox), where + ": nox_mg_per_s");
     e.fuel_nox = Table2DSet<2>({&e.fuel, &e.nox});
 
-    auto tmax = torque_values(r, "full_load_torque_nm", "full_load_bmep_bar", ns, e.displacement_m3);
-    r.check_each("full_load_torque_nm", tmax, [](double v) { return v > 0; }, "must be > 0");
-    auto tmot = torque_values(r, "motoring_torque_nm", "motoring_bmep_bar", ns, e.displacement_m3);
-    r.check_each("motoring_torque_nm", tmot, [](double v) { return v < 0; }, "must be < 0 (friction torque)");
+    auto tmax = torque_values(r, "full_load_torque_nm", Range::left_open(0, 10000), "full_load_bmep_bar",
+                              Range::left_open(0, 50), ns, e.displacement_m3);
+    auto tmot = torque_values(r, "motoring_torque_nm", Range::right_open(-10000, 0), "motoring_bmep_bar",
+                              Range::right_open(-50, 0), ns, e.displacement_m3);
     if (*std::min_element(tmot.begin(), tmot.end()) < torque.front() ||
         *std::max_element(tmax.begin(), tmax.end()) > torque.back())
         r.fail(r.has("torque_nm") ? "torque_nm" : "bmep_bar",
@@ -69,21 +76,20 @@ Engine Engine::load(const std::filesystem::path& path) {
     e.full_load = Table1D(speed, std::move(tmax), where + ": full_load_torque_nm");
     e.motoring = Table1D(speed, std::move(tmot), where + ": motoring_torque_nm");
 
-    e.idle_speed = units::rpm_to_rad_s(r.positive("idle_speed_rpm"));
+    e.idle_speed = units::rpm_to_rad_s(r.in_range("idle_speed_rpm", Range::closed(100, 5000)));
     if (!speed.contains(e.idle_speed)) r.fail("idle_speed_rpm", "must lie inside speed_rpm");
 
     const auto w = r.object("warmup");
     auto& wu = e.warmup;
-    wu.thermal_capacity_j_per_k = w.positive("thermal_capacity_j_per_k");
-    wu.heat_fraction = w.fraction("heat_fraction");
-    wu.heat_loss_w_per_k = w.non_negative("heat_loss_w_per_k");
-    wu.warm_temperature_k = w.positive("warm_temperature_k");
-    wu.cold_temperature_k = w.positive("cold_temperature_k");
+    wu.thermal_capacity_j_per_k = w.in_range("thermal_capacity_j_per_k", Range::closed(1000, 1e7));
+    wu.heat_fraction = w.in_range("heat_fraction", Range::left_open(0, 1));
+    wu.heat_loss_w_per_k = w.in_range("heat_loss_w_per_k", Range::closed(0, 10000));
+    wu.warm_temperature_k = w.in_range("warm_temperature_k", temperature_range);
+    wu.cold_temperature_k = w.in_range("cold_temperature_k", temperature_range);
     if (!(wu.cold_temperature_k < wu.warm_temperature_k))
         w.fail("cold_temperature_k", "must be below warm_temperature_k");
-    wu.cold_friction_exponent = w.positive("cold_friction_exponent");
-    auto extra = w.vector("cold_friction_torque_nm", ns);
-    w.check_each("cold_friction_torque_nm", extra, [](double v) { return v >= 0; }, "must be >= 0");
+    wu.cold_friction_exponent = w.in_range("cold_friction_exponent", Range::left_open(0, 10));
+    auto extra = w.vector_in("cold_friction_torque_nm", ns, Range::closed(0, 10000));
     wu.cold_friction_torque = Table1D(speed, std::move(extra), where + ": warmup.cold_friction_torque_nm");
     w.finish();
     r.finish();

@@ -8,27 +8,33 @@
 
 namespace hev {
 
+namespace {
+// More than any truck's range-and-splitter box (18 forward gears); the cycle files' gear column
+// has the same bound.
+constexpr std::size_t max_gears = 30;
+}  // namespace
+
 Gearbox Gearbox::load(const std::filesystem::path& path) {
+    // Physical ranges: docs/file-formats.md lists the same numbers.
+    using io::Range;
     auto r = io::JsonReader::open(path);
     r.expect_format("hevcpp-gearbox", 1);
     Gearbox g;
     g.name = r.has("name") ? r.text("name") : path.stem().string();
-    g.ratios = r.vector("ratios");
+    g.ratios = r.vector_in("ratios", Range::left_open(0, 50));
     if (g.ratios.empty()) r.fail("ratios", "needs at least one gear");
-    r.check_each("ratios", g.ratios, [](double v) { return v > 0; }, "must be > 0");
+    if (g.ratios.size() > max_gears) r.fail("ratios", "holds at most " + std::to_string(max_gears) + " gears");
     for (std::size_t i = 1; i < g.ratios.size(); ++i)
         if (!(g.ratios[i] < g.ratios[i - 1]))
             r.fail("ratios[" + std::to_string(i) + "]", "must be below the previous gear's ratio");
-    g.input_inertia = r.non_negative("input_inertia_kg_m2");
-    g.output_inertia = r.non_negative("output_inertia_kg_m2");
-    const auto temps = r.vector("efficiency_temperatures_k", 2);
-    if (!(temps[0] > 0 && temps[0] < temps[1]))
-        r.fail("efficiency_temperatures_k", "must be two temperatures, 0 < θ_1 < θ_2");
+    g.input_inertia = r.in_range("input_inertia_kg_m2", Range::closed(0, 50));
+    g.output_inertia = r.in_range("output_inertia_kg_m2", Range::closed(0, 50));
+    const auto temps = r.vector_in("efficiency_temperatures_k", 2, Range::kelvin_closed(200, 450));
+    if (!(temps[0] < temps[1])) r.fail("efficiency_temperatures_k", "must be two temperatures, θ_1 < θ_2");
     g.theta_1 = temps[0];
     g.theta_2 = temps[1];
-    const Axis speed = r.axis("input_speed_rpm", units::rpm_to_rad_s(1.0));
-    const Axis torque = r.axis("input_torque_nm");
-    if (torque.front() < 0) r.fail("input_torque_nm", "must be >= 0 (negative torque uses |T|)");
+    const Axis speed = r.axis_in("input_speed_rpm", Range::closed(0, 30000), units::rpm_to_rad_s(1.0));
+    const Axis torque = r.axis_in("input_torque_nm", Range::closed(0, 10000));
     const auto ns = static_cast<std::size_t>(speed.size()), nt = static_cast<std::size_t>(torque.size());
 
     const auto& eff = r.node("efficiency");
@@ -38,21 +44,22 @@ Gearbox Gearbox::load(const std::filesystem::path& path) {
         const std::string key = "efficiency[" + std::to_string(k) + "]";
         if (!eff[k].is_array() || eff[k].size() != 2) r.fail(key, "must hold two maps, at θ_1 and θ_2");
         for (std::size_t t = 0; t < 2; ++t) {
-            // Re-wrap the sub-array so that the matrix reader names the exact position.
+            // Re-wrap the sub-array so that the matrix reader names the exact position
+            // efficiency[gear][temperature][speed][torque].
             const std::string slot = "[" + std::to_string(t) + "]";
             nlohmann::json holder = {{slot, eff[k][t]}};
             io::JsonReader sub(r.file(), r.field(key), &holder, nullptr);
-            auto v = sub.matrix(slot, ns, nt);
-            sub.check_each(slot, v, [](double x) { return x > 0 && x <= 1; }, "must be in (0, 1] (flattened index)");
+            auto v = sub.matrix_in(slot, ns, nt, Range::closed(0.01, 1));
             (t == 0 ? g.efficiency_1 : g.efficiency_2).emplace_back(speed, torque, std::move(v), r.file() + ": " + key);
         }
     }
     const auto th = r.object("thermal");
-    g.thermal.thermal_capacity_j_per_k = th.positive("thermal_capacity_j_per_k");
-    g.thermal.engine_conductance_w_per_k = th.non_negative("engine_conductance_w_per_k");
-    g.thermal.body_conductance_w_per_k = th.non_negative("body_conductance_w_per_k");
-    g.thermal.air_conductance_w_per_k = th.positive("air_conductance_w_per_k");
-    g.thermal.air_conductance_per_speed = th.non_negative("air_conductance_per_speed_w_s_per_m_k");
+    g.thermal.thermal_capacity_j_per_k = th.in_range("thermal_capacity_j_per_k", Range::closed(100, 1e7));
+    g.thermal.engine_conductance_w_per_k = th.in_range("engine_conductance_w_per_k", Range::closed(0, 10000));
+    g.thermal.body_conductance_w_per_k = th.in_range("body_conductance_w_per_k", Range::closed(0, 10000));
+    g.thermal.air_conductance_w_per_k = th.in_range("air_conductance_w_per_k", Range::left_open(0, 10000));
+    g.thermal.air_conductance_per_speed =
+        th.in_range("air_conductance_per_speed_w_s_per_m_k", Range::closed(0, 1000));
     th.finish();
     r.finish();
     return g;

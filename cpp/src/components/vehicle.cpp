@@ -12,8 +12,9 @@ Wheel Wheel::load(const std::filesystem::path& path) {
     r.expect_format("hevcpp-wheel", 1);
     Wheel w;
     w.tyre = r.text("tyre");
-    w.dynamic_radius = r.positive("dynamic_radius_m");
-    w.inertia = r.non_negative("inertia_kg_m2");
+    // Physical ranges: docs/file-formats.md lists the same numbers.
+    w.dynamic_radius = r.in_range("dynamic_radius_m", io::Range::closed(0.1, 1.5));
+    w.inertia = r.in_range("inertia_kg_m2", io::Range::closed(0, 50));
     r.finish();
     return w;
 }

@@ -29,6 +29,7 @@ ConventionalProblem::ConventionalProblem(ConventionalCar car, Cycle cycle, SimOp
     : car_(std::move(car)), cycle_(std::move(cycle)), options_(options) {
     if (cycle_.steps() < 1) throw InputError(cycle_.name, "speed", "a cycle needs at least one step");
     build();
+    check_gears(cycle_, car_.gearbox.gears());
 }
 
 std::vector<int> ConventionalProblem::gears() const {

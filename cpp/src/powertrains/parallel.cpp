@@ -13,19 +13,16 @@ ParallelCar ParallelCar::load(const std::filesystem::path& path) {
     auto r = io::JsonReader::open(path);
     r.expect_format("hevcpp-vehicle", 1);
     r.choice("architecture", {"parallel"});
+    // The hybrid's own rule stops the engine at standstill: the key would be ignored.
+    if (r.has("stop_start"))
+        r.fail("stop_start", "is for conventional cars only (a hybrid's engine is off at standstill anyway); remove it");
     ParallelCar c;
     c.drivetrain = io::read_drivetrain(r, path);
     c.machine = io::load_component<Machine>(r, "machine");
     c.battery = io::read_battery(r);
-    c.plug_in = r.boolean("plug_in");
-    // A plug-in car must store enough to drive on electricity: at least 3 kWh nominal.
-    if (c.plug_in && c.battery.nominal_energy_j() < 3.0 * 3.6e6)
-        r.fail("plug_in", "needs a battery of at least 3 kWh nominal (this one holds " +
-                              std::to_string(c.battery.nominal_energy_j() / 3.6e6) + " kWh)");
-    c.soc_start = r.fraction("soc_start");
-    const auto& l = c.battery.layout();
-    if (c.soc_start < l.soc_min || c.soc_start > l.soc_max) r.fail("soc_start", "must lie within battery.soc_min..soc_max");
-    c.regen_share = r.fraction("regenerative_braking_share");
+    c.plug_in = io::read_plug_in(r, c.battery);
+    c.soc_start = io::read_soc_start(r, c.battery);
+    c.regen_share = r.in_range("regenerative_braking_share", io::vehicle_range::regenerative_braking_share);
     r.finish();
     return c;
 }

@@ -81,33 +81,28 @@ SeriesCar SeriesCar::load(const std::filesystem::path& path) {
     auto r = io::JsonReader::open(path);
     r.expect_format("hevcpp-vehicle", 1);
     r.choice("architecture", {"series"});
+    // The hybrid's own rule stops the engine at standstill: the key would be ignored.
+    if (r.has("stop_start"))
+        r.fail("stop_start", "is for conventional cars only (a hybrid's engine is off at standstill anyway); remove it");
+    namespace range = io::vehicle_range;
     SeriesCar c;
     c.name = r.has("name") ? r.text("name") : path.stem().string();
-    c.body.mass_kg = r.positive("mass_kg");
-    c.body.cw_a_m2 = r.positive("cw_a_m2");
-    c.body.rolling_resistance = r.non_negative("rolling_resistance");
-    c.body.air_density = r.positive("air_density_kg_per_m3");
+    io::read_body(r, c.body);
     c.engine = io::load_component<Engine>(r, "engine");
     c.wheel = io::load_component<Wheel>(r, "wheel");
-    c.wheel_count = r.integer("wheel_count", 1);
-    c.final_drive_ratio = r.positive("final_drive_ratio");
-    c.final_drive_efficiency = r.fraction("final_drive_efficiency");
-    c.auxiliary_power = r.non_negative("auxiliary_power_w");
+    c.wheel_count = r.integer_in("wheel_count", 1, range::max_wheels);
+    c.final_drive_ratio = r.in_range("final_drive_ratio", range::final_drive_ratio);
+    c.final_drive_efficiency = r.in_range("final_drive_efficiency", range::final_drive_efficiency);
+    c.auxiliary_power = r.in_range("auxiliary_power_w", range::auxiliary_power_w);
     c.traction = io::load_component<Machine>(r, "traction_machine");
     c.generator = io::load_component<Machine>(r, "generator");
     c.battery = io::read_battery(r);
-    c.plug_in = r.boolean("plug_in");
-    // A plug-in car must store enough to drive on electricity: at least 3 kWh nominal.
-    if (c.plug_in && c.battery.nominal_energy_j() < 3.0 * 3.6e6)
-        r.fail("plug_in", "needs a battery of at least 3 kWh nominal (this one holds " +
-                              std::to_string(c.battery.nominal_energy_j() / 3.6e6) + " kWh)");
-    c.soc_start = r.fraction("soc_start");
-    const auto& l = c.battery.layout();
-    if (c.soc_start < l.soc_min || c.soc_start > l.soc_max) r.fail("soc_start", "must lie within battery.soc_min..soc_max");
-    c.regen_share = r.fraction("regenerative_braking_share");
+    c.plug_in = io::read_plug_in(r, c.battery);
+    c.soc_start = io::read_soc_start(r, c.battery);
+    c.regen_share = r.in_range("regenerative_braking_share", range::regenerative_braking_share);
     auto blend = [&](const std::string& key) -> std::optional<double> {
         if (!r.has(key)) return std::nullopt;
-        const double w = units::rpm_to_rad_s(r.positive(key));
+        const double w = units::rpm_to_rad_s(r.in_range(key, range::engine_speed_rpm));
         if (!(w > c.engine.idle_speed) || w > std::min(c.engine.max_speed(), c.generator.max_speed()))
             r.fail(key, "must lie above the engine's idle speed and within the engine's and the generator's speed range");
         return w;

@@ -38,6 +38,31 @@ auto find(P& p, const std::string& name) -> decltype(&p.tlm.c1) {
     }
     return nullptr;
 }
+
+/// Most candidates a law may scan per step: each costs a model evaluation on every step, and
+/// 1001 already resolves a machine's torque range to 0.1 %.
+constexpr int max_candidates = 1001;
+
+/// The physical range of each parameter in a parameter file (docs/file-formats.md lists the same
+/// numbers): every calibration bound lies well inside.
+io::Range parameter_range(StrategyKind kind, const std::string& name) {
+    using io::Range;
+    if (name == "cs_start_soc") return Range::open(0, 1);
+    if (is_tlm(kind)) {
+        if (name == "q_nox") return Range::left_open(0, 1e13);  // J/kg
+        if (name.rfind("soc_", 0) == 0) return Range::closed(0, 1);
+        if (name == "shift_bottom_w" || name == "shift_top_w") return Range::closed(-1e6, 1e6);
+        return Range::closed(0, 1000);  // the weights c1…c5
+    }
+    if (kind == StrategyKind::tlst) {
+        if (name == "c1") return Range::closed(-1e6, 1e6);   // W
+        if (name == "c2") return Range::closed(-1e8, 1e8);   // W per unit SOC
+        return Range::closed(0, 1);                          // c3
+    }
+    if (name == "s") return Range::closed(0, 1000);
+    if (name == "regen_credit") return Range::closed(0, 1);
+    return Range::closed(0, 1e6);  // A-ECMS kp, ki
+}
 }  // namespace
 
 std::string to_string(StrategyKind kind) { return kind_names[static_cast<int>(kind)]; }
@@ -151,7 +176,10 @@ void StrategyParams::check() const {
     if (is_tlm(kind)) tlm.soc.check();
     if (cs_start_soc && (*cs_start_soc <= 0 || *cs_start_soc >= 1))
         throw InputError("parameters", "cs_start_soc", "must lie in (0, 1)");
-    if (tlm.candidates < 2 || ecms.candidates < 2) throw InputError("parameters", "candidates", "must be >= 2");
+    for (const int n : {tlm.candidates, ecms.candidates})
+        if (n < 2 || n > max_candidates)
+            throw InputError("parameters", "candidates", "must be in [2, " + std::to_string(max_candidates) +
+                                                            "] (got " + std::to_string(n) + ")");
     if (architecture != Architecture::parallel && architecture != Architecture::series)
         throw InputError("parameters", "architecture", "must be parallel or series");
 }
@@ -166,12 +194,13 @@ StrategyParams StrategyParams::load(const std::filesystem::path& path) {
     // the architecture whose laws these parameters steer
     p.architecture = r.choice("architecture", {"parallel", "series"}) == "series" ? Architecture::series : Architecture::parallel;
     auto q = r.object("parameters");
-    if (q.has("cs_start_soc")) p.cs_start_soc = q.fraction("cs_start_soc");
+    if (q.has("cs_start_soc")) p.cs_start_soc = q.in_range("cs_start_soc", parameter_range(p.kind, "cs_start_soc"));
     for (const auto& n : p.names())
-        if (n != "cs_start_soc") p.set(n, q.number(n));
+        if (n != "cs_start_soc") p.set(n, q.in_range(n, parameter_range(p.kind, n)));
     if (is_tlm(p.kind) || is_ecms(p.kind)) {
-        if (q.has("candidates")) p.tlm.candidates = p.ecms.candidates = q.integer("candidates", 2);
+        if (q.has("candidates")) p.tlm.candidates = p.ecms.candidates = q.integer_in("candidates", 2, max_candidates);
     }
+    p.source = path.string();
     q.finish();
     if (r.has("charge_depleting"))
         p.hybrid_depleting = r.choice("charge_depleting", {"electric", "hybrid"}) == "hybrid";
@@ -231,9 +260,22 @@ std::unique_ptr<SeriesLaw> sustaining_law(const StrategyParams& p, const SeriesP
     throw InputError("strategy", "kind", "unknown");
 }
 
+const std::string& car_name(const ParallelCar& c) { return c.drivetrain.name; }
+const std::string& car_name(const SeriesCar& c) { return c.name; }
+
+/// Refuses parameters that the car would silently ignore: SOC_CS,start steers only a plug-in.
+template <class Problem>
+void check_fits_car(const StrategyParams& p, const Problem& problem) {
+    if (p.cs_start_soc && !problem.car().plug_in)
+        throw InputError(p.source.empty() ? std::string("parameters") : p.source, "parameters.cs_start_soc",
+                         "is for plug-in hybrids only and the vehicle " + car_name(problem.car()) +
+                             " is not one (remove the key)");
+}
+
 template <class Law, class Problem>
 std::unique_ptr<Law> law_for(const StrategyParams& p, const Problem& problem, Architecture architecture) {
     p.check();
+    check_fits_car(p, problem);
     if (p.architecture != architecture)
         throw InputError("parameters", "architecture",
                          "these parameters steer a " + to_string(p.architecture) + " hybrid, the vehicle is " +

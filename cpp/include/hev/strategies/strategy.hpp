@@ -43,6 +43,7 @@ struct StrategyParams {
     /// Plug-in, hybrid charge depleting: down to SOC_CS,start the same law with the same
     /// parameters aims at the trip's final target (the SOC floor) instead of driving electrically.
     bool hybrid_depleting = false;
+    std::string source;  ///< the file `load` read them from (named in errors); empty when built in code
 
     /// Defaults for `kind` on `problem` (SOC knots around its target; plug-in: SOC_CS,start
     /// 0.05 above the battery's SOC floor).
