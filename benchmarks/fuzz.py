@@ -56,7 +56,9 @@ OUTCOMES = ("ok", "input_error", "bad_success", "other_exception", "crash", "han
 FAILURES = ("bad_success", "other_exception", "crash", "hang")
 TOL = 1e-9                       # slack on the SOC window and on [0, 100] %
 AUDIT_TOL = 1e-6                 # largest accepted energy-audit residual (share of the sources)
-WORKER_MEMORY = 4 << 30          # address-space cap of a worker [bytes]: a runaway allocation fails there
+# Address-space cap of a worker: a runaway allocation fails there instead of exhausting the
+# machine. Roomy enough for a thousand OpenMP threads with 8 MiB stacks each.
+WORKER_MEMORY = 12 << 30
 
 # ------------------------------------------------------------------------------------------
 # Seeds: the shipped files, parsed once per process
@@ -208,11 +210,11 @@ def _draw_value_op(rng: random.Random, value):
         return "string", rng.choice(STRING_POOL)
     if isinstance(value, bool) and r < 0.5:
         return "bool_flip", (not value)
-    if isinstance(value, (int, float)) and not isinstance(value, bool) and r < 0.55:
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and r < 0.7:
         k = rng.random()
-        if k < 0.35:
+        if k < 0.3:
             return "huge_tiny", rng.choice(FLOAT_POOL)
-        if k < 0.6:
+        if k < 0.65:  # often still valid: the kernels must stay sound for any value that passes
             return "scale", value * rng.choice(SCALES)
         if k < 0.75:
             return "int_edge", rng.choice((0, -1, 2 ** 31, 2 ** 63 - 1, 10 ** 6, 2.5, 1.0000001))
@@ -536,7 +538,7 @@ def make_case(seed: int, index: int, keep: list[int] | None = None) -> dict:
     options["hold_steps"] = rng.choice((1, 1, 5, 20))
     plan = {"history": rng.random() < 0.3, "genomes": rng.randint(1, 3), "genome_seed": rng.randrange(2 ** 31),
             "strategy": rng.choice(STRATEGIES) if hybrid and rng.random() < 0.3 else None,
-            "cli": rng.random() < 0.05}
+            "cli": rng.random() < 0.05, "forward": not hybrid and rng.random() < 0.1}
     roles = ["vehicle", *car["roles"], "cycle", "options"] + (["strategy"] if plan["strategy"] else [])
     weights = {"vehicle": 4, "cycle": 3, "options": 2, "strategy": 3}
     target = rng.choices(roles, [weights.get(r, 1.5) for r in roles])[0]
@@ -813,6 +815,14 @@ def run_python(case: dict, paths: dict, stage_: Stage):
     if plan["history"]:
         check_history(np, run.history, arch, window, "simulate.history")
     if arch == "conventional":
+        if plan["forward"]:
+            stage_("simulate_forward")
+            fwd = hevcpp.simulate_forward(str(paths["vehicle"]), str(paths["cycle"]), hot_start=options["hot_start"],
+                                          ambient_k=options["ambient_k"])
+            check_totals(lambda f: getattr(fwd.totals, f), arch, window, "simulate_forward.totals")
+            for f in ("fuel_chemical_j", "engine_work_j", "brake_energy_j", "max_speed_error_m_s"):
+                if not math.isfinite(getattr(fwd, f)):
+                    raise Bad(f"simulate_forward.{f} is not finite ({getattr(fwd, f)})")
         return
     stage_("problem")
     problem = _build_problem(hevcpp, hevcpp.load_vehicle(str(paths["vehicle"])),
@@ -820,6 +830,14 @@ def run_python(case: dict, paths: dict, stage_: Stage):
     pop, lo, hi = _genomes(np, problem, plan)
     stage_("evaluate")
     check_evaluation(problem.evaluate(_controls(np, pop[0], lo, hi, options.get("controls"))), window, "evaluate")
+    stage_("evaluate_rule")
+    check_evaluation(problem.evaluate_rule(), window, "evaluate_rule")
+    if plan["history"]:
+        stage_("problem.simulate")
+        result, history, evaluation = problem.simulate(pop[0])
+        check_run(result.totals, result.audit, arch, window, "problem.simulate")
+        check_history(np, history, arch, window, "problem.simulate.history")
+        check_evaluation(evaluation, window, "problem.simulate.evaluation")
     stage_("evaluate_batch")
     batch = problem.evaluate_batch(_population(np, pop, options.get("population")), threads=options["threads"])
     for i, e in enumerate(batch):
@@ -1094,7 +1112,9 @@ def fuzz(cases: int, seed: int = 0, workers: int = 2, timeout: float = 10.0, out
 def _normalize(text: str) -> str:
     import re
 
-    text = re.sub(r"/[^\s:'\"]*/(\w+\.(json|csv))", r"\1", text)      # temp folders
+    text = text.split("\n\nInvoked with")[0]                       # pybind's echo of the arguments
+    text = re.sub(r"/\S*hevfuzz-[^/]+/\d+/", "", text)               # the worker's temp folders
+    text = re.sub(r"/[^\s:'\"]*/(\w+\.(json|csv))", r"\1", text)
     text = re.sub(r"\[\d+\]", "[#]", text)
     text = re.sub(r"0x[0-9a-fA-F]+", "#", text)
     text = re.sub(r"-?\d+(\.\d+)?([eE][-+]?\d+)?", "#", text)
