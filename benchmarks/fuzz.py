@@ -1,33 +1,39 @@
 """File fuzzer: mutated input files and options must give an InputError or a sound result.
 
-    python benchmarks/fuzz.py --cases N [--seed S] [--workers W] [--out DIR] [--timeout S]
-    python benchmarks/fuzz.py --replay SEED INDEX [--out DIR]
+    python benchmarks/fuzz.py --cases N [--seed S] [--workers W] [--out DIR] [--timeout S] [--progress N]
+    python benchmarks/fuzz.py --replay SEED INDEX [--keep K ...] [--out DIR]
 
 Every case takes one shipped vehicle (maps/vehicles/*.json) with its component files, one
 shipped cycle (cycles/*.csv), for hybrids sometimes a strategy parameter file (the defaults of
 one strategy, written at run time) and a set of simulation options, and mutates ONE of them
 (one to three mutations): key deletion, type swaps, NaN/±Inf as JSON tokens and as strings,
-huge/tiny/negative values, ragged or reordered tables, duplicated and unknown keys, wrong
+huge/tiny/negative/scaled values, ragged or reordered tables, duplicated and unknown keys, wrong
 component paths, whole-file truncation, byte flips and non-UTF-8 bytes; for cycles row
-deletion, swapped columns, non-monotonic or scaled time, BOM, `;` and more. The set is written
-to a temporary folder (the vehicle's component paths point into it) and run:
-`hevcpp.simulate`, for hybrids the problem construction, `evaluate` and `evaluate_batch` of a
-few random genomes and sometimes a strategy run, and sometimes `hevsim run` on the same files.
+deletion, swapped columns, non-monotonic or scaled time, BOM, `;` and more; for options bad
+temperatures, SOCs, weights, thread counts, control vectors and population layouts. The set is
+written to a temporary folder (the vehicle's component paths point into it) and run:
+`hevcpp.simulate` (conventional cars sometimes also `simulate_forward`), for hybrids the problem
+construction, `evaluate`, `evaluate_rule`, `evaluate_batch` of a few random genomes and
+sometimes `Problem.simulate` and a strategy run, and sometimes `hevsim run` on the same files.
 A case is reproducible from (seed, index) alone.
 
 Outcomes: `input_error` (hevcpp.InputError, or exit code 1 of hevsim: fine), `ok` (fine only
 when every output is finite, the SOC stays within the car's [soc_min, soc_max], energy not
 supplied is within [0, 100] %, fuel and NOx are >= 0 and the energy audit closes; otherwise
-`bad_success`), `other_exception` (any other exception, or hevsim's exit code 3), `crash` (a
-signal) and `hang` (a stage ran past --timeout). Cases run in worker processes that execute
-many cases each; a crash or a hang kills only that worker, which is restarted. The JSON printed
-at the end gives counts per outcome, cases/s, wall time, and per failure signature one
-reproducer (the fewest mutations), written to --out DIR with the mutated files and case.json.
+`bad_success`), `other_exception` (any other exception, or another exit code of hevsim),
+`crash` (a signal, or a worker that exits under a case) and `hang` (one call of a case ran past
+--timeout). Cases run in worker processes that execute many cases each; a crash or a hang kills
+only that worker, which is restarted. A file that is not strict JSON (duplicate keys, say) but
+loads is counted apart as `lax_accepts`, not as a failure. The JSON printed at the end gives
+counts per outcome, cases/s, wall time, and per failure signature its count and one reproducer:
+the case with the fewest mutations, shrunk to its single guilty mutation where one alone fails
+the same way; with --out DIR its files and case.json are written to DIR/seedS-caseI/.
 
-Long runs: `python benchmarks/fuzz.py --cases 100000 --workers 2 --seed 7 --out build/fuzz-findings`
-(about 15 cases/s per worker; use a new --seed to explore new cases). Replay one case in this
-process with `--replay SEED INDEX`; it prints the outcome and writes the files to --out.
-Run it with the package importable (installed, or PYTHONPATH=build/NAME/stage).
+Long runs: `python benchmarks/fuzz.py --cases 100000 --workers 2 --seed 7 --progress 5000
+--out build/fuzz-findings` (about 15 cases/s per worker on a loaded machine, 25-30 on an idle one,
+so about an hour on two cores); a new --seed explores new cases, --start continues a seed.
+`--replay SEED INDEX` reruns one case in this process and writes its files to --out. Run with
+the package importable (installed, or PYTHONPATH=build/NAME/stage).
 """
 from __future__ import annotations
 
@@ -556,8 +562,8 @@ def _mutate(rng: random.Random, case: dict, count: int, keep):
     if target == "options":
         for i in range(count):
             m = draw_option_mutation(rng)
-            case["mutations"].append(m)
             if kept(i):
+                case["mutations"].append(m)
                 case["options"][m["field"]] = m["value"]
         return
     if target == "cycle":
@@ -568,13 +574,13 @@ def _mutate(rng: random.Random, case: dict, count: int, keep):
             m = draw_csv_mutation(rng, drawn) if rng.random() < 0.8 else draw_byte_mutation(rng, 10 ** 9)
             if m["op"] not in BYTE_OPS:
                 drawn = apply_csv_mutation(drawn, m)
-            case["mutations"].append(m)
             if kept(i):
                 applied.append(m)
         csv_ms = [m for m in applied if m["op"] not in BYTE_OPS]
         for m in csv_ms:
             rows = apply_csv_mutation(rows, m)
         case["files"]["cycle"] = _apply_bytes(dump_csv(rows, csv_ms), applied)
+        case["mutations"] = applied
         return
     base = _base_tree(case)
     drawn, applied = base, []
@@ -582,7 +588,6 @@ def _mutate(rng: random.Random, case: dict, count: int, keep):
         m = draw_tree_mutation(rng, drawn, target) if rng.random() < 0.75 else draw_byte_mutation(rng, 10 ** 9)
         if m["op"] not in BYTE_OPS:
             drawn = apply_tree_mutation(drawn, m)
-        case["mutations"].append(m)
         if kept(i):
             applied.append(m)
     tree = base
@@ -592,6 +597,7 @@ def _mutate(rng: random.Random, case: dict, count: int, keep):
     case["tree"] = tree
     data = dump_json(tree, raw=any(isinstance(m.get("value"), Raw) for m in applied))
     case["files"][target] = _apply_bytes(data, applied)
+    case["mutations"] = applied
 
 
 def _apply_bytes(data: bytes, applied: list[dict]) -> bytes:
@@ -952,8 +958,8 @@ def run_case(case: dict, folder: Path, report=lambda stage: None, cli_timeout: f
 # Worker processes
 
 def worker_main() -> None:
-    """Reads `seed index` lines on stdin, answers JSON lines on the original stdout (the C++
-    side's own prints go to /dev/null instead)."""
+    """Reads jobs (`seed index [keep]` lines) on stdin and answers JSON lines on the original
+    stdout; the C++ side's own prints go to /dev/null instead."""
     proto = os.fdopen(os.dup(1), "w", buffering=1)
     devnull = os.open(os.devnull, os.O_WRONLY)
     os.dup2(devnull, 1)
@@ -965,19 +971,19 @@ def worker_main() -> None:
     cli_timeout = 0.8 * float(os.environ.get("HEVFUZZ_TIMEOUT", "10"))  # below the harness's limit
     try:
         for line in sys.stdin:
-            seed, index = (int(x) for x in line.split())
-            folder = root / str(index)
+            job = json.loads(line)
+            folder = root / str(job["id"])
             folder.mkdir()
 
-            def report(name, index=index):
-                proto.write(json.dumps({"index": index, "stage": name}) + "\n")
+            def report(name, job_id=job["id"]):
+                proto.write(json.dumps({"id": job_id, "stage": name}) + "\n")
 
             try:
-                result = run_case(make_case(seed, index), folder, report, cli_timeout)
+                result = run_case(make_case(job["seed"], job["index"], job.get("keep")), folder, report, cli_timeout)
             except Exception as e:  # noqa: BLE001 - a fault of the fuzzer itself, reported as such
                 result = {"outcome": "other_exception", "stage": "fuzzer", "detail": f"fuzzer: {e!r}"}
             shutil.rmtree(folder, ignore_errors=True)
-            proto.write(json.dumps({"index": index, "result": result}) + "\n")
+            proto.write(json.dumps({"id": job["id"], "result": result}) + "\n")
     finally:
         shutil.rmtree(root, ignore_errors=True)
 
@@ -985,21 +991,21 @@ def worker_main() -> None:
 class Worker:
     """One worker process (in its own process group, so that a kill takes its hevsim runs too)."""
 
-    def __init__(self, log: Path, timeout: float):
-        self.log = log
+    def __init__(self, slot: int, log: Path, timeout: float):
+        self.slot, self.log = slot, log
         with open(log, "ab") as err:
             self.proc = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--worker"],
                                          stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err,
                                          start_new_session=True,
                                          env={**os.environ, "HEVFUZZ_TIMEOUT": str(timeout)})
         self.buffer = b""
-        self.index = None
+        self.job = None
         self.stage = None
         self.since = 0.0
 
-    def send(self, seed: int, index: int):
-        self.index, self.stage, self.since = index, "start", time.monotonic()
-        self.proc.stdin.write(f"{seed} {index}\n".encode())
+    def send(self, job: dict):
+        self.job, self.stage, self.since = job, "start", time.monotonic()
+        self.proc.stdin.write((json.dumps(job) + "\n").encode())
         self.proc.stdin.flush()
 
     def lines(self):
@@ -1024,86 +1030,121 @@ class Worker:
             return ""
 
 
-def fuzz(cases: int, seed: int = 0, workers: int = 2, timeout: float = 10.0, out: Path | None = None,
-         start: int = 0) -> dict:
-    """Runs cases start..start+cases-1 of `seed` in `workers` processes; the report as a dict."""
-    t0 = time.monotonic()
-    counts = dict.fromkeys(OUTCOMES, 0)
-    failures: list[dict] = []
-    lax: list[dict] = []   # invalid files that loaded: reported, not counted as failures
-    logdir = Path(tempfile.mkdtemp(prefix="hevfuzz-log-"))
-    pending = iter(range(start, start + cases))
+def run_jobs(jobs, workers: int, timeout: float, on_result) -> None:
+    """Runs every job ({"seed", "index", "keep"?}) in `workers` processes and calls
+    on_result(job, result) for each; a crash or a stage past `timeout` s costs only the worker."""
+    pending = iter(jobs)
     sel = selectors.DefaultSelector()
+    logdir = Path(tempfile.mkdtemp(prefix="hevfuzz-log-"))
     pool: list[Worker] = []
+    next_id = [0]
 
-    def launch(slot: int):
-        w = Worker(logdir / f"worker{slot}.log", timeout)
-        w.slot = slot
+    def launch(slot: int) -> Worker:
+        w = Worker(slot, logdir / f"worker{slot}.log", timeout)
         sel.register(w.proc.stdout, selectors.EVENT_READ, w)
         return w
 
-    def feed(w: Worker) -> bool:
-        index = next(pending, None)
-        if index is None:
-            w.index = None
-            return False
-        w.send(seed, index)
-        return True
+    def feed(w: Worker):
+        job = next(pending, None)
+        w.job = None
+        if job is not None:
+            next_id[0] += 1
+            w.send({**job, "id": next_id[0]})
 
-    def record(index, result):
-        counts[result["outcome"]] += 1
-        if result["outcome"] in FAILURES:
-            failures.append({"seed": seed, "index": index, **result})
-        if result.get("lax"):
-            lax.append({"seed": seed, "index": index, "outcome": "lax_accept", "stage": "load",
-                        "detail": result["lax"]})
-
-    def replace(w: Worker, result) -> Worker:
+    def replace(w: Worker, result):
         sel.unregister(w.proc.stdout)
         w.kill()
-        record(w.index, result)
-        fresh = launch(w.slot)
-        pool[w.slot] = fresh
-        feed(fresh)
-        return fresh
+        on_result(w.job, result)
+        pool[w.slot] = launch(w.slot)
+        feed(pool[w.slot])
 
     for slot in range(workers):
         pool.append(launch(slot))
         feed(pool[-1])
     try:
-        while any(w.index is not None for w in pool):
+        while any(w.job is not None for w in pool):
             for key, _ in sel.select(timeout=0.2):
                 w = key.data
                 msgs = w.lines()
                 if msgs is None:  # the worker died under a case
                     code = w.proc.wait()
-                    sig = signal.Signals(-code).name if code < 0 else f"exit code {code}"
-                    replace(w, {"outcome": "crash", "stage": w.stage, "detail": f"worker killed by {sig}",
+                    how = signal.Signals(-code).name if code < 0 else f"exit code {code}"
+                    replace(w, {"outcome": "crash", "stage": w.stage, "detail": f"worker killed by {how}",
                                 "stderr": w.stderr_tail()})
                     continue
                 for msg in msgs:
                     if "stage" in msg:
                         w.stage, w.since = msg["stage"], time.monotonic()
                     else:
-                        record(msg["index"], msg["result"])
+                        on_result(w.job, msg["result"])
                         feed(w)
             now = time.monotonic()
             for w in list(pool):
-                if w.index is not None and now - w.since > timeout:
+                if w.job is not None and now - w.since > timeout:
                     replace(w, {"outcome": "hang", "stage": w.stage, "detail": f"{w.stage} ran past {timeout} s"})
     finally:
         for w in pool:
             w.proc.stdin.close()
             w.kill()
         shutil.rmtree(logdir, ignore_errors=True)
+
+
+def fuzz(cases: int, seed: int = 0, workers: int = 2, timeout: float = 10.0, out: Path | None = None,
+         start: int = 0, progress: int = 0, shrink: bool = True) -> dict:
+    """Runs cases start..start+cases-1 of `seed` in `workers` processes; the report as a dict."""
+    t0 = time.monotonic()
+    counts = dict.fromkeys(OUTCOMES, 0)
+    failures: list[dict] = []
+    lax: list[dict] = []   # invalid files that loaded: reported, not counted as failures
+
+    def record(job, result):
+        counts[result["outcome"]] += 1
+        done = sum(counts.values())
+        if progress and done % progress == 0:
+            print(f"{done} cases, {time.monotonic() - t0:.0f} s: {counts}", file=sys.stderr, flush=True)
+        if result["outcome"] in FAILURES:
+            failures.append({"seed": job["seed"], "index": job["index"], **result})
+        if result.get("lax"):
+            lax.append({"seed": job["seed"], "index": job["index"], "outcome": "lax_accept", "stage": "load",
+                        "detail": result["lax"]})
+
+    run_jobs(({"seed": seed, "index": i} for i in range(start, start + cases)), workers, timeout, record)
     wall = time.monotonic() - t0
     report = {"seed": seed, "cases": cases, "start": start, "workers": workers, "wall_s": round(wall, 2),
               "cases_per_s": round(cases / wall, 2) if wall > 0 else None, "counts": counts,
-              "failures": sum(counts[k] for k in FAILURES)}
-    report["lax_accepts"] = len(lax)
-    report["signatures"] = summarize(failures, out)
-    report["lax_signatures"] = summarize(lax, out)
+              "failures": sum(counts[k] for k in FAILURES), "lax_accepts": len(lax)}
+    signatures = summarize(failures)
+    if shrink:
+        shrink_to_one_mutation(signatures, workers, timeout)
+    report["signatures"] = finish(signatures, out)
+    report["lax_signatures"] = finish(summarize(lax), out)
     return report
+
+
+def shrink_to_one_mutation(signatures: list[dict], workers: int, timeout: float) -> None:
+    """For each signature whose reproducer has several mutations, replays each mutation alone
+    and keeps the first that fails the same way (same outcome, stage and message)."""
+    jobs = [{"seed": g["failure"]["seed"], "index": g["failure"]["index"], "keep": [k], "sig": i}
+            for i, g in enumerate(signatures) if len(g["case"]["mutations"]) > 1
+            for k in range(len(g["case"]["mutations"]))]
+
+    def check(job, result):
+        g = signatures[job["sig"]]
+        if g.get("keep") is None and _core_signature(result) == _core_signature(g["failure"]):
+            g["keep"] = job["keep"]
+
+    if jobs:
+        run_jobs(jobs, workers, timeout, check)
+    merged: dict[str, dict] = {}
+    for g in signatures:
+        if g.get("keep") is not None:
+            g["case"] = make_case(g["failure"]["seed"], g["failure"]["index"], g["keep"])
+            g["signature"] = signature(g["failure"], g["case"])
+        if g["signature"] in merged:  # shrunk onto a signature already listed
+            merged[g["signature"]]["count"] += g["count"]
+        else:
+            merged[g["signature"]] = g
+    signatures[:] = sorted(merged.values(), key=lambda g: -g["count"])
 
 
 # ------------------------------------------------------------------------------------------
@@ -1129,10 +1170,14 @@ def _where(m: dict) -> str:
     return "(bytes)" if m["op"] in BYTE_OPS else "(rows)"
 
 
+def _core_signature(failure: dict) -> str:
+    return f"{failure['outcome']} | {failure['stage']} | {_normalize(failure['detail'])}"
+
+
 def signature(failure: dict, case: dict) -> str:
     """outcome | stage | the message with numbers and folders masked; where the message alone
     does not tell the cause (signals, timeouts, unsound results), also the mutated field."""
-    sig = f"{failure['outcome']} | {failure['stage']} | {_normalize(failure['detail'])}"
+    sig = _core_signature(failure)
     if failure["outcome"] in ("crash", "hang", "bad_success", "lax_accept"):
         ms = case["mutations"]
         where = f"{ms[0]['op']} @ {_where(ms[0])}" if len(ms) == 1 else f"{len(ms)} mutations"
@@ -1144,23 +1189,30 @@ def describe(m: dict) -> dict:
     return {k: (repr(v) if k == "value" else v) for k, v in m.items()}
 
 
-def summarize(failures: list[dict], out: Path | None) -> list[dict]:
-    """One entry per distinct signature: its count and the reproducer with the fewest mutations."""
+def summarize(failures: list[dict]) -> list[dict]:
+    """One group per distinct signature, most frequent first, with the failure of fewest mutations."""
     groups: dict[str, dict] = {}
     for f in failures:
         case = make_case(f["seed"], f["index"])
         sig = signature(f, case)
-        g = groups.setdefault(sig, {"signature": sig, "count": 0, "best": None})
+        g = groups.setdefault(sig, {"signature": sig, "count": 0, "failure": None, "case": None})
         g["count"] += 1
-        if g["best"] is None or len(case["mutations"]) < len(g["best"][1]["mutations"]):
-            g["best"] = (f, case)
+        if g["case"] is None or len(case["mutations"]) < len(g["case"]["mutations"]):
+            g["failure"], g["case"] = f, case
+    return sorted(groups.values(), key=lambda g: -g["count"])
+
+
+def finish(groups: list[dict], out: Path | None) -> list[dict]:
+    """The report's entries; with `out`, each reproducer's files and case.json written there."""
     listed = []
-    for g in sorted(groups.values(), key=lambda g: -g["count"]):
-        f, case = g["best"]
+    for g in groups:
+        f, case = g["failure"], g["case"]
+        keep = f" --keep {' '.join(map(str, g['keep']))}" if g.get("keep") is not None else ""
         entry = {"signature": g["signature"], "count": g["count"], "outcome": f["outcome"], "stage": f["stage"],
                  "seed": f["seed"], "index": f["index"], "vehicle": case["vehicle"], "cycle": case["cycle"],
                  "target": case["target"], "mutations": [describe(m) for m in case["mutations"]],
-                 "detail": f["detail"], "replay": f"python benchmarks/fuzz.py --replay {f['seed']} {f['index']}"}
+                 "detail": f["detail"][:3000],
+                 "replay": f"python benchmarks/fuzz.py --replay {f['seed']} {f['index']}{keep}"}
         if f.get("stderr"):
             entry["stderr_tail"] = f["stderr"][-1500:]
         if out is not None:
@@ -1179,14 +1231,15 @@ def write_reproducer(case: dict, entry: dict, out: Path) -> Path:
     return folder
 
 
-def replay(seed: int, index: int, out: Path | None) -> dict:
-    case = make_case(seed, index)
-    with tempfile.TemporaryDirectory() as tmp:
-        result = run_case(case, Path(tmp), report=lambda s: print(f"stage: {s}", file=sys.stderr, flush=True))
+def replay(seed: int, index: int, keep: list[int] | None, out: Path | None) -> dict:
+    """Runs one case in this process (a crash ends it: the shell then shows the signal)."""
+    case = make_case(seed, index, keep)
+    result = {"vehicle": case["vehicle"], "cycle": case["cycle"], "target": case["target"],
+              "mutations": [describe(m) for m in case["mutations"]]}
     if out is not None:
         result["files"] = str(write_reproducer(case, {"seed": seed, "index": index, **result}, out))
-    result["mutations"] = [describe(m) for m in case["mutations"]]
-    result.update(vehicle=case["vehicle"], cycle=case["cycle"], target=case["target"])
+    with tempfile.TemporaryDirectory() as tmp:
+        result.update(run_case(case, Path(tmp), report=lambda s: print(f"stage: {s}", file=sys.stderr, flush=True)))
     return result
 
 
@@ -1198,16 +1251,20 @@ def main(argv=None) -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--timeout", type=float, default=10.0, help="seconds one stage of a case may take")
     ap.add_argument("--out", type=Path, default=None, help="folder for the reproducers")
-    ap.add_argument("--replay", type=int, nargs=2, metavar=("SEED", "INDEX"))
+    ap.add_argument("--replay", type=int, nargs=2, metavar=("SEED", "INDEX"), help="run one case here")
+    ap.add_argument("--keep", type=int, nargs="+", default=None, help="with --replay: only these mutations")
+    ap.add_argument("--no-shrink", action="store_true", help="keep multi-mutation reproducers as they are")
+    ap.add_argument("--progress", type=int, default=0, metavar="N", help="a line on stderr every N cases")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.worker:
         worker_main()
         return
     if a.replay:
-        print(json.dumps(replay(*a.replay, a.out), indent=2))
+        print(json.dumps(replay(*a.replay, a.keep, a.out), indent=2))
         return
-    print(json.dumps(fuzz(a.cases, a.seed, a.workers, a.timeout, a.out, a.start), indent=2))
+    print(json.dumps(fuzz(a.cases, a.seed, a.workers, a.timeout, a.out, a.start, a.progress, not a.no_shrink),
+                     indent=2))
 
 
 if __name__ == "__main__":
