@@ -501,12 +501,15 @@ def dump_csv(rows: list[list[str]], mutations: list[dict]) -> bytes:
 # ---- simulation options
 
 OPTION_FIELDS = ("ambient_k", "soc_start", "hold_steps", "threads", "soc_target", "soc_tolerance", "fuel_weight",
-                 "nox_weight", "soc_weight", "not_supplied_weight", "population", "controls")
+                 "nox_weight", "soc_weight", "not_supplied_weight", "population", "controls", "vehicle_arg",
+                 "cycle_arg")
 FLOAT_OPTION_VALUES = (math.nan, math.inf, -math.inf, 1e308, -1e308, 1e-308, 0.0, -0.0, -20.0, -273.15, 5000.0,
                        1e6, 233.15, 373.15, 0.5, 1.5, -0.5, 1e-6, 1.0, 0.2, 0.8, 0.19, 0.81)
 INT_OPTION_VALUES = (0, -1, -100, 1, 2, 3, 64, 1000, 100000, 2 ** 31 - 1)
 POPULATION_LAYOUTS = ("float32", "fortran", "strided", "int64", "one_dim", "three_dim", "wrong_columns", "empty")
 CONTROLS = ("nan", "inf", "huge", "below", "above", "short", "long", "two_dim")
+# the vehicle or cycle argument itself: a folder, nothing, a device, the other kind of file
+ARGUMENT_PATHS = (".", "missing.json", "missing.csv", "/dev/null", "vehicle.json", "cycle.csv", "engine.json", "")
 
 
 def default_options() -> dict:
@@ -522,6 +525,8 @@ def draw_option_mutation(rng: random.Random) -> dict:
         value = rng.choice(POPULATION_LAYOUTS)
     elif field == "controls":
         value = rng.choice(CONTROLS)
+    elif field in ("vehicle_arg", "cycle_arg"):
+        value = rng.choice(ARGUMENT_PATHS)
     else:
         value = rng.choice(FLOAT_OPTION_VALUES)
     return {"op": "option", "field": field, "value": value}
@@ -932,6 +937,9 @@ def run_case(case: dict, folder: Path, report=lambda stage: None, cli_timeout: f
     import hevcpp
 
     paths = stage(case, folder)
+    for role in ("vehicle", "cycle"):
+        if f"{role}_arg" in case["options"]:
+            paths[role] = folder / case["options"][f"{role}_arg"]
     stage_ = Stage(report)
     try:
         run_python(case, paths, stage_)
