@@ -282,6 +282,8 @@ def _draw_object_op(rng: random.Random, obj: dict):
 def _draw_path_op(rng: random.Random, tree: dict):
     """A component path pointing at nothing, a folder, a device, or the wrong kind of file."""
     keys = [k for k in COMPONENT_KEYS if k in tree] + (["battery.cell"] if "battery" in tree else [])
+    if not keys:  # an earlier mutation took them away
+        return {"op": "delete", "path": _pick_path(rng, tree)}
     key = rng.choice(keys)
     target = rng.choice(("missing.json", ".", "..", "", "/dev/null", "/dev/zero", "cycle.csv", "vehicle.json",
                          "engine.json", "gearbox.json", "wheel.json", "cell.json", "/", "x" * 300))
@@ -289,11 +291,15 @@ def _draw_path_op(rng: random.Random, tree: dict):
 
 
 def draw_tree_mutation(rng: random.Random, tree, role: str) -> dict:
-    if role == "vehicle" and rng.random() < 0.1:
+    if role == "vehicle" and isinstance(tree, dict) and rng.random() < 0.1:
         return _draw_path_op(rng, tree)
     if rng.random() < 0.15:
         return {"op": "delete", "path": _pick_path(rng, tree, stop=0.4)}
-    path = _pick_path(rng, tree)
+    params = tree.get("parameters") if isinstance(tree, dict) else None
+    if role == "strategy" and isinstance(params, dict) and params and rng.random() < 0.7:
+        path = ["parameters", rng.choice(list(params))]   # the values the strategy runs on
+    else:
+        path = _pick_path(rng, tree)
     op, value = _draw_value_op(rng, _get(tree, path))
     return {"op": op, "path": path, "value": value}
 
@@ -380,7 +386,7 @@ def _num(x: float) -> str:
 
 
 def draw_csv_mutation(rng: random.Random, rows: list[list[str]]) -> dict:
-    n = len(rows)
+    n = max(len(rows), 2)  # row indices are folded into the rows there are when applied
     k = rng.randrange(17)
     if k == 0:
         start = rng.randrange(1, n)
@@ -425,6 +431,8 @@ def draw_csv_mutation(rng: random.Random, rows: list[list[str]]) -> dict:
 def apply_csv_mutation(rows: list[list[str]], m: dict) -> list[list[str]]:
     op = m["op"]
     rows = [list(r) for r in rows]
+    if len(rows) < 2:  # nothing left to act on but the header
+        return rows
     header, body = rows[0], rows[1:]
     if op == "delete_rows":
         s = m["start"]

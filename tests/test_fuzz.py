@@ -35,6 +35,12 @@ def test_cases_are_reproducible_from_seed_and_index():
     assert fuzz.make_case(SEED, 18)["mutations"] != a["mutations"] or fuzz.make_case(SEED, 18)["vehicle"] != a["vehicle"]
 
 
+def test_case_generation_never_fails():
+    for index in range(500):  # a fault here would show up as an "other_exception" of stage "fuzzer"
+        case = fuzz.make_case(SEED + 1, index)
+        assert case["mutations"] and (case["files"] or case["target"] == "options")
+
+
 def test_every_shipped_file_kind_is_mutated():
     targets = {fuzz.make_case(SEED, i)["target"] for i in range(400)}
     assert {"vehicle", "engine", "gearbox", "wheel", "machine", "traction_machine", "generator", "cell", "cycle",
