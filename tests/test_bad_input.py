@@ -151,6 +151,14 @@ def test_ff_byte_in_a_string_value(tmp_path):
     assert_names(message(e), f"{car}: line 1, byte ", "is not valid UTF-8 (byte \\xFF)")
 
 
+def test_deeply_nested_value_is_an_input_error_not_a_stack_overflow(tmp_path):
+    engine = component(tmp_path, "engine_ci_1p7l", lambda j: j["speed_rpm"].__setitem__(1, "NESTED"))
+    engine.write_text(engine.read_text().replace('"NESTED"', "[" * 100000 + "]" * 100000))
+    with pytest.raises(hevcpp.InputError) as e:
+        hevcpp.Engine.load(str(engine))
+    assert_names(message(e), f"{engine}: (file): nests arrays and objects deeper than 64 levels")
+
+
 @pytest.mark.parametrize("kind", ["vehicle", "engine", "cycle"])
 def test_byte_flipped_files_are_input_errors(tmp_path, kind):
     if kind == "vehicle":

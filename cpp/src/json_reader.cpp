@@ -13,6 +13,43 @@ namespace {
 const std::set<std::string> free_text = {"name", "description", "provenance", "notes"};
 
 std::string index(const std::string& key, std::size_t i) { return key + "[" + std::to_string(i) + "]"; }
+
+/// A JSON value as a message quotes it: scalars as written (long strings cut), arrays and objects
+/// by kind only, because dumping a deeply nested one would recurse without bound.
+std::string describe(const nlohmann::json& e) {
+    if (e.is_array()) return "an array";
+    if (e.is_object()) return "an object";
+    if (e.is_string() && e.get_ref<const std::string&>().size() > 40) {
+        const auto& text = e.get_ref<const std::string&>();
+        std::size_t cut = 40;
+        while (cut > 0 && (static_cast<unsigned char>(text[cut]) & 0xC0) == 0x80) --cut;  // not inside a character
+        return nlohmann::json(text.substr(0, cut)).dump() + "...";
+    }
+    return e.dump();
+}
+
+/// Deepest nesting the file kinds use is 6 (vehicle → gearbox-like tables); far deeper documents
+/// are refused before parsing, so that no recursive walk over them can exhaust the stack.
+constexpr int max_json_depth = 64;
+
+int nesting_depth(const std::string& text) {
+    int depth = 0, deepest = 0;
+    bool in_string = false;
+    for (std::size_t i = 0; i < text.size(); ++i) {
+        const char c = text[i];
+        if (in_string) {
+            if (c == '\\') ++i;
+            else if (c == '"') in_string = false;
+        } else if (c == '"') {
+            in_string = true;
+        } else if (c == '[' || c == '{') {
+            deepest = std::max(deepest, ++depth);
+        } else if (c == ']' || c == '}') {
+            --depth;
+        }
+    }
+    return deepest;
+}
 }  // namespace
 
 std::string show(double v) {
@@ -76,6 +113,9 @@ std::string read_text_file(const std::filesystem::path& path) {
 
 JsonReader JsonReader::open(const std::filesystem::path& path) {
     const std::string bytes = read_text_file(path);
+    if (nesting_depth(bytes) > max_json_depth)
+        throw InputError(path.string(), "(file)",
+                         "nests arrays and objects deeper than " + std::to_string(max_json_depth) + " levels");
     auto doc = std::make_shared<nlohmann::json>();
     try {
         *doc = nlohmann::json::parse(bytes);
@@ -136,7 +176,7 @@ int JsonReader::integer_in(const std::string& key, int lo, int hi) const {
     if (!n.is_number()) fail(key, "must be a whole number");
     // Compared as a double before any conversion, so that 1e9 or 1e300 cannot overflow an int.
     const double v = n.get<double>();
-    if (!std::isfinite(v) || v != std::floor(v)) fail(key, "must be a whole number (got " + n.dump() + ")");
+    if (!std::isfinite(v) || v != std::floor(v)) fail(key, "must be a whole number (got " + describe(n) + ")");
     if (v < lo || v > hi) fail(key, Range::closed(lo, hi).rule(v));
     return static_cast<int>(v);
 }
@@ -165,7 +205,7 @@ std::string JsonReader::choice(const std::string& key, const std::vector<std::st
 
 double JsonReader::element(const nlohmann::json& e, const std::string& at, const Range& range) const {
     // JSON has no NaN; files written by tools often carry null or the string "NaN" instead.
-    if (!e.is_number()) fail(at, "must be a finite number (got " + e.dump() + ")");
+    if (!e.is_number()) fail(at, "must be a finite number (got " + describe(e) + ")");
     const double v = e.get<double>();
     if (!std::isfinite(v)) fail(at, "must be finite");
     if (!range.contains(v)) fail(at, range.rule(v));

@@ -227,6 +227,12 @@ TEST_CASE("files: a directory, bytes that are not UTF-8, and every message stays
         CHECK_MESSAGE(msg.find(bad.string() + ": line 1, byte 39: is not valid UTF-8 (byte \\xFF)") == 0, msg);
         CHECK(first_invalid_utf8(msg) == std::string::npos);
     }
+    // Deep nesting is refused before any recursive walk; a nested value is named by its kind.
+    const auto deep = test::write_file("loaders_deep.json", "{\"a\": " + std::string(100000, '[') + std::string(100000, ']') + "}");
+    CHECK_THROWS_WITH_AS(Engine::load(deep), doctest::Contains("nests arrays and objects deeper than 64 levels"),
+                         InputError);
+    rejects("engine_test.json", "e_nested.json", [](json& j) { j["fuel_g_per_s"][1][2] = json::array({json::array()}); },
+            "fuel_g_per_s[1][2]", "must be a finite number (got an array)", engine);
     // A byte-order mark carries no data.
     std::ifstream in(test::data("wheel_test.json"));
     const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
