@@ -13,6 +13,7 @@
 #include <limits>
 #include <numbers>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "hev/errors.hpp"
@@ -529,6 +530,55 @@ TEST_CASE("resume rejects missing, corrupt, truncated and mismatched checkpoints
     up[2] = 1.5;
     const GeneticAlgorithm moved(s, box(dim, -1), up);
     rejects(moved, file, "upper: gene 2 is 1 in the checkpoint, 1.5 here");
+}
+
+TEST_CASE("resume refuses a checkpoint written for another problem, naming the first field that differs") {
+    const int dim = 3;
+    const auto file = temp("ga-fingerprint.ckpt");
+    GaSettings s = small(5);
+    s.generations = 4;
+    s.checkpoint_path = file;
+    s.fingerprint.add("vehicle", "parallel-ci");
+    s.fingerprint.add("hot_start", fingerprint_value(true));
+    s.fingerprint.add("ambient_k", fingerprint_value(298.15));
+    const auto full = GeneticAlgorithm(s, box(dim, -1), box(dim, 1)).run(sphere(dim));
+    const auto with = [&](const std::function<void(Fingerprint&)>& edit) {
+        GaSettings t = s;
+        t.checkpoint_path.clear();  // resuming must not overwrite the file under test
+        edit(t.fingerprint);
+        return GeneticAlgorithm(t, box(dim, -1), box(dim, 1));
+    };
+    const auto refused = [&](const GeneticAlgorithm& g, const std::string& message) {
+        CAPTURE(message);
+        CHECK_THROWS_WITH_AS(g.resume(file, sphere(dim)), doctest::Contains(message.c_str()), InputError);
+    };
+    // The same fingerprint resumes to the same result.
+    CHECK(with([](auto&) {}).resume(file, sphere(dim)).best == full.best);
+    refused(with([](auto& f) { f.fields[1].second = "false"; }),
+            file.string() + ": fingerprint.hot_start: checkpoint was written for true, this run has false; "
+                            "resume the same problem or start afresh");
+    // Two fields differ: the first in the checkpoint's order is named.
+    refused(with([](auto& f) { f.fields[0].second = "parallel-si"; f.fields[2].second = "300"; }),
+            "fingerprint.vehicle: checkpoint was written for parallel-ci, this run has parallel-si");
+    // Exact: the last bit of a double counts.
+    refused(with([](auto& f) { f.fields[2].second = fingerprint_value(std::nextafter(298.15, 400.0)); }),
+            "fingerprint.ambient_k: checkpoint was written for 298.14999999999998, this run has 298.15000000000003");
+    refused(with([](auto& f) { f.fields.pop_back(); }), "fingerprint.ambient_k: checkpoint was written for 298.14999999999998, this run has no such field");
+    refused(with([](auto& f) { f.add("target", "nox"); }), "fingerprint.target: checkpoint was written for no such field, this run has nox");
+    // A fingerprint is checked before the settings: another problem is named as such.
+    refused(with([](auto& f) { f.fields[1].second = "false"; }), "fingerprint.hot_start");
+}
+
+TEST_CASE("fingerprint values and digests are exact and stable") {
+    CHECK(fingerprint_value(0.1) == "0.10000000000000001");
+    CHECK(std::stod(fingerprint_value(1.0 / 3.0)) == 1.0 / 3.0);
+    CHECK(fingerprint_value(false) == "false");
+    CHECK(digest(std::string_view("")) == "cbf29ce484222325");  // FNV-1a 64 offset basis
+    CHECK(digest(std::string_view("a")) == "af63dc4c8601ec8c");
+    const auto file = temp("ga-digest.txt");
+    std::ofstream(file, std::ios::binary) << "a";
+    CHECK(file_digest(file) == "af63dc4c8601ec8c");
+    CHECK_THROWS_WITH_AS(file_digest(temp("ga-no-such-file")), doctest::Contains("ga-no-such-file"), InputError);
 }
 
 TEST_CASE("the time outside the fitness callback is measured") {

@@ -7,6 +7,7 @@
 #include <bit>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <fstream>
 #include <iomanip>
@@ -205,7 +206,7 @@ void validate(const GaSettings& s) {
 
 constexpr char kMagic[8] = {'H', 'E', 'V', 'G', 'A', 'C', 'K', 'P'};
 constexpr std::uint64_t kEndian = 0x0102030405060708ULL;
-constexpr std::uint32_t kVersion = 1;
+constexpr std::uint32_t kVersion = 2;  ///< 2: the fingerprint after the version
 constexpr std::size_t kHeader = sizeof(kMagic) + 2 * sizeof(std::uint64_t);
 
 std::uint64_t fnv1a(const char* p, std::size_t n) {
@@ -229,6 +230,10 @@ public:
         put(static_cast<std::uint64_t>(v.size()));
         const auto* p = reinterpret_cast<const char*>(v.data());
         buf_.insert(buf_.end(), p, p + v.size() * sizeof(double));
+    }
+    void put(const std::string& v) {
+        put(static_cast<std::uint64_t>(v.size()));
+        buf_ += v;
     }
     const std::string& bytes() const { return buf_; }
 
@@ -259,6 +264,13 @@ public:
         at_ += n * sizeof(double);
         return v;
     }
+    std::string str(const char* what) {
+        const auto n = get<std::uint64_t>();
+        if (n > n_ - at_) throw InputError(file_, what, "ends early inside its payload (corrupt checkpoint)");
+        std::string v(p_ + at_, n);
+        at_ += n;
+        return v;
+    }
     bool done() const { return at_ == n_; }
 
 private:
@@ -269,6 +281,43 @@ private:
     const char* p_;
     std::size_t n_, at_ = 0;
 };
+
+void put_fingerprint(Writer& w, const Fingerprint& f) {
+    w.put(static_cast<std::uint64_t>(f.fields.size()));
+    for (const auto& [name, value] : f.fields) {
+        w.put(name);
+        w.put(value);
+    }
+}
+
+/// Reads the checkpoint's fingerprint and names the first field (in the checkpoint's order,
+/// then this run's) that differs from `ours`.
+void check_fingerprint(Reader& r, const Fingerprint& ours, const std::string& file) {
+    const auto n = r.get<std::uint64_t>();
+    Fingerprint theirs;
+    for (std::uint64_t i = 0; i < n; ++i) {
+        auto name = r.str("fingerprint");
+        auto value = r.str("fingerprint");
+        theirs.add(std::move(name), std::move(value));
+    }
+    const auto find = [](const Fingerprint& f, const std::string& name) -> const std::string* {
+        for (const auto& [k, v] : f.fields)
+            if (k == name) return &v;
+        return nullptr;
+    };
+    const auto refuse = [&](const std::string& name, const std::string& written, const std::string& now) {
+        throw InputError(file, "fingerprint." + name,
+                         "checkpoint was written for " + written + ", this run has " + now +
+                             "; resume the same problem or start afresh");
+    };
+    for (const auto& [name, value] : theirs.fields) {
+        const std::string* mine = find(ours, name);
+        if (!mine) refuse(name, value, "no such field");
+        if (*mine != value) refuse(name, value, *mine);
+    }
+    for (const auto& [name, value] : ours.fields)
+        if (!find(theirs, name)) refuse(name, "no such field", value);
+}
 
 /// The trajectory settings, in checkpoint order.
 void put_settings(Writer& w, const GaSettings& s) {
@@ -335,6 +384,28 @@ double since(Clock::time_point t0) { return std::chrono::duration<double>(Clock:
 }  // namespace
 
 // ---------------------------------------------------------------- names
+
+// ---------------------------------------------------------------- fingerprints
+
+std::string fingerprint_value(double v) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.17g", v);
+    return buf;
+}
+std::string fingerprint_value(bool v) { return v ? "true" : "false"; }
+
+std::string digest(std::span<const char> bytes) {
+    char buf[17];
+    std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(fnv1a(bytes.data(), bytes.size())));
+    return buf;
+}
+
+std::string file_digest(const std::filesystem::path& file) {
+    std::ifstream in(file, std::ios::binary);
+    if (!in) throw InputError(file.string(), "(file)", "cannot be read for the checkpoint's fingerprint");
+    const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    return digest(bytes);
+}
 
 std::string to_string(Selection v) { return name_of(v, kSelection); }
 std::string to_string(Crossover v) { return name_of(v, kCrossover); }
@@ -675,6 +746,7 @@ GaResult GeneticAlgorithm::evolve(State& st, const BatchFitness& fitness, const 
 void GeneticAlgorithm::write_checkpoint(const State& st) const {
     Writer w;
     w.put(kVersion);
+    put_fingerprint(w, settings_.fingerprint);
     put_settings(w, settings_);
     w.put(static_cast<std::int32_t>(dimension()));
     w.put(lower_);
@@ -758,7 +830,9 @@ GeneticAlgorithm::State GeneticAlgorithm::read_checkpoint(const std::filesystem:
     Reader r(f, bytes.data() + kHeader, size);
     const auto version = r.get<std::uint32_t>();
     if (version != kVersion)
-        throw InputError(f, "version", "is " + std::to_string(version) + ", this build reads " + std::to_string(kVersion));
+        throw InputError(f, "version", "is " + std::to_string(version) + ", this build reads " + std::to_string(kVersion) +
+                                           " (start afresh)");
+    check_fingerprint(r, settings_.fingerprint, f);
     check_settings(r, settings_, f);
     const auto dim = r.get<std::int32_t>();
     if (dim != dimension())

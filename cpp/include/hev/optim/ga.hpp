@@ -41,9 +41,29 @@
 #include <limits>
 #include <span>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace hev::optim {
+
+/// What a run optimizes, as named fields in a fixed order ("vehicle" → "parallel-ci",
+/// "hot_start" → "true", "vehicle.engine" → a content digest, ...). A checkpoint stores it, and
+/// resume refuses one written for a different problem, naming the first field that differs.
+/// Values are compared as text, so doubles are written exactly (fingerprint_value).
+struct Fingerprint {
+    std::vector<std::pair<std::string, std::string>> fields;
+
+    void add(std::string name, std::string value) { fields.emplace_back(std::move(name), std::move(value)); }
+    bool empty() const { return fields.empty(); }
+};
+
+/// A double as text that reads back to the same bits (%.17g); true/false for a bool.
+std::string fingerprint_value(double v);
+std::string fingerprint_value(bool v);
+/// FNV-1a 64-bit digest of bytes, as 16 hex digits.
+std::string digest(std::span<const char> bytes);
+/// The digest of a file's bytes; throws InputError naming the file if it cannot be read.
+std::string file_digest(const std::filesystem::path& file);
 
 /// How parents are picked from the ranked population.
 enum class Selection : std::uint8_t {
@@ -104,6 +124,9 @@ struct GaSettings {
     std::filesystem::path checkpoint_path;        ///< empty: no checkpoints; required if checkpoint_every > 0
     int threads = 0;                              ///< threads breeding offspring (≤ 0: OpenMP default);
                                                   ///< results do not depend on it
+    /// The problem this run optimizes (see Fingerprint); written into checkpoints and compared
+    /// on resume before the trajectory settings. Empty: nothing is checked beyond the settings.
+    Fingerprint fingerprint;
 };
 
 /// Batch fitness to minimize: `population` holds n × dimension genes row-major, `fitness` n slots.
@@ -154,7 +177,7 @@ struct GaResult {
 
 /// \brief Box-bounded real-valued GA; owns its settings, bounds and seed.
 ///
-/// Checkpoints (binary, native byte order) hold the trajectory settings, the bounds, the
+/// Checkpoints (binary, native byte order) hold the fingerprint, the trajectory settings, the bounds, the
 /// generation, population, fitness, best, history, counters and a checksum. They are written
 /// to PATH.tmp and renamed onto PATH, so PATH is always a whole checkpoint: every
 /// `checkpoint_every` generations, when stopped, and at the end of every call.
@@ -172,7 +195,8 @@ public:
 
     /// Continues the run saved in `checkpoint` to the same end as an uninterrupted run. Throws
     /// InputError naming the file for a missing, truncated or corrupt file and naming what
-    /// differs for another dimension, bounds or trajectory setting.
+    /// differs for another fingerprint field (`fingerprint.NAME`), trajectory setting,
+    /// dimension or bounds.
     GaResult resume(const std::filesystem::path& checkpoint, const BatchFitness& fitness,
                     const GaHooks& hooks = {}) const;
 
