@@ -1,6 +1,8 @@
 // hevcpp._core — the Python face of the C++ core. Physics stays in C++; python/hevcpp adds
 // presets, plots and conveniences. InputError arrives as hevcpp.InputError (a ValueError).
+#include <omp.h>
 #include <pybind11/numpy.h>
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <span>
@@ -28,8 +30,13 @@
 
 #include "hev/strategies/calibration.hpp"
 
+#include "bindings_common.hpp"
+
 namespace py = pybind11;
 using namespace hev;
+using bindings::real_matrix;
+using bindings::real_vector;
+using bindings::span_of;
 
 void bind_strategies(py::module_& m);  // bindings_strategies.cpp
 
@@ -51,8 +58,13 @@ py::array_t<double> matrix(const Table2D& t) {
 
 py::array_t<double> array(const std::vector<double>& v) { return py::array_t<double>(v.size(), v.data()); }
 
-using Controls = py::array_t<double, py::array::c_style | py::array::forcecast>;
-std::span<const double> span_of(const Controls& a) { return {a.data(), static_cast<std::size_t>(a.size())}; }
+/// A thread count for the core: as given, but 1 in a forked child (see bindings::forked), where
+/// an OpenMP team of more would wait forever on the parent's threads.
+int threads_for(const py::handle& requested) {
+    const int n = bindings::thread_arg(requested);
+    return bindings::forked.load() && n >= 0 ? 1 : n;
+}
+int threads_for(int requested) { return threads_for(py::int_(requested)); }
 
 /// The methods every hybrid problem shares: numpy in, numpy out, the GIL released while C++ runs.
 template <class Problem>
@@ -70,8 +82,8 @@ py::class_<Problem> bind_problem(py::module_& m, const char* name, const char* d
         .def_property_readonly("gene_of_step", [](const Problem& p) { return p.genome().gene_of_step(); })
         .def(
             "evaluate",
-            [](const Problem& p, const Controls& u) {
-                if (u.ndim() != 1) throw InputError("controls", "shape", "must be a 1-D array");
+            [](const Problem& p, const py::object& controls) {
+                const auto u = real_vector(controls, "controls");
                 const auto s = span_of(u);
                 py::gil_scoped_release release;
                 return p.evaluate(s);
@@ -79,10 +91,12 @@ py::class_<Problem> bind_problem(py::module_& m, const char* name, const char* d
             py::arg("controls"))
         .def(
             "evaluate_batch",
-            [](const Problem& p, py::array_t<double, py::array::c_style> population, int threads) {
-                // The population is read in place (C-contiguous float64 required: no silent copy).
-                if (population.ndim() != 2 || population.shape(1) != p.dimension())
-                    throw InputError("population", "shape", "must be (n, " + std::to_string(p.dimension()) + ")");
+            [](const Problem& p, const py::object& rows, const py::object& thread_count) {
+                // A C-contiguous float64 population is read in place; any other real array is
+                // converted (one copy) first.
+                const auto population = real_matrix(rows, "population", p.dimension());
+                const int threads = threads_for(thread_count);
+                bindings::serial_if_forked();
                 const auto n = static_cast<std::size_t>(population.shape(0));
                 py::array_t<Evaluation> out(static_cast<py::ssize_t>(n));
                 std::span<const double> in(population.data(), static_cast<std::size_t>(population.size()));
@@ -93,11 +107,14 @@ py::class_<Problem> bind_problem(py::module_& m, const char* name, const char* d
                 }
                 return out;
             },
-            py::arg("population").noconvert(), py::arg("threads") = 0,
-            "Structured array (objective, fuel_kg, nox_kg, final_soc, not_supplied_share, saturated_j) per row.")
+            py::arg("population"), py::arg("threads") = 0,
+            "Structured array (objective, fuel_kg, nox_kg, final_soc, not_supplied_share, saturated_j) per row.\n"
+            "`population`: (n, dimension) reals; float64 C-order is read in place, any other real dtype or\n"
+            "memory layout is copied first.")
         .def(
             "simulate",
-            [](const Problem& p, const Controls& u) {
+            [](const Problem& p, const py::object& controls) {
+                const auto u = real_vector(controls, "controls");
                 History h;
                 Evaluation ev;
                 Result r;
@@ -111,8 +128,9 @@ py::class_<Problem> bind_problem(py::module_& m, const char* name, const char* d
             py::arg("controls"), "(Result, History, Evaluation)")
         .def(
             "time_evaluations",
-            [](const Problem& p, const Controls& u, int repeats) {
-                std::vector<double> ns(static_cast<std::size_t>(repeats));
+            [](const Problem& p, const py::object& controls, int repeats) {
+                const auto u = real_vector(controls, "controls");
+                std::vector<double> ns(static_cast<std::size_t>(std::max(repeats, 0)));
                 const auto s = span_of(u);
                 py::gil_scoped_release release;
                 volatile double sink = 0;
@@ -135,6 +153,14 @@ PYBIND11_MODULE(_core, m) {
         "Bad input data; the message reads FILE: FIELD: RULE.";
 
     m.def("set_data_root", &data::set_root, py::arg("root"), "Folder holding the shipped maps/ and cycles/.");
+    m.def(
+        "_mark_forked",
+        [] {
+            bindings::forked = true;
+            bindings::serial_if_forked();
+        },
+        "Called in a child made by fork() (os.register_at_fork): from then on every loop runs on one thread.");
+    m.def("_forked", [] { return bindings::forked.load(); }, "True in a forked child (loops run on one thread).");
     m.def("data_root", &data::root);
     m.def("vehicle_presets", &data::vehicle_presets);
     m.def("cycle_presets", &data::cycle_presets);
@@ -274,7 +300,7 @@ PYBIND11_MODULE(_core, m) {
             "time_evaluations",
             [](const ConventionalProblem& p, int repeats) {
                 // Median-friendly timing of single evaluations, measured without Python in the loop.
-                std::vector<double> ns(static_cast<std::size_t>(repeats));
+                std::vector<double> ns(static_cast<std::size_t>(std::max(repeats, 0)));
                 py::gil_scoped_release release;
                 volatile double sink = 0;
                 for (auto& t : ns) {
@@ -302,8 +328,13 @@ PYBIND11_MODULE(_core, m) {
         .def_readonly("architecture", &Run::architecture)
         .def_readonly("result", &Run::result)
         .def_readonly("history", &Run::history);
-    m.def("simulate_default", &simulate_default, py::arg("vehicle_file"), py::arg("cycle"), py::arg("options"),
-          py::arg("with_history") = true, py::call_guard<py::gil_scoped_release>(),
+    m.def("simulate_default",
+          [](const std::filesystem::path& vehicle, const Cycle& cycle, const SimOptions& options, bool with_history) {
+              bindings::serial_if_forked();  // a series car builds its OOP cube in an OpenMP loop
+              py::gil_scoped_release release;
+              return simulate_default(vehicle, cycle, options, with_history);
+          },
+          py::arg("vehicle_file"), py::arg("cycle"), py::arg("options"), py::arg("with_history") = true,
           "Simulates a vehicle file with its default strategy (conventional rules or the hybrid rule-based one).");
 
     py::class_<Objective>(m, "Objective", "J = w_1·M_fuel + w_2·M_NOx + w_3·ΔSOC + w_4·ΔE_req (Eq. 3.16), masses in g.")
@@ -375,9 +406,10 @@ PYBIND11_MODULE(_core, m) {
     py::class_<OopCube, std::shared_ptr<OopCube>>(m, "OopCube",
                                                    "Series engine-generator optimal operating points over (ω, dω/dt, θ).")
         .def_static("generate", [](const Engine& e, const Machine& g, const OopOptions& o) {
+            bindings::serial_if_forked();
+            py::gil_scoped_release release;
             return std::make_shared<OopCube>(OopCube::generate(e, g, o));
-        }, py::arg("engine"), py::arg("generator"), py::arg("options") = OopOptions{},
-           py::call_guard<py::gil_scoped_release>())
+        }, py::arg("engine"), py::arg("generator"), py::arg("options") = OopOptions{})
         .def("engine_power", &OopCube::engine_power, py::arg("speed"), py::arg("acceleration"), py::arg("temperature"))
         .def("electric_power", &OopCube::electric_power, py::arg("speed"), py::arg("acceleration"), py::arg("temperature"))
         .def("torque", &OopCube::torque, py::arg("speed"), py::arg("acceleration"), py::arg("temperature"))
@@ -424,6 +456,7 @@ PYBIND11_MODULE(_core, m) {
     bind_problem<SeriesProblem>(m, "SeriesProblem",
                                 "Per-cycle demand of a series hybrid and its kernel: control vectors of ω_ICE [rad/s].")
         .def(py::init([](SeriesCar car, Cycle cycle, HybridOptions o, std::shared_ptr<OopCube> oop) {
+                 bindings::serial_if_forked();  // building the OOP cube runs an OpenMP loop
                  return SeriesProblem(std::move(car), std::move(cycle), o, std::move(oop));
              }),
              py::arg("car"), py::arg("cycle"), py::arg("options") = HybridOptions{}, py::arg("oop") = nullptr)
@@ -473,10 +506,15 @@ PYBIND11_MODULE(_core, m) {
         HEV_FIELD(population) HEV_FIELD(generations) HEV_FIELD(elite) HEV_FIELD(tournament_size)
         HEV_FIELD(crossover_rate) HEV_FIELD(blend_alpha) HEV_FIELD(mutation_rate) HEV_FIELD(mutation_scale_start)
         HEV_FIELD(mutation_scale_end) HEV_FIELD(stall_generations) HEV_FIELD(stall_tolerance) HEV_FIELD(seed)
-        HEV_FIELD(max_seconds) HEV_FIELD(checkpoint_every) HEV_FIELD(checkpoint_path) HEV_FIELD(threads)
+        HEV_FIELD(max_seconds) HEV_FIELD(checkpoint_every) HEV_FIELD(checkpoint_path)
         HEV_FIELD(selection) HEV_FIELD(crossover) HEV_FIELD(mutation_schedule)
 #undef HEV_FIELD
-        ;
+        .def_property("threads", [](const GaSettings& s) { return s.threads; },
+                      [](GaSettings& s, const py::object& n) { s.threads = bindings::thread_arg(n); })
+        .def_property("fingerprint", [](const GaSettings& s) { return s.fingerprint.fields; },
+                      [](GaSettings& s, std::vector<std::pair<std::string, std::string>> f) { s.fingerprint.fields = std::move(f); },
+                      "(name, value) pairs a checkpoint must match to resume, before the problem's own "
+                      "(vehicle, cycle, options, objective; added by run_ga).");
     PYBIND11_NUMPY_DTYPE(GaGeneration, generation, evaluations, best, best_so_far, mean, worst, seconds);
     py::class_<GaResult>(m, "GaResult")
         .def_property_readonly("best", [](const GaResult& r) { return array(r.best); })
@@ -491,12 +529,22 @@ PYBIND11_MODULE(_core, m) {
         .def_readonly("operator_seconds", &GaResult::operator_seconds)
         .def_property_readonly("operator_share", &GaResult::operator_share)
         .def_readonly("status", &GaResult::status);
-    auto run_ga = [](auto& problem, const GaSettings& settings, py::object seeds, py::object resume,
+    auto run_ga = [](auto& problem, const GaSettings& given, py::object seeds, py::object resume,
                      py::object progress) {
+        GaSettings settings = given;
+        // A checkpoint remembers the problem: the caller's own fields, then the problem's.
+        if constexpr (requires { problem.car(); })
+            for (auto& field : fingerprint_of(problem).fields) settings.fingerprint.fields.push_back(std::move(field));
+        settings.threads = threads_for(settings.threads);
+        bindings::serial_if_forked();
         const GeneticAlgorithm ga(settings, problem.lower_bounds(), problem.upper_bounds());
         std::vector<double> seed_rows;
         if (!seeds.is_none()) {
-            auto a = seeds.cast<py::array_t<double, py::array::c_style | py::array::forcecast>>();
+            const auto a = bindings::real_array(seeds, "seeds");
+            if (a.ndim() > 2 || (a.ndim() == 2 && a.shape(1) != problem.dimension()))
+                throw InputError("seeds", "shape",
+                                 "must be (k, " + std::to_string(problem.dimension()) + ") or (" +
+                                     std::to_string(problem.dimension()) + ",) (got " + bindings::shape_text(a) + ")");
             seed_rows.assign(a.data(), a.data() + a.size());
         }
         std::atomic<bool> stop{false};
@@ -537,17 +585,24 @@ PYBIND11_MODULE(_core, m) {
         .def_readwrite("soc_points", &DpSettings::soc_points)
         .def_readwrite("control_points", &DpSettings::control_points)
         .def_readwrite("infeasible_penalty", &DpSettings::infeasible_penalty)
-        .def_readwrite("threads", &DpSettings::threads);
+        .def_property("threads", [](const DpSettings& s) { return s.threads; },
+                      [](DpSettings& s, const py::object& n) { s.threads = bindings::thread_arg(n); });
     py::class_<DpResult>(m, "DpResult")
         .def_property_readonly("genes", [](const DpResult& r) { return array(r.genes); })
         .def_property_readonly("soc", [](const DpResult& r) { return array(r.soc); })
         .def_readonly("value", &DpResult::value)
         .def_readonly("wall_seconds", &DpResult::wall_seconds)
         .def_readonly("stage_evaluations", &DpResult::stage_evaluations);
-    m.def("solve_dp", py::overload_cast<const ParallelProblem&, const DpSettings&>(&solve_dp), py::arg("problem"),
-          py::arg("settings") = DpSettings{}, py::call_guard<py::gil_scoped_release>());
-    m.def("solve_dp", py::overload_cast<const SeriesProblem&, const DpSettings&>(&solve_dp), py::arg("problem"),
-          py::arg("settings") = DpSettings{}, py::call_guard<py::gil_scoped_release>(),
+    const auto dp = [](const auto& problem, DpSettings s) {
+        s.threads = threads_for(s.threads);
+        bindings::serial_if_forked();
+        py::gil_scoped_release release;
+        return solve_dp(problem, s);
+    };
+    m.def("solve_dp", [dp](const ParallelProblem& p, const DpSettings& s) { return dp(p, s); }, py::arg("problem"),
+          py::arg("settings") = DpSettings{});
+    m.def("solve_dp", [dp](const SeriesProblem& p, const DpSettings& s) { return dp(p, s); }, py::arg("problem"),
+          py::arg("settings") = DpSettings{},
           "The global optimum of a quasi-static hybrid problem (parallel: P_EM, series: engine speed) by dynamic "
           "programming over SOC.");
 
@@ -566,7 +621,8 @@ PYBIND11_MODULE(_core, m) {
         .def_readonly("wall_seconds", &NloptResult::wall_seconds)
         .def_readonly("algorithm", &NloptResult::algorithm)
         .def_readonly("status", &NloptResult::status);
-    auto run_nlopt = [](auto& problem, const NloptSettings& settings, const Controls& start) {
+    auto run_nlopt = [](auto& problem, const NloptSettings& settings, const py::object& start_genes) {
+        const auto start = real_vector(start_genes, "start");
         std::vector<double> x0(start.data(), start.data() + start.size());
         std::atomic<bool> stop{false};
         long count = 0;
@@ -583,14 +639,14 @@ PYBIND11_MODULE(_core, m) {
         py::gil_scoped_release release;
         return nlopt_minimize(fitness, problem.lower_bounds(), problem.upper_bounds(), x0, settings, &stop);
     };
-    m.def("run_nlopt", [run_nlopt](const ParallelProblem& p, const NloptSettings& s, const Controls& x0) {
+    m.def("run_nlopt", [run_nlopt](const ParallelProblem& p, const NloptSettings& s, const py::object& x0) {
         return run_nlopt(p, s, x0);
     }, py::arg("problem"), py::arg("settings"), py::arg("start"));
-    m.def("run_nlopt", [run_nlopt](const SeriesProblem& p, const NloptSettings& s, const Controls& x0) {
+    m.def("run_nlopt", [run_nlopt](const SeriesProblem& p, const NloptSettings& s, const py::object& x0) {
         return run_nlopt(p, s, x0);
     }, py::arg("problem"), py::arg("settings"), py::arg("start"),
        "An NLopt algorithm on the problem's genome, from `start` (J of Eq. 3.16 minimized).");
-    m.def("run_nlopt", [run_nlopt](const Calibration& c, const NloptSettings& s, const Controls& x0) {
+    m.def("run_nlopt", [run_nlopt](const Calibration& c, const NloptSettings& s, const py::object& x0) {
         return run_nlopt(c, s, x0);
     }, py::arg("problem"), py::arg("settings"), py::arg("start"));
     bind_strategies(m);

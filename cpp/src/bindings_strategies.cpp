@@ -1,5 +1,6 @@
 // Python bindings of the real-time strategies, their calibration and on-road recalibration.
 #include <pybind11/numpy.h>
+#include <algorithm>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 #include <pybind11/stl/filesystem.h>
@@ -9,12 +10,14 @@
 #include "hev/strategies/recalibration.hpp"
 #include "hev/strategies/strategy.hpp"
 
+#include "bindings_common.hpp"
+
 namespace py = pybind11;
 using namespace hev;
 
 namespace {
-using Vector = py::array_t<double, py::array::c_style | py::array::forcecast>;
-std::span<const double> span_of(const Vector& a) { return {a.data(), static_cast<std::size_t>(a.size())}; }
+using bindings::real_vector;
+using bindings::span_of;
 py::array_t<double> array(const std::vector<double>& v) { return py::array_t<double>(v.size(), v.data()); }
 
 /// The functions that take a problem, for one architecture (pybind picks the overload by type).
@@ -34,7 +37,7 @@ void bind_problem_functions(py::module_& m) {
         return py::make_tuple(r, std::move(h), ev);
     }, py::arg("problem"), py::arg("params"), "(Result, History, Evaluation) of one strategy run.");
     m.def("time_strategy", [](const Problem& problem, const StrategyParams& params, int repeats) {
-        std::vector<double> ns(static_cast<std::size_t>(repeats));
+        std::vector<double> ns(static_cast<std::size_t>(std::max(repeats, 0)));
         py::gil_scoped_release release;
         for (auto& t : ns) {
             const auto a = std::chrono::steady_clock::now();
@@ -130,9 +133,11 @@ void bind_strategies(py::module_& m) {
         })
         .def("bounds", [](const Calibration& c) { return py::make_tuple(array(c.lower_bounds()), array(c.upper_bounds())); })
         .def_property_readonly("base", &Calibration::base)
-        .def("params", [](const Calibration& c, const Vector& x) { return c.params(span_of(x)); }, py::arg("x"))
+        .def("params", [](const Calibration& c, const py::object& x) { return c.params(span_of(real_vector(x, "x"))); },
+             py::arg("x"))
         .def("vector", [](const Calibration& c, const StrategyParams& p) { return array(c.vector(p)); }, py::arg("params"))
-        .def("evaluate", [](const Calibration& c, const Vector& x) {
+        .def("evaluate", [](const Calibration& c, const py::object& values) {
+            const auto x = real_vector(values, "x");
             const auto s = span_of(x);
             py::gil_scoped_release release;
             return c.evaluate(s);

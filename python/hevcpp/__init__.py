@@ -4,146 +4,76 @@
 >>> run = hevcpp.simulate("conventional-ci", "nedc")
 >>> round(run.totals.distance_km, 2)
 11.01
+
+The package loads its compiled core, numpy and the Python helpers on first use of a name
+(PEP 562), so that ``import hevcpp`` and the ``hevsim`` launcher cost almost nothing.
 """
 from __future__ import annotations
 
-from pathlib import Path
+import os
+import sys
 
-from . import _core
-from ._core import (
-    Architecture,
-    ConventionalCar,
-    ConventionalProblem,
-    Cycle,
-    EnergyAudit,
-    Engine,
-    Evaluation,
-    GaResult,
-    GaSettings,
-    GoldenResult,
-    History,
-    HybridOptions,
-    InputError,
-    Objective,
-    ParallelCar,
-    ParallelProblem,
-    ParallelRule,
-    OopCube,
-    OopOptions,
-    OopTarget,
-    OopVariant,
-    Result,
-    SeriesCar,
-    SeriesProblem,
-    SeriesRule,
-    SimOptions,
-    Calibration,
-    RecalibrationResult,
-    RecalibrationSettings,
-    StrategyKind,
-    StrategyParams,
-    Totals,
-    __version__,
-    DpResult,
-    DpSettings,
-    achieved_cycle,
-    cycle_path,
-    solve_dp,
-    cycle_presets,
-    data_root,
-    golden_section,
-    vehicle_path,
-    vehicle_presets,
+# Names re-exported from the compiled core.
+_CORE_NAMES = (
+    "Architecture", "ConventionalCar", "ConventionalProblem", "Cycle", "EnergyAudit", "Engine", "Evaluation",
+    "GaResult", "GaSettings", "GoldenResult", "History", "HybridOptions", "InputError", "Objective", "ParallelCar",
+    "ParallelProblem", "ParallelRule", "OopCube", "OopOptions", "OopTarget", "OopVariant", "Result", "SeriesCar",
+    "SeriesProblem", "SeriesRule", "SimOptions", "Calibration", "RecalibrationResult", "RecalibrationSettings",
+    "StrategyKind", "StrategyParams", "Totals", "__version__", "DpResult", "DpSettings", "achieved_cycle",
+    "cycle_path", "solve_dp", "cycle_presets", "data_root", "golden_section", "vehicle_path", "vehicle_presets",
 )
-from .simulation import (
-    Run,
-    load_cycle,
-    load_vehicle,
-    parallel_problem,
-    series_problem,
-    simulate,
-    simulate_forward,
-)
-from .optimize import BenchmarkResult, benchmark_optimize, benchmark_settings, nlopt_optimize, time_independence
-from .strategies import (
-    STRATEGIES,
-    CalibrationResult,
-    calibrate,
-    recalibrate_on_road,
-    run_strategy,
-    strategy_genes,
-    strategy_params,
-)
-from .studies import oop_variant_study, recalibration_study, strategy_comparison
+# Names re-exported from the Python modules, by module.
+_MODULE_NAMES = {
+    "simulation": ("Run", "load_cycle", "load_vehicle", "parallel_problem", "series_problem", "simulate",
+                   "simulate_forward"),
+    "optimize": ("BenchmarkResult", "benchmark_optimize", "benchmark_settings", "nlopt_optimize", "time_independence"),
+    "strategies": ("STRATEGIES", "CalibrationResult", "calibrate", "recalibrate_on_road", "run_strategy",
+                   "strategy_genes", "strategy_params"),
+    "studies": ("oop_variant_study", "recalibration_study", "strategy_comparison"),
+}
+_HOME = {name: module for module, names in _MODULE_NAMES.items() for name in names}
 
-_packaged = Path(__file__).resolve().parent / "data"
-if (_packaged / "maps" / "vehicles").is_dir():
-    _core.set_data_root(str(_packaged))
+__all__ = sorted([*_CORE_NAMES, *_HOME])
 
-__all__ = [
-    "STRATEGIES",
-    "Calibration",
-    "CalibrationResult",
-    "RecalibrationResult",
-    "RecalibrationSettings",
-    "StrategyKind",
-    "StrategyParams",
-    "calibrate",
-    "recalibrate_on_road",
-    "run_strategy",
-    "strategy_genes",
-    "strategy_params",
-    "Architecture",
-    "BenchmarkResult",
-    "ConventionalCar",
-    "ConventionalProblem",
-    "Cycle",
-    "EnergyAudit",
-    "Engine",
-    "Evaluation",
-    "GaResult",
-    "GaSettings",
-    "GoldenResult",
-    "History",
-    "HybridOptions",
-    "InputError",
-    "Objective",
-    "ParallelCar",
-    "ParallelProblem",
-    "ParallelRule",
-    "OopCube",
-    "OopOptions",
-    "OopTarget",
-    "OopVariant",
-    "SeriesCar",
-    "SeriesProblem",
-    "SeriesRule",
-    "Result",
-    "Run",
-    "SimOptions",
-    "Totals",
-    "__version__",
-    "achieved_cycle",
-    "benchmark_optimize",
-    "benchmark_settings",
-    "DpResult",
-    "DpSettings",
-    "cycle_path",
-    "solve_dp",
-    "cycle_presets",
-    "data_root",
-    "golden_section",
-    "load_cycle",
-    "load_vehicle",
-    "nlopt_optimize",
-    "oop_variant_study",
-    "recalibration_study",
-    "strategy_comparison",
-    "parallel_problem",
-    "series_problem",
-    "simulate",
-    "simulate_forward",
-    "time_independence",
-    "vehicle_path",
-    "vehicle_presets",
-]
+
+def _after_fork_in_child() -> None:
+    # The OpenMP runtime's worker threads do not survive fork(); a parallel region entered in
+    # the child would wait on them forever. The child runs every loop on its own thread instead
+    # (results do not depend on the thread count).
+    core = sys.modules.get(__name__ + "._core")
+    if core is not None:
+        core._mark_forked()
+
+
+def _load_core():
+    """Imports the compiled core once: points it at the packaged data and arms the fork guard."""
+    import importlib
+
+    core = importlib.import_module(__name__ + "._core")
+    if not getattr(core, "_hevcpp_ready", False):
+        packaged = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data")
+        if os.path.isdir(os.path.join(packaged, "maps", "vehicles")):
+            core.set_data_root(packaged)
+        os.register_at_fork(after_in_child=_after_fork_in_child)
+        core._hevcpp_ready = True
+    return core
+
+
+def __getattr__(name: str):
+    if name == "_core":
+        return _load_core()
+    if name in _CORE_NAMES:
+        value = getattr(_load_core(), name)
+    elif name in _HOME:
+        import importlib
+
+        _load_core()
+        value = getattr(importlib.import_module(f"{__name__}.{_HOME[name]}"), name)
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__():
+    return sorted({*globals(), *__all__})
