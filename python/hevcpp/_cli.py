@@ -1,16 +1,22 @@
-"""Console entry point: runs the compiled `hevsim` shipped inside the package."""
-from __future__ import annotations
+"""Console entry point: runs the compiled `hevsim` shipped inside the package.
 
+It imports nothing but os, sys and signal (not numpy, not the compiled core), so that a call
+costs the interpreter's start and one exec.
+"""
 import os
+import signal
 import sys
-from pathlib import Path
 
 
 def main() -> None:
-    here = Path(__file__).resolve().parent
-    exe = here / "bin" / "hevsim"
-    if not exe.exists():
+    # A Ctrl-C before the exec ends the launcher quietly with the signal's own status, as it
+    # would end the program itself (no KeyboardInterrupt traceback).
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    # abspath, not realpath: a package staged with links to its sources keeps its own bin/
+    here = os.path.dirname(os.path.abspath(__file__))
+    exe = os.path.join(here, "bin", "hevsim")
+    if not os.path.exists(exe):
         sys.exit(f"hevsim: the compiled program is missing from the installation ({exe})")
     env = dict(os.environ)
-    env.setdefault("HEVCPP_DATA", str(here / "data"))
-    os.execve(str(exe), [str(exe), *sys.argv[1:]], env)
+    env.setdefault("HEVCPP_DATA", os.path.join(here, "data"))
+    os.execve(exe, [exe, *sys.argv[1:]], env)
