@@ -120,3 +120,47 @@ def test_optimize_dp_json():
     assert abs(series["final_soc"] - series["soc_start"]) < 0.01
     conv = hevsim("optimize", "dp", "--vehicle", "conventional-ci", "--cycle", "nedc")
     assert conv.returncode == 1 and "needs a hybrid" in conv.stderr
+
+
+@pytest.fixture(scope="module")
+def table():
+    out = hevsim("table", "--cycle", "artemis-urban", "--cycle", "nedc")
+    assert out.returncode == 0, out.stderr
+    rows = {}
+    for line in out.stdout.splitlines()[1:]:
+        cells = line.split()
+        if len(cells) >= 9 and cells[1] in ("artemis-urban", "nedc"):
+            rows[cells[0], cells[1]] = line
+    return out.stdout, rows
+
+
+def test_table_labels_and_never_prints_nan(table):
+    text, rows = table
+    header = text.splitlines()[0]
+    assert "CO2 WTW g/km" in header and "CO2 g/km" not in header
+    assert "well-to-wheel" in text
+    assert "nan" not in text.lower() and "inf" not in text.lower()
+    assert len(rows) == 2 * 12
+
+
+def test_table_says_no_map_for_engines_without_a_nox_table(table):
+    _, rows = table
+    for (vehicle, _cycle), line in rows.items():
+        if vehicle.split("-")[1] == "si":  # the SI engine file has no NOx map
+            assert "no map" in line, line
+        else:
+            assert "no map" not in line, line
+    # A CI engine that never ran has a real zero.
+    assert "no map" not in rows["series-ci-plugin", "artemis-urban"]
+
+
+def test_table_marks_cold_penalties_on_tiny_or_no_fuel(table):
+    text, rows = table
+    # No fuel burnt from a hot start: no ratio at all.
+    assert rows["series-si-plugin", "artemis-urban"].split()[-1] == "-"
+    # 6.6 g against a conventional car's 570 g: the +51 % is flagged and explained.
+    tiny = rows["series-si-plugin", "nedc"].split()
+    assert float(tiny[2]) < 10 and tiny[-1].endswith("*")
+    assert "*: fuel under 5 % of a conventional car's on the cycle" in text
+    for key in (("conventional-ci", "nedc"), ("parallel-si", "nedc"), ("series-ci", "artemis-urban")):
+        assert not rows[key].rstrip().endswith(("*", "-")), rows[key]

@@ -5,15 +5,19 @@
 //   hevsim list
 //   hevsim optimize bo|dp …
 //   hevsim calibrate tlm-tot|tlm-rec|tlst|ecms|aecms --vehicle … --cycle … --out FILE
+#include <algorithm>
 #include <atomic>
 #include <charconv>
 #include <cmath>
+#include <limits>
 #include <csignal>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "hev/data.hpp"
@@ -21,6 +25,7 @@
 #include "hev/optim/benchmark.hpp"
 #include "hev/optim/dp.hpp"
 #include "hev/optim/ga.hpp"
+#include "hev/powertrains/conventional.hpp"
 #include "hev/powertrains/parallel.hpp"
 #include "hev/powertrains/series.hpp"
 #include "hev/simulation.hpp"
@@ -109,7 +114,9 @@ const char* usage_optimize =
     "  --quasi-static        the model DP solves (always on for dp)\n"
     "  --soc-points N        dp: SOC grid nodes (default 1001)\n"
     "  --control-points N    dp: control candidates per step (default 101)\n"
-    "Ctrl-C stops after the current generation and reports the best so far.\n";
+    "Ctrl-C stops bo after the current generation, writes the checkpoint, reports the best so far\n"
+    "(\"status\": \"interrupted\") and exits with status 130. --resume refuses a checkpoint written\n"
+    "for another vehicle, component file, cycle, option, target or GA setting, naming what differs.\n";
 
 const char* usage_calibrate =
     "usage: hevsim calibrate tlm-tot|tlm-rec|tlst|ecms|aecms --vehicle NAME|FILE --cycle NAME|FILE --out FILE [options]\n"
@@ -130,7 +137,8 @@ const char* usage_calibrate =
     "  --generations N       generations (default 60)\n"
     "  --seed S              random seed (default 0)\n"
     "  --json                print the result as one JSON object\n"
-    "Ctrl-C stops after the current generation and keeps the best so far.\n";
+    "Ctrl-C stops after the current generation, keeps the best so far (\"status\": \"interrupted\")\n"
+    "and exits with status 130.\n";
 
 const char* usage_list = "usage: hevsim list\n\nLists the vehicle and cycle presets.\n";
 
@@ -346,28 +354,130 @@ int cmd_run(const Options& o) {
     return 0;
 }
 
+/// The engine of any vehicle file.
+hev::Engine engine_of(const std::filesystem::path& vehicle) {
+    switch (hev::architecture_of(vehicle)) {
+        case hev::Architecture::parallel: return hev::ParallelCar::load(vehicle).drivetrain.engine;
+        case hev::Architecture::series: return hev::SeriesCar::load(vehicle).engine;
+        case hev::Architecture::conventional: break;
+    }
+    return hev::ConventionalCar::load(vehicle).engine;
+}
+
+/// False when the engine file has no NOx table (the loader keeps zeros there): the car's NOx is
+/// then unknown, not zero.
+bool has_nox_map(const hev::Engine& e) {
+    const auto& v = e.nox.values();
+    return std::any_of(v.begin(), v.end(), [](double x) { return x != 0.0; });
+}
+
+/// Below this share of a conventional car's fuel on the same cycle a cold-start penalty is a
+/// ratio of a few grams (a plug-in's engine starting once): shown, but marked.
+constexpr double kTinyFuelShare = 0.05;
+
+struct TableRow {
+    std::string vehicle;
+    hev::Architecture architecture = hev::Architecture::conventional;
+    bool nox_map = true;
+    hev::Totals cold, hot;
+};
+
 int cmd_table(const Options& o) {
     const std::vector<std::string> cycles = o.cycles.empty() ? std::vector<std::string>{"nedc"} : o.cycles;
-    std::printf("%-20s %-14s %8s %8s %9s %10s %7s %7s %8s\n", "vehicle", "cycle", "fuel g", "l/100km", "CO2 g/km",
-                "NOx mg/km", "SOC end", "ENS %", "cold +%");
+    std::printf("%-20s %-14s %8s %8s %12s %10s %7s %7s %8s\n", "vehicle", "cycle", "fuel g", "l/100km",
+                "CO2 WTW g/km", "NOx mg/km", "SOC end", "ENS %", "cold +%");
+    bool any_tiny = false, any_unburnt = false, any_no_map = false;
     for (const auto& c : cycles) {
         const auto cycle = hev::Cycle::load(hev::data::cycle_path(c));
+        std::vector<TableRow> rows;
+        double conventional_fuel = std::numeric_limits<double>::infinity();  // the least on this cycle
         for (const auto& v : hev::data::vehicle_presets()) {
-            const auto cold = simulate(v, cycle, false, false).result.totals;
-            const auto hot = simulate(v, cycle, true, false).result.totals;
-            const auto& t = o.hot_start ? hot : cold;
-            char soc[16] = "      -";
+            const auto path = hev::data::vehicle_path(v);
+            TableRow row{v, hev::architecture_of(path), has_nox_map(engine_of(path)),
+                         simulate(v, cycle, false, false).result.totals, simulate(v, cycle, true, false).result.totals};
+            if (row.architecture == hev::Architecture::conventional)
+                conventional_fuel = std::min(conventional_fuel, row.cold.fuel_kg);
+            rows.push_back(std::move(row));
+        }
+        for (const auto& r : rows) {
+            const auto& t = o.hot_start ? r.hot : r.cold;
+            char soc[16] = "      -", nox[16] = "    no map", cold[16] = "       -";
             if (!std::isnan(t.final_soc)) std::snprintf(soc, sizeof soc, "%7.3f", t.final_soc);
-            std::printf("%-20s %-14s %8.1f %8.2f %9.1f %10.1f %7s %7.3f %8.1f\n", v.c_str(), cycle.name.c_str(), t.fuel_g,
-                        t.fuel_l_per_100km, t.co2_wtw_g_per_km, t.nox_mg_per_km, soc, t.energy_not_supplied_pct,
-                        100.0 * (cold.fuel_kg / hot.fuel_kg - 1.0));
+            if (r.nox_map) std::snprintf(nox, sizeof nox, "%10.1f", t.nox_mg_per_km);
+            any_no_map |= !r.nox_map;
+            if (r.hot.fuel_kg > 0) {
+                const bool tiny = std::min(r.cold.fuel_kg, r.hot.fuel_kg) < kTinyFuelShare * conventional_fuel;
+                std::snprintf(cold, sizeof cold, "%7.1f%s", 100.0 * (r.cold.fuel_kg / r.hot.fuel_kg - 1.0), tiny ? "*" : " ");
+                any_tiny |= tiny;
+            } else {
+                any_unburnt = true;
+            }
+            std::printf("%-20s %-14s %8.1f %8.2f %12.1f %10s %7s %7.3f %8s\n", r.vehicle.c_str(), cycle.name.c_str(),
+                        t.fuel_g, t.fuel_l_per_100km, t.co2_wtw_g_per_km, nox, soc, t.energy_not_supplied_pct, cold);
         }
     }
+    std::printf("\nCO2 WTW: well-to-wheel CO2, the fuel's plus that of the electricity taken from the battery\n"
+                "(Eq. 4.2-4.4). cold +%%: the extra fuel of a cold start over a hot one.\n");
+    if (any_no_map) std::printf("no map: the engine file has no NOx table.\n");
+    if (any_unburnt) std::printf("cold +%% -: no fuel burnt from a hot start, so no ratio.\n");
+    if (any_tiny)
+        std::printf("*: fuel under %.0f %% of a conventional car's on the cycle; the ratio is of a few grams and says\n"
+                    "   little.\n",
+                    100.0 * kTinyFuelShare);
     return 0;
 }
 
 std::atomic<bool> interrupted{false};
 extern "C" void on_interrupt(int) { interrupted = true; }
+
+/// Exit status of a run stopped by Ctrl-C (128 + SIGINT, as a shell reports a killed program).
+constexpr int kInterruptedStatus = 130;
+
+/// From here on Ctrl-C only sets `interrupted`: the optimizer stops after its generation, saves
+/// its checkpoint and reports. Armed before the problem is built, so that a Ctrl-C while loading
+/// is not lost.
+void catch_interrupts() { std::signal(SIGINT, on_interrupt); }
+/// Once the optimizer has returned, a (second) Ctrl-C ends the program at once.
+void release_interrupts() { std::signal(SIGINT, SIG_DFL); }
+
+/// True (and says so) when Ctrl-C came before the first generation: nothing was computed, and a
+/// checkpoint being resumed is left as it was.
+bool interrupted_before_start() {
+    if (!interrupted) return false;
+    std::fprintf(stderr, "hevsim: interrupted before the first generation; nothing written\n");
+    return true;
+}
+
+/// The digests of the vehicle file and of every component file it names (a string value that
+/// names an existing file beside it), keyed "vehicle.file", "vehicle.engine", "vehicle.battery.cell".
+std::vector<std::pair<std::string, std::string>> vehicle_digests(const std::filesystem::path& vehicle) {
+    std::vector<std::pair<std::string, std::string>> out{{"vehicle.file", hev::optim::file_digest(vehicle)}};
+    std::ifstream in(vehicle, std::ios::binary);
+    const auto j = nlohmann::json::parse(in, nullptr, /*allow_exceptions=*/false);
+    const auto dir = vehicle.parent_path();
+    const auto walk = [&](const auto& self, const nlohmann::json& node, const std::string& key) -> void {
+        if (node.is_object()) {
+            for (const auto& [k, v] : node.items()) self(self, v, key + "." + k);
+        } else if (node.is_string()) {
+            std::error_code ec;
+            const auto file = dir / node.get<std::string>();
+            if (std::filesystem::is_regular_file(file, ec)) out.emplace_back(key, hev::optim::file_digest(file));
+        }
+    };
+    walk(walk, j, "vehicle");
+    return out;
+}
+
+/// What the checkpoint of `hevsim optimize bo` must match to resume: the problem's fingerprint
+/// with the digests of the files it was read from and the target's name.
+template <class Problem>
+hev::optim::Fingerprint cli_fingerprint(const Options& o, const Problem& problem) {
+    hev::optim::FingerprintExtras extras;
+    extras.vehicle = vehicle_digests(hev::data::vehicle_path(o.vehicle));
+    extras.cycle = {{"cycle.file", hev::optim::file_digest(hev::data::cycle_path(o.cycles.front()))}};
+    extras.options = {{"target", o.target}};
+    return hev::optim::fingerprint_of(problem, extras);
+}
 
 void write_controls(const std::string& path, const hev::History& h) {
     std::ofstream out(path);
@@ -393,6 +503,7 @@ int optimize_bo(const Options& o, const Problem& problem) {
     if (!o.checkpoint.empty()) {
         s.checkpoint_path = o.checkpoint;
         s.checkpoint_every = 25;
+        s.fingerprint = cli_fingerprint(o, problem);
     }
     const hev::optim::GeneticAlgorithm ga(s, problem.lower_bounds(), problem.upper_bounds());
     hev::History seed_history;
@@ -407,9 +518,10 @@ int optimize_bo(const Options& o, const Problem& problem) {
                      g.best_so_far, g.mean, g.seconds);
         std::fflush(stderr);
     };
-    std::signal(SIGINT, on_interrupt);
     const auto fitness = hev::optim::objective_of(problem);
+    if (interrupted_before_start()) return kInterruptedStatus;
     const auto r = o.resume ? ga.resume(o.checkpoint, fitness, hooks) : ga.run(fitness, seed, hooks);
+    release_interrupts();
     std::fprintf(stderr, "\n");
     hev::History h;
     hev::Evaluation ev;
@@ -438,7 +550,7 @@ int optimize_bo(const Options& o, const Problem& problem) {
         std::printf("  J %.4f  fuel %.1f g  NOx %.1f mg  SOC %.4f -> %.4f\n", r.best_fitness, ev.fuel_kg * 1e3,
                     ev.nox_kg * 1e6, problem.soc_start(), ev.final_soc);
     }
-    return 0;
+    return r.status == hev::optim::GaStatus::interrupted ? kInterruptedStatus : 0;
 }
 
 
@@ -489,6 +601,7 @@ int cmd_optimize(const Options& o) {
         }
         throw hev::InputError(path.string(), "architecture", "dynamic programming needs a hybrid (parallel or series)");
     }
+    catch_interrupts();
     switch (hev::architecture_of(path)) {
         case hev::Architecture::parallel:
             return optimize_bo(o, hev::ParallelProblem(hev::ParallelCar::load(path), cycle, opt));
@@ -507,6 +620,7 @@ int calibrate(const Options& o, const Problem& problem) {
     hev::StrategyParams best = base;
     long long runs = 0;
     double seconds = 0;
+    auto status = hev::optim::GaStatus::generations;
     const auto free = hev::Calibration::default_parameters(kind, problem);
     if (kind != hev::StrategyKind::ecms) {  // ECMS has one parameter: the shot alone finds it
         const hev::Calibration cal(problem, base, free);
@@ -524,19 +638,25 @@ int calibrate(const Options& o, const Problem& problem) {
             std::fprintf(stderr, "\rcalibrating %s: generation %d/%d  best J %.3f", o.strategy.c_str(), g.generation,
                          o.generations, g.best_so_far);
         };
-        std::signal(SIGINT, on_interrupt);
         const auto x0 = cal.vector(base);
+        if (interrupted_before_start()) return kInterruptedStatus;
         const auto r = ga.run(hev::optim::objective_of(cal), x0, hooks);
+        release_interrupts();
         std::fprintf(stderr, "\n");
+        status = r.status;
         best = cal.params(r.best);
         runs = r.history.empty() ? 0 : r.history.back().evaluations;
         seconds = r.wall_seconds;
     }
+    if (kind == hev::StrategyKind::ecms && interrupted_before_start()) return kInterruptedStatus;
+    release_interrupts();  // the shot is short; a Ctrl-C during it ends the program
     const auto shot = hev::steer_soc(problem, best, free);
+    const int exit_status = status == hev::optim::GaStatus::interrupted ? kInterruptedStatus : 0;
     shot.params.save(o.out);
     const auto& ev = shot.evaluation;
     if (o.json) {
         nlohmann::json j;
+        j["status"] = hev::optim::to_string(status);
         j["strategy"] = o.strategy;
         j["vehicle"] = name_of(problem);
         j["cycle"] = problem.cycle().name;
@@ -553,17 +673,19 @@ int calibrate(const Options& o, const Problem& problem) {
         j["ga_seconds"] = seconds;
         j["out"] = o.out;
         std::cout << j.dump(2) << '\n';
-        return 0;
+        return exit_status;
     }
+    if (exit_status != 0) std::printf("interrupted: the best parameters so far\n");
     std::printf("%s calibrated on %s / %s (%s target): %lld runs, %.1f s\n", o.strategy.c_str(),
                 name_of(problem).c_str(), problem.cycle().name.c_str(), o.target.c_str(), runs + shot.runs, seconds);
     for (const auto& n : shot.params.names()) std::printf("  %-16s %14.6g\n", n.c_str(), shot.params.get(n));
     std::printf("  fuel %.2f g, NOx %.1f mg, SOC %.4f -> %.4f; written to %s\n", ev.fuel_kg * 1e3, ev.nox_kg * 1e6,
                 problem.soc_start(), ev.final_soc, o.out.c_str());
-    return 0;
+    return exit_status;
 }
 
 int cmd_calibrate(const Options& o) {
+    catch_interrupts();
     return with_hybrid(o, "calibrate", [&](const auto& problem) { return calibrate(o, problem); });
 }
 
