@@ -138,3 +138,53 @@ def test_dp_solves_the_series_hybrid_over_engine_speeds():
     assert ev.objective < problem.evaluate_rule().objective
     with pytest.raises(ValueError, match="quasi_static"):
         hevcpp.solve_dp(hevcpp.series_problem("series-ci", "nedc", hot_start=True))
+
+
+def test_populations_of_any_real_dtype_and_layout_are_converted(problem):
+    rows = np.vstack([problem.rule_genes()] * 3)
+    expected = problem.evaluate_batch(rows)["objective"]
+    wide = np.repeat(rows, 2, axis=1)
+    for same in (np.asfortranarray(rows), wide[:, ::2], rows.tolist()):  # exact copies of float64
+        np.testing.assert_array_equal(problem.evaluate_batch(same)["objective"], expected)
+    as_float32 = rows.astype(np.float32)
+    np.testing.assert_array_equal(problem.evaluate_batch(as_float32)["objective"],
+                                  problem.evaluate_batch(as_float32.astype(np.float64))["objective"])
+    assert problem.evaluate(rows[0].astype(np.float32)).objective == problem.evaluate(
+        rows[0].astype(np.float32).astype(float)).objective
+
+
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda g: g[None, :5], r"population: shape: must be \(n, {d}\) \(got \(1, 5\)\)"),
+        (lambda g: g, r"population: shape: must be \(n, {d}\) \(got \({d},\)\)"),
+        (lambda g: np.vstack([g, g]).astype(complex), "population: dtype: must be a real number type .*complex128"),
+        (lambda g: np.array([["x"] * g.size]), "population: dtype: must be a real number type"),
+        (lambda g: np.vstack([g, g]).astype(bool), "population: dtype: must be a real number type .*bool"),
+    ],
+    ids=["columns", "1-D", "complex", "text", "bool"],
+)
+def test_bad_populations_name_the_expected_shape_or_dtype(problem, make, message):
+    with pytest.raises(hevcpp.InputError, match=message.format(d=problem.dimension)):
+        problem.evaluate_batch(make(problem.rule_genes()))
+
+
+def test_bad_control_vectors_and_seeds_are_input_errors(problem):
+    with pytest.raises(hevcpp.InputError, match=r"controls: shape: must be 1-D \(got shape \(2, 3\)\)"):
+        problem.evaluate(np.zeros((2, 3)))
+    with pytest.raises(hevcpp.InputError, match="controls: dtype"):
+        problem.simulate(np.zeros(problem.dimension, dtype=complex))
+    with pytest.raises(hevcpp.InputError, match=r"seeds: shape: must be \(k, {d}\)".format(d=problem.dimension)):
+        hevcpp.benchmark_optimize(problem, population=10, generations=1, seeds=np.zeros((2, 3)), progress=False)
+
+
+@pytest.mark.parametrize("threads", [2**40, -(2**70)])
+def test_huge_thread_counts_are_refused_not_wrapped(problem, threads):
+    rows = problem.rule_genes()[None, :]
+    with pytest.raises(hevcpp.InputError, match=f"threads: value: is far out of range \\(got {threads}\\)"):
+        problem.evaluate_batch(rows, threads=threads)
+    s = hevcpp.GaSettings()
+    with pytest.raises(hevcpp.InputError, match="threads: value"):
+        s.threads = threads
+    with pytest.raises(hevcpp.InputError, match="threads: type"):
+        problem.evaluate_batch(rows, threads=1.5)

@@ -62,7 +62,8 @@ py::array_t<double> array(const std::vector<double>& v) { return py::array_t<dou
 /// an OpenMP team of more would wait forever on the parent's threads.
 int threads_for(const py::handle& requested) {
     const int n = bindings::thread_arg(requested);
-    return bindings::forked.load() && n >= 0 ? 1 : n;
+    constexpr int max_threads = 1024;  // the core's cap (hev::max_threads): a bad count is still refused there
+    return bindings::forked.load() && n >= 0 && n <= max_threads ? 1 : n;
 }
 int threads_for(int requested) { return threads_for(py::int_(requested)); }
 

@@ -2,8 +2,38 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <omp.h>
+
+#include "hev/errors.hpp"
 
 namespace hev {
+
+namespace {
+std::string number(double v) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.6g", v);
+    return buf;
+}
+}  // namespace
+
+int thread_count(int requested) {
+    if (requested < 0 || requested > max_threads)
+        throw InputError("options", "threads",
+                         "must be in [1, " + std::to_string(max_threads) + "], or 0 for the OpenMP default (got " +
+                             std::to_string(requested) + ")");
+    return requested > 0 ? requested : std::clamp(omp_get_max_threads(), 1, max_threads);
+}
+
+void SimOptions::validate() const {
+    // The negated test also refuses NaN.
+    if (!(ambient_k >= min_ambient_k && ambient_k <= max_ambient_k)) {
+        const bool celsius = std::isfinite(ambient_k) && ambient_k > -60.0 && ambient_k < 70.0;
+        throw InputError("options", "ambient_k",
+                         "must be in [" + number(min_ambient_k) + ", " + number(max_ambient_k) + "] K (got " +
+                             number(ambient_k) + (celsius ? "; a temperature in °C?)" : ")"));
+    }
+}
 
 double EnergyAudit::closure_rel() const {
     // Relative to the energy turnover: the sources, or the stored energy released when the

@@ -39,8 +39,7 @@ Run simulate_default(const std::filesystem::path& vehicle_file, const Cycle& cyc
             o.sim = options;
             const ParallelProblem p(ParallelCar::load(vehicle_file), cycle, o);
             run.vehicle = p.car().drivetrain.name;
-            History scratch;
-            run.result = p.simulate_rule(ParallelRule{}, with_history ? run.history : scratch);
+            run.result = with_history ? p.simulate_rule(ParallelRule{}, run.history) : p.result_rule(ParallelRule{});
             break;
         }
         case Architecture::series: {
@@ -48,8 +47,7 @@ Run simulate_default(const std::filesystem::path& vehicle_file, const Cycle& cyc
             o.sim = options;
             const SeriesProblem p(SeriesCar::load(vehicle_file), cycle, o);
             run.vehicle = p.car().name;
-            History scratch;
-            run.result = p.simulate_rule(SeriesRule{}, with_history ? run.history : scratch);
+            run.result = with_history ? p.simulate_rule(SeriesRule{}, run.history) : p.result_rule(SeriesRule{});
             break;
         }
     }

@@ -109,6 +109,8 @@ TEST_CASE("the kernels' pack step equals Battery::advance, and locating near the
     // must agree to rounding through heating, the fan switching on, charge and discharge.
     PackLayout l;
     l.series = 110;
+    l.soc_min = 0;  // the run reaches SOC 0.05: only the kernel's window would stop it
+    l.soc_max = 1;
     l.fan_on_temperature_k = 299.0;
     l.fan_conductance_w_per_k = 20.0;
     l.passive_conductance_w_per_k = 2.0;
@@ -165,4 +167,78 @@ TEST_CASE("ThermalStep: the exact one-step solution, by hand") {
     const ThermalStep adiabatic = ThermalStep::exact(0.0, 1000.0, 300.0, 5.0);
     CHECK(adiabatic.next(320.0, 50.0) == Approx(320.25).epsilon(1e-15));
     CHECK(adiabatic.decay == 1.0);
+}
+
+namespace {
+/// The test pack (110 s, V_oc 396 V, R 0.22 Ω, Q = 16200 C) with a [0.2, 0.8] window and no
+/// derating band, so that only the one-step SOC limit acts near the bounds.
+Battery sharp_pack() {
+    PackLayout l;
+    l.series = 110;
+    l.soc_derating_band = 0;
+    return Battery(Cell::load(test::data("cell_test.json")), l);
+}
+}  // namespace
+
+TEST_CASE("the discharge limit lands the SOC on its floor in one step, by hand") {
+    const auto b = sharp_pack();
+    const double dt = 10;
+    const PackKernel k(b, dt, 298.15);
+    Battery::State s;
+    s.soc = 0.201;  // 0.001 above the floor: i_b = 0.001·16200 C / 10 s = 1.62 A
+    const auto p = k.at(s);
+    CHECK(p.discharge == Approx(1.62 * (396 - 0.22 * 1.62)).epsilon(1e-12));
+    Battery::Step out;
+    k.advance(s, p, p.discharge, out);
+    CHECK(out.feasible);
+    CHECK(out.current == Approx(1.62).epsilon(1e-9));
+    CHECK(s.soc >= 0.2);
+    CHECK(s.soc == Approx(0.2).epsilon(1e-12));
+    // At the floor nothing more comes out.
+    CHECK(k.at(s).discharge == 0.0);
+}
+
+TEST_CASE("the charge limit lands the SOC on its ceiling in one step, by hand") {
+    const auto b = sharp_pack();
+    const PackKernel k(b, 10, 298.15);
+    Battery::State s;
+    s.soc = 0.799;
+    const auto p = k.at(s);
+    CHECK(p.charge == Approx(1.62 * (396 + 0.22 * 1.62)).epsilon(1e-12));
+    Battery::Step out;
+    k.advance(s, p, -p.charge, out);
+    CHECK(out.current == Approx(-1.62).epsilon(1e-9));
+    CHECK(s.soc <= 0.8);
+    CHECK(s.soc == Approx(0.8).epsilon(1e-12));
+    CHECK(k.at(s).charge == 0.0);
+}
+
+TEST_CASE("far from the bounds the ratings and the derating band rule as before") {
+    const auto b = pack();  // 500 W and 400 W per cell, 0.05 band
+    const PackKernel k(b, 1, 298.15);
+    Battery::State s;
+    s.soc = 0.5;
+    CHECK(k.at(s).discharge == 500.0 * 110);
+    CHECK(k.at(s).charge == 400.0 * 110);
+    s.soc = 0.225;  // halfway into the band; one second at 55 kW moves the SOC by < 0.001
+    CHECK(k.at(s).discharge == Approx(0.5 * 500 * 110));
+}
+
+TEST_CASE("a step of 1e6 s at the limit ends on the bound, not beyond it") {
+    const auto b = pack();
+    const PackKernel k(b, 1e6, 298.15);
+    for (double soc : {0.6, 0.2, 0.8}) {
+        Battery::State s;
+        s.soc = soc;
+        Battery::Step out;
+        auto p = k.at(s);
+        k.advance(s, p, p.discharge, out);
+        CHECK(s.soc >= 0.2);
+        CHECK(s.soc == Approx(0.2).epsilon(1e-12));
+        s.soc = soc;
+        p = k.at(s);
+        k.advance(s, p, -p.charge, out);
+        CHECK(s.soc <= 0.8);
+        CHECK(s.soc == Approx(0.8).epsilon(1e-12));
+    }
 }

@@ -3,8 +3,10 @@
 #include <doctest/doctest.h>
 
 #include <cmath>
+#include <limits>
 
 #include "hev/data.hpp"
+#include "hev/errors.hpp"
 #include "hev/powertrains/conventional.hpp"
 #include "hev/simulation.hpp"
 #include "hev/units.hpp"
@@ -177,4 +179,29 @@ TEST_CASE("the gear schedule never turns the engine beyond its limit within a st
     const ConventionalProblem us06(ci, Cycle::load(data::cycle_path("us06")), SimOptions{});
     CHECK(us06.demand()[139].mode == EngineMode::drive);
     CHECK(us06.demand()[139].gear == 2);
+}
+
+TEST_CASE("ambient temperature outside [223.15, 333.15] K is an InputError, with a hint for °C") {
+    for (double bad : {std::nan(""), -20.0, 0.0, 5000.0, std::numeric_limits<double>::infinity()}) {
+        SimOptions o;
+        o.ambient_k = bad;
+        CHECK_THROWS_WITH_AS(ConventionalProblem(test_car(), constant(50, 10), o),
+                             doctest::Contains("options: ambient_k: must be in [223.15, 333.15] K"), InputError);
+    }
+    SimOptions o;
+    o.ambient_k = -20;
+    CHECK_THROWS_WITH_AS(o.validate(), doctest::Contains("(got -20; a temperature in °C?)"), InputError);
+    o.ambient_k = 223.15;
+    CHECK_NOTHROW(o.validate());
+}
+
+TEST_CASE("accessories beyond the engine's power: the traction shortfall stays within the demand") {
+    auto c = test_car();
+    c.auxiliary_power = 1e7;
+    const ConventionalProblem p(c, Cycle::load(test::source("cycles/nedc.csv")));
+    const Result r = p.evaluate();
+    CHECK(r.totals.not_supplied_j <= r.totals.required_energy_j);
+    CHECK(r.totals.energy_not_supplied_pct <= 100.0);
+    CHECK(r.audit.not_supplied > r.totals.not_supplied_j);  // the accessories' shortfall is in the balance
+    CHECK(r.audit.closure_rel() < 1e-9);
 }

@@ -178,3 +178,25 @@ TEST_CASE("series: DP refuses problems it cannot solve") {
     CHECK_THROWS_WITH_AS(p.stage(p.steps(), 0.6, 200.0, next), doctest::Contains("stage: k"), InputError);
     CHECK_THROWS_AS(p.stage(-1, 0.6, 200.0, next), InputError);
 }
+
+TEST_CASE("DP refuses thread counts beyond the cap and grids beyond its limits") {
+    HybridOptions o;
+    o.quasi_static = true;
+    data::set_root(test::source(""));
+    const ParallelProblem p(ParallelCar::load(data::vehicle_path("parallel-ci")),
+                            Cycle::from_speeds("short", 1.0, {0.0, 5.0, 10.0, 10.0, 0.0}), o);
+    optim::DpSettings s;
+    s.soc_points = 11;
+    s.control_points = 5;
+    s.threads = 100000;
+    CHECK_THROWS_WITH_AS(optim::solve_dp(p, s), doctest::Contains("options: threads"), InputError);
+    s.threads = 1;
+    const auto one = optim::solve_dp(p, s);
+    s.threads = 3;
+    CHECK(optim::solve_dp(p, s).value == one.value);  // the thread count never changes the result
+    s.soc_points = 1 << 30;
+    CHECK_THROWS_AS(optim::solve_dp(p, s), InputError);
+    s.soc_points = 11;
+    s.infeasible_penalty = std::nan("");
+    CHECK_THROWS_AS(optim::solve_dp(p, s), InputError);
+}

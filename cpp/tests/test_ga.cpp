@@ -139,6 +139,8 @@ TEST_CASE("every invalid setting throws InputError quoting the value") {
     bad([](auto& s) { s.max_seconds = 0; }, "max_seconds", "0");
     bad([](auto& s) { s.max_seconds = std::numeric_limits<double>::quiet_NaN(); }, "max_seconds", "nan");
     bad([](auto& s) { s.checkpoint_every = -2; }, "checkpoint_every", "-2");
+    bad([](auto& s) { s.threads = -1; }, "threads", "-1");
+    bad([](auto& s) { s.threads = 100000; }, "threads", "100000");
     bad([](auto& s) { s.checkpoint_every = 5; }, "checkpoint_path", "5");
     bad([](auto& s) { s.selection = static_cast<Selection>(9); }, "selection", "9");
     bad([](auto& s) { s.crossover = static_cast<Crossover>(7); }, "crossover", "7");

@@ -3,6 +3,7 @@
 #include <doctest/doctest.h>
 
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include "hev/data.hpp"
@@ -232,4 +233,84 @@ TEST_CASE("a plug-in flag on a small battery is rejected") {
     });
     CHECK_THROWS_WITH_AS(ParallelCar::load(p), doctest::Contains("plug_in: needs a battery of at least 3 kWh"),
                          InputError);
+}
+
+namespace {
+/// The rule strategy's run with its history: SOC within the window at every step, the traction
+/// shortfall at most the demand, the audit closed.
+void check_within_limits(const ParallelProblem& p) {
+    History h;
+    const Result r = p.simulate_rule(ParallelRule{}, h);
+    const auto& l = p.car().battery.layout();
+    for (double soc : h.soc) {
+        REQUIRE(soc >= l.soc_min);
+        REQUIRE(soc <= l.soc_max);
+    }
+    CHECK(r.totals.not_supplied_j <= r.totals.required_energy_j);
+    CHECK(r.totals.energy_not_supplied_pct <= 100.0);
+    CHECK(r.audit.closure_rel() < 1e-9);
+    const Result quiet = p.result_rule(ParallelRule{});  // no history: the same numbers
+    CHECK(quiet.totals.fuel_kg == r.totals.fuel_kg);
+    CHECK(quiet.totals.final_soc == r.totals.final_soc);
+    CHECK(quiet.audit.residual() == r.audit.residual());
+}
+ParallelCar with_window(ParallelCar c, double lo, double hi) {
+    PackLayout l = c.battery.layout();
+    l.soc_min = lo;
+    l.soc_max = hi;
+    c.battery = Battery(c.battery.cell(), l);
+    return c;
+}
+}  // namespace
+
+TEST_CASE("started on the SOC floor or ceiling the SOC stays in its window") {
+    for (const char* name : {"parallel-ci", "parallel-si-plugin"}) {
+        const auto c = car(name);
+        HybridOptions o;
+        o.soc_start = c.battery.layout().soc_min;
+        check_within_limits(ParallelProblem(c, nedc(), o));
+        o.soc_start = c.battery.layout().soc_max;
+        check_within_limits(ParallelProblem(c, nedc(), o));
+    }
+}
+
+TEST_CASE("a window of [1e-6, 1] started at 0.01 stays in it") {
+    HybridOptions o;
+    o.soc_start = 0.01;
+    check_within_limits(ParallelProblem(with_window(car(), 1e-6, 1.0), Cycle::load(test::source("cycles/wltc-3b.csv")), o));
+}
+
+TEST_CASE("steps of 1e6 s and accessories beyond the pack's power keep the SOC in its window") {
+    Cycle huge;  // built by hand: the kernel must be safe beyond what a cycle file may hold
+    huge.name = "huge-steps";
+    huge.dt = 1e6;
+    huge.speed = {0.0, 10.0, 20.0, 5.0, 0.0};
+    huge.grade.assign(huge.speed.size(), 0.0);
+    check_within_limits(ParallelProblem(car(), huge, {}));
+    auto c = car();
+    c.drivetrain.auxiliary_power = 1e7;
+    const ParallelProblem p(c, nedc(), {});
+    check_within_limits(p);
+    CHECK(p.result_rule().audit.not_supplied > 0);  // the accessories went short, and the balance says so
+}
+
+TEST_CASE("options outside their ranges and thread counts beyond the cap are InputErrors") {
+    HybridOptions o;
+    o.sim.ambient_k = std::nan("");
+    CHECK_THROWS_WITH_AS(ParallelProblem(car(), nedc(), o), doctest::Contains("options: ambient_k: must be in"), InputError);
+    o = {};
+    o.objective.soc_weight = -1;
+    CHECK_THROWS_WITH_AS(ParallelProblem(car(), nedc(), o), doctest::Contains("options: objective.soc_weight"), InputError);
+    o = {};
+    o.soc_start = std::numeric_limits<double>::infinity();
+    CHECK_THROWS_WITH_AS(ParallelProblem(car(), nedc(), o), doctest::Contains("options: soc_start"), InputError);
+    const ParallelProblem p(car(), nedc(), {});
+    std::vector<double> pop(static_cast<std::size_t>(p.dimension()) * 3, 0.0);
+    std::vector<Evaluation> out(3);
+    for (int threads : {-1, 1025, 100000})
+        CHECK_THROWS_WITH_AS(p.evaluate_batch(pop, out, threads), doctest::Contains("options: threads"), InputError);
+    p.evaluate_batch(pop, out, 1);
+    std::vector<Evaluation> wide(3);
+    p.evaluate_batch(pop, wide, max_threads);
+    for (std::size_t i = 0; i < 3; ++i) CHECK(wide[i].objective == out[i].objective);
 }

@@ -498,3 +498,54 @@ TEST_CASE("rule-based strategy: charge sustaining on NEDC within ±0.02, cold st
         CHECK(ev.not_supplied_share < 1e-6);
     }
 }
+
+namespace {
+void check_series_limits(const SeriesProblem& p) {
+    History h;
+    const Result r = p.simulate_rule(SeriesRule{}, h);
+    const auto& l = p.car().battery.layout();
+    for (double soc : h.soc) {
+        REQUIRE(soc >= l.soc_min);
+        REQUIRE(soc <= l.soc_max);
+    }
+    CHECK(r.totals.not_supplied_j <= r.totals.required_energy_j);
+    CHECK(r.totals.energy_not_supplied_pct <= 100.0);
+    CHECK(r.audit.closure_rel() < 1e-9);
+    const Result quiet = p.result_rule(SeriesRule{});
+    CHECK(quiet.totals.fuel_kg == r.totals.fuel_kg);
+    CHECK(quiet.totals.final_soc == r.totals.final_soc);
+    CHECK(quiet.audit.residual() == r.audit.residual());
+}
+}  // namespace
+
+TEST_CASE("series: started on the SOC floor the SOC stays in its window and ENS stays <= 100 %") {
+    for (const char* name : {"series-ci", "series-si-plugin"}) {
+        const auto& c = test::series_car(name);
+        HybridOptions o;
+        o.soc_start = c.battery.layout().soc_min;
+        for (const char* cycle : {"nedc.csv", "wltc-3b.csv"})
+            check_series_limits(SeriesProblem(c, Cycle::load(test::source(std::string("cycles/") + cycle)), o, test::fuel_cube(c)));
+        o.soc_start = c.battery.layout().soc_max;
+        check_series_limits(SeriesProblem(c, test::nedc(), o, test::fuel_cube(c)));
+    }
+}
+
+TEST_CASE("series: a [1e-6, 1] window, steps of 1e6 s and huge accessories keep the SOC in its window") {
+    auto c = test::series_car();
+    PackLayout l = c.battery.layout();
+    l.soc_min = 1e-6;
+    l.soc_max = 1.0;
+    c.battery = Battery(c.battery.cell(), l);
+    HybridOptions o;
+    o.soc_start = 0.01;
+    check_series_limits(SeriesProblem(c, Cycle::load(test::source("cycles/wltc-3b.csv")), o, test::fuel_cube(c)));
+    Cycle huge;
+    huge.name = "huge-steps";
+    huge.dt = 1e6;
+    huge.speed = {0.0, 10.0, 20.0, 5.0, 0.0};
+    huge.grade.assign(huge.speed.size(), 0.0);
+    check_series_limits(SeriesProblem(test::series_car(), huge, {}, test::fuel_cube(test::series_car())));
+    auto a = test::series_car();
+    a.auxiliary_power = 1e7;
+    check_series_limits(SeriesProblem(a, test::nedc(), {}, test::fuel_cube(a)));
+}

@@ -83,3 +83,26 @@ TEST_CASE("bad axes and values are rejected with the rule") {
     CHECK_THROWS_WITH_AS(Table2D(Axis({0, 1}), Axis({0, 1}), {1, 2, 3}, "fuel"), doctest::Contains("expected 4"),
                          InputError);
 }
+
+TEST_CASE("NaN, infinite and huge arguments locate within the table") {
+    const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+    const Axis uniform({0, 1, 2, 3}), irregular({0, 1, 4, 9});
+    for (const Axis* a : {&uniform, &irregular}) {
+        for (double x : {nan, inf, -inf, 1e308, -1e308, 5e18, -5e18}) {
+            for (auto policy : {OutOfRange::clamp, OutOfRange::linear}) {
+                const AxisPos p = a->locate(x, policy);
+                CHECK(p.i >= 0);
+                CHECK(p.i <= a->size() - 2);
+                const AxisPos q = a->locate_near(x, policy, 1);
+                CHECK(q.i >= 0);
+                CHECK(q.i <= a->size() - 2);
+            }
+        }
+    }
+    Table1D t(Axis({0, 1, 2, 3}), {0, 10, 20, 40});
+    CHECK(std::isnan(t(nan)));  // a NaN in gives a NaN out, never a read outside the values
+    CHECK(t(inf) == 40);
+    CHECK(t(-1e308) == 0);
+    Table2D m(Axis({0, 1}), Axis({0, 1, 2}), {0, 1, 2, 3, 4, 5});
+    CHECK(m(1e308, -1e308) == 3);
+}

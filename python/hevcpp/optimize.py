@@ -61,7 +61,10 @@ def benchmark_optimize(problem, *, population: int = 200, generations: int = 500
         s.checkpoint_every = checkpoint_every
     rows = [problem.rule_genes()[None, :]] if seed_with_rule else []
     if seeds is not None:
-        rows.append(np.atleast_2d(np.asarray(seeds, dtype=float)))
+        extra = np.atleast_2d(np.asarray(seeds, dtype=float))
+        if extra.ndim != 2 or extra.shape[1] != problem.dimension:
+            raise _core.InputError(f"seeds: shape: must be (k, {problem.dimension}) (got {np.shape(seeds)})")
+        rows.append(extra)
     seeds = np.vstack(rows) if rows else None
     bar = None
     if progress:

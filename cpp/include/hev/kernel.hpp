@@ -8,10 +8,22 @@
 
 namespace hev {
 
+/// Largest thread count any entry point accepts (evaluate_batch, DP, the GA). More threads
+/// than cores only cost memory; far more make the OpenMP runtime fail to start them.
+inline constexpr int max_threads = 1024;
+/// The OpenMP team size for a requested thread count: 0 is the runtime's default, 1..max_threads
+/// are taken as given; anything else throws InputError `options: threads: ...`.
+int thread_count(int requested);
+
 /// Simulation options shared by all powertrains.
 struct SimOptions {
     bool hot_start = false;          ///< engine at θ_warm and gearbox at θ_2 instead of ambient
     double ambient_k = 298.15;       ///< θ_air; also the cold-start temperature of every part
+
+    /// Range of ambient_k: −50 °C to +60 °C, where the maps and the warm-up model hold.
+    static constexpr double min_ambient_k = 223.15, max_ambient_k = 333.15;
+    /// Throws InputError `options: FIELD: RULE` for a value outside its documented range.
+    void validate() const;
 };
 
 /// Energy balance over a cycle [J]. Sources are what went in, sinks where it went, stored the
@@ -54,6 +66,9 @@ struct Totals {
     double fuel_kg = 0, nox_kg = 0;
     double distance_m = 0, duration_s = 0;
     double required_energy_j = 0;        ///< Σ max(P_req, 0)·dt at the wheels
+    /// Traction energy not delivered: Σ min(shortfall, max(P_req, 0))·dt, so at most
+    /// required_energy_j. EnergyAudit::not_supplied is the whole shortfall at its source
+    /// (accessory load and losses that no source could carry included), for the balance.
     double not_supplied_j = 0;
     double final_soc = std::numeric_limits<double>::quiet_NaN();  ///< NaN without a traction battery
     double final_engine_temperature_k = 0, final_gearbox_temperature_k = 0;

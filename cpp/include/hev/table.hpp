@@ -1,7 +1,8 @@
 #pragma once
 // Gridded tables with linear interpolation (1-D, 2-D, 3-D).
 //
-// Axes are strictly increasing and finite; values are finite. An axis with a constant step
+// Axes are strictly increasing and finite; values are finite. Any argument, NaN and ±Inf
+// included, gives a cell index within the table (a NaN argument gives a NaN value). An axis with a constant step
 // is located in O(1) by arithmetic, any other by binary search. The out-of-range policy is
 // chosen per lookup: `clamp` holds the edge value, `linear` extrapolates the edge cell.
 // Callers that treat outside points as infeasible test `contains` first.
@@ -163,9 +164,11 @@ private:
     if (!uniform_) [[unlikely]]
         return search(x, policy);
     // Arithmetic location; clamp in floating point so that a huge or NaN argument never
-    // overflows int. The cell fraction needs no division on a uniform axis.
+    // overflows int: the tests are written so that NaN fails both and lands in cell 0 (the
+    // value is then NaN, never a read outside the table). The cell fraction needs no division
+    // on a uniform axis.
     const double s = (x - x0_) * inv_step_;
-    const double cell = s <= 0.0 ? 0.0 : (s >= last_cell_ ? last_cell_ : s);
+    const double cell = s > 0.0 ? (s < last_cell_ ? s : last_cell_) : 0.0;
     const int i = static_cast<int>(cell);
     double w = s - i;
     if (policy == OutOfRange::clamp) w = std::clamp(w, 0.0, 1.0);

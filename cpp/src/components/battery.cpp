@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "../json_reader.hpp"
 #include "hev/errors.hpp"
@@ -138,6 +139,17 @@ PackKernel::PackKernel(const Battery& b, double dt, double ambient_k) : dt_(dt) 
     temp_max_ = l.temperature_max_k;
     band_temp_ = l.temperature_derating_k;
     inv_temp_band_ = l.temperature_derating_k > 0 ? 1.0 / l.temperature_derating_k : 1e12;
+    capacity_per_dt_ = b.capacity_c() / dt;
+    // |i| ≤ min(e/(2R), 2P/e) ≤ √(P/R) discharging and |i| ≤ √(P/R) charging (e > 0): the
+    // most SOC one step at the rated power can move, with a margin for rounding.
+    const auto& rv = r_ohm.values();
+    const double r_min = rv.empty() ? 0.0 : *std::min_element(rv.begin(), rv.end());
+    auto reach = [&](double rated) {
+        const double r = r_min > 0 ? 1.01 * std::sqrt(rated / r_min) * dt * inv_capacity_ : 0.0;
+        return std::isfinite(r) && r_min > 0 ? r : std::numeric_limits<double>::infinity();
+    };
+    low_check_ = soc_min_ + std::max(band_soc_, reach(rated_discharge_));
+    high_check_ = soc_max_ - std::max(band_soc_, reach(rated_charge_));
 }
 
 }  // namespace hev

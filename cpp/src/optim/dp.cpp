@@ -12,6 +12,12 @@ namespace hev::optim {
 
 namespace {
 
+// Limits of DpSettings (docs/file-formats.md, "Options"): beyond them a solve would take hours
+// or more memory than a workstation has.
+constexpr int max_soc_points = 100001;
+constexpr int max_control_points = 10001;
+constexpr double max_table_values = 1 << 28;  // 2 GiB of doubles
+
 struct Grid {
     double lo, hi, step;
     int n;
@@ -20,8 +26,11 @@ struct Grid {
         double extra = 0;
         if (s < lo) extra = (lo - s) * penalty, s = lo;
         if (s > hi) extra = (s - hi) * penalty, s = hi;
+        // The cell is clamped in floating point: a NaN SOC lands in cell 0 with a NaN cost,
+        // which no comparison picks, instead of an index computed from NaN.
         const double x = (s - lo) / step;
-        const int i = std::min(static_cast<int>(x), n - 2);
+        const double last = n - 2;
+        const int i = static_cast<int>(x > 0.0 ? (x < last ? x : last) : 0.0);
         const double w = x - i;
         return values[i] + w * (values[i + 1] - values[i]) + extra;
     }
@@ -64,6 +73,19 @@ DpResult solve(const Problem& p, const DpSettings& s) {
                          "must be >= " + std::to_string(least) +
                              (least > 2 ? " for the series hybrid (engine off, idle and top speed)" : "") + " (got " +
                              std::to_string(s.control_points) + ")");
+    if (s.soc_points > max_soc_points)
+        throw InputError("DpSettings", "soc_points", "must be <= " + std::to_string(max_soc_points) + " (got " + std::to_string(s.soc_points) + ")");
+    if (s.control_points > max_control_points)
+        throw InputError("DpSettings", "control_points",
+                         "must be <= " + std::to_string(max_control_points) + " (got " + std::to_string(s.control_points) + ")");
+    if (!(std::isfinite(s.infeasible_penalty) && s.infeasible_penalty >= 0))
+        throw InputError("DpSettings", "infeasible_penalty", "must be finite and >= 0");
+    // The cost-to-go table holds (steps + 1) × soc_points values.
+    if (static_cast<double>(p.steps() + 1) * s.soc_points > max_table_values)
+        throw InputError("DpSettings", "soc_points",
+                         "(steps + 1) × soc_points must be <= " + std::to_string(static_cast<long long>(max_table_values)) +
+                             " (the cost-to-go table, 8 bytes each)");
+    const int threads = thread_count(s.threads);
     const auto t0 = std::chrono::steady_clock::now();
     const auto& layout = p.car().battery.layout();
     const Grid grid{layout.soc_min, layout.soc_max, (layout.soc_max - layout.soc_min) / (s.soc_points - 1), s.soc_points};
@@ -85,7 +107,6 @@ DpResult solve(const Problem& p, const DpSettings& s) {
     };
 
     long long evaluations = 0;
-    const int threads = s.threads > 0 ? s.threads : omp_get_max_threads();
     std::vector<double> u;
     for (int k = n - 1; k >= 0; --k) {
         candidates(p, k, s, u);

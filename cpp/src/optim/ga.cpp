@@ -197,6 +197,11 @@ void validate(const GaSettings& s) {
     require(std::isfinite(s.stall_tolerance) && s.stall_tolerance >= 0, "stall_tolerance",
             "must be finite and ≥ 0" + got(s.stall_tolerance));
     require(s.max_seconds > 0, "max_seconds", "must be > 0 (infinity: no limit)" + got(s.max_seconds));
+    // The same range as every entry point's thread count (hev::max_threads): far more threads
+    // than that make the OpenMP runtime fail to start them.
+    constexpr int max_threads = 1024;
+    require(s.threads >= 0 && s.threads <= max_threads, "threads",
+            "must be in [1, " + std::to_string(max_threads) + "], or 0 for the OpenMP default" + goti(s.threads));
     require(s.checkpoint_every >= 0, "checkpoint_every", "must be ≥ 0 (0: only at the end)" + goti(s.checkpoint_every));
     require(s.checkpoint_every == 0 || !s.checkpoint_path.empty(), "checkpoint_path",
             "must be set when checkpoint_every > 0" + goti(s.checkpoint_every));

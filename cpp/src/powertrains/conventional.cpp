@@ -27,9 +27,10 @@ ConventionalCar ConventionalCar::load(const std::filesystem::path& path) {
 
 ConventionalProblem::ConventionalProblem(ConventionalCar car, Cycle cycle, SimOptions options)
     : car_(std::move(car)), cycle_(std::move(cycle)), options_(options) {
-    if (cycle_.steps() < 1) throw InputError(cycle_.name, "speed", "a cycle needs at least one step");
-    build();
+    options_.validate();
+    detail::check_cycle(cycle_);
     check_gears(cycle_, car_.gearbox.gears());
+    build();
 }
 
 std::vector<int> ConventionalProblem::gears() const {
@@ -178,15 +179,17 @@ Result ConventionalProblem::run(History* h) const {
     double th_e = options_.hot_start ? th_warm : amb;
     double th_gb = options_.hot_start ? gb.theta_2 : amb;
     double fuel_kg = 0, nox_kg = 0, fuel_j = 0, work_j = 0, not_supplied = 0;
+    double traction_short_j = 0;  // Totals::not_supplied_j: each step's shortfall up to its demand
     double gb_loss_j = 0, fd_loss_j = 0, slip_j = 0, brake_j = 0;
 
     const int n = steps();
     for (int k = 0; k < n; ++k) {
         const Step& s = steps_[static_cast<std::size_t>(k)];
         double fuel = 0, nox = 0, torque = 0, p_e = 0, p_brake = 0, eps = 1, p_gb_loss = 0;
+        double short_w = 0;  // this step's power not supplied [W]
         if (s.mode == EngineMode::off || s.mode == EngineMode::idle) {
             p_brake = std::max(-s.p_wheel, 0.0);
-            not_supplied += std::max(s.p_wheel, 0.0) * dt;
+            short_w = std::max(s.p_wheel, 0.0);
         }
         if (s.mode != EngineMode::off) {
             // Once warm the thermostat holds θ_warm and the cold-friction term vanishes.
@@ -202,7 +205,7 @@ Result ConventionalProblem::run(History* h) const {
             const double t_mot = s.t_mot - fr;
             torque = t_req;
             if (torque > s.t_max) {
-                not_supplied += (torque - s.t_max) * s.w_e * dt;
+                short_w += (torque - s.t_max) * s.w_e;
                 torque = s.t_max;
             } else {
                 torque = std::max(torque, s.cutoff ? t_mot : 0.0);
@@ -229,6 +232,8 @@ Result ConventionalProblem::run(History* h) const {
                 slip_j += p_clutch * (s.slip - 1.0) * dt;
             }
         }
+        not_supplied += short_w * dt;
+        traction_short_j += std::min(short_w, std::max(s.p_wheel, 0.0)) * dt;
         brake_j += p_brake * dt;
         fuel_kg += fuel * dt;
         nox_kg += nox * dt;
@@ -274,7 +279,7 @@ Result ConventionalProblem::run(History* h) const {
     t.distance_m = cycle_.distance();
     t.duration_s = cycle_.duration();
     t.required_energy_j = required_energy_;
-    t.not_supplied_j = not_supplied;
+    t.not_supplied_j = traction_short_j;
     t.final_engine_temperature_k = th_e;
     t.final_gearbox_temperature_k = th_gb;
     finish_totals(t, e.density_kg_per_m3, co2_per_litre(e.fuel_type));

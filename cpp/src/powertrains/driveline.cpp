@@ -1,8 +1,21 @@
 #include "driveline.hpp"
 
 #include <algorithm>
+#include <cmath>
+
+#include "hev/errors.hpp"
 
 namespace hev::detail {
+
+void check_cycle(const Cycle& c) {
+    if (c.steps() < 1) throw InputError(c.name, "speed", "a cycle needs at least one step");
+    if (!(std::isfinite(c.dt) && c.dt > 0)) throw InputError(c.name, "dt", "must be finite and > 0");
+    if (c.grade.size() != c.speed.size()) throw InputError(c.name, "grade", "needs one value per speed sample");
+    if (!c.gear.empty() && c.gear.size() != c.speed.size()) throw InputError(c.name, "gear", "needs one value per speed sample");
+    for (std::size_t i = 0; i < c.speed.size(); ++i)
+        if (!(std::isfinite(c.speed[i]) && c.speed[i] >= 0 && std::isfinite(c.grade[i])))
+            throw InputError(c.name, "sample " + std::to_string(i), "speed must be finite and >= 0, grade finite");
+}
 
 int schedule_gear(const ConventionalCar& car, double v, double p_wheel, double v_top) {
     const auto& e = car.engine;

@@ -19,10 +19,18 @@ int schedule_gear(const ConventionalCar& car, double v, double p_wheel, double v
 /// torque T_in = |p_mesh(ε) + extra|/ω_in.
 double gear_efficiency(const Table2D& map, double w_in, double p_gear, double extra_power);
 
+/// Throws InputError unless `cycle` is one a kernel can run: at least one step, per-sample
+/// grade (and gear, when given) as long as the speeds, finite values, dt > 0. Cycle::load and
+/// from_speeds check more; this guards Cycle objects assembled by hand.
+void check_cycle(const Cycle& cycle);
+
 /// A function of temperature tabulated on a uniform 0.05 K grid (O(1) lookups in kernels).
+/// At least 2 and at most 200,001 points (a range beyond 10,000 K gets a coarser grid, which
+/// only validated inputs never reach); `from` < `to`, both finite.
 template <class F>
 Table1D tabulate(double from, double to, F f) {
-    const int n = static_cast<int>(std::ceil((to - from) / 0.05)) + 1;
+    const double cells = std::ceil((to - from) / 0.05);
+    const int n = static_cast<int>(cells > 1.0 ? (cells < 200000.0 ? cells : 200000.0) : 1.0) + 1;
     std::vector<double> x(static_cast<std::size_t>(n)), y(static_cast<std::size_t>(n));
     for (int i = 0; i < n; ++i) {
         x[static_cast<std::size_t>(i)] = from + (to - from) * i / (n - 1);

@@ -2,10 +2,46 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <string>
 
 #include "hev/errors.hpp"
 
 namespace hev {
+
+namespace {
+std::string shown(double v) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.6g", v);
+    return buf;
+}
+void require_weight(double w, const char* field) {
+    if (!(std::isfinite(w) && w >= 0))
+        throw InputError("options", std::string("objective.") + field, "must be finite and >= 0 (got " + shown(w) + ")");
+}
+void require_fraction(double v, const std::string& field, bool nan_allowed) {
+    if (nan_allowed && std::isnan(v)) return;
+    if (!(v >= 0.0 && v <= 1.0))
+        throw InputError("options", field, std::string("must be in [0, 1]") + (nan_allowed ? " or NaN for the default" : "") +
+                                               " (got " + shown(v) + ")");
+}
+}  // namespace
+
+void Objective::validate() const {
+    require_weight(fuel_weight, "fuel_weight");
+    require_weight(nox_weight, "nox_weight");
+    require_weight(soc_weight, "soc_weight");
+    require_weight(not_supplied_weight, "not_supplied_weight");
+    require_fraction(soc_target, "objective.soc_target", true);
+    require_fraction(soc_tolerance, "objective.soc_tolerance", false);
+}
+
+void HybridOptions::validate() const {
+    sim.validate();
+    objective.validate();
+    require_fraction(soc_start, "soc_start", true);
+    if (hold_steps < 1) throw InputError("options", "hold_steps", "must be >= 1 (got " + std::to_string(hold_steps) + ")");
+}
 
 GenomeMap GenomeMap::from_active(const std::vector<bool>& active, int hold) {
     if (hold < 1) throw InputError("genome", "hold_steps", "must be >= 1");

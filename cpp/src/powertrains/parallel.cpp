@@ -83,10 +83,9 @@ struct ParallelProblem::Output {
 };
 
 ParallelProblem::ParallelProblem(ParallelCar car, Cycle cycle, HybridOptions options)
-    : car_(std::move(car)), cycle_(std::move(cycle)), options_(options),
+    : car_(std::move(car)), cycle_(std::move(cycle)), options_((options.validate(), options)),
       pack_(car_.battery, cycle_.dt, options.sim.ambient_k) {
-    if (cycle_.steps() < 1) throw InputError(cycle_.name, "speed", "a cycle needs at least one step");
-    if (options_.hold_steps < 1) throw InputError("options", "hold_steps", "must be >= 1");
+    detail::check_cycle(cycle_);
     const auto& l = car_.battery.layout();
     soc_start_ = std::isnan(options_.soc_start) ? car_.soc_start : options_.soc_start;
     if (soc_start_ < l.soc_min || soc_start_ > l.soc_max)
@@ -295,6 +294,12 @@ Evaluation ParallelProblem::evaluate_rule(const ParallelRule& rule) const {
     return run<RuleControl, false, false>(make_rule(rule, soc_target_, car_, steps_), nullptr).evaluation;
 }
 
+Result ParallelProblem::result_rule(const ParallelRule& rule, Evaluation* ev) const {
+    auto o = run<RuleControl, true, false>(make_rule(rule, soc_target_, car_, steps_), nullptr);
+    if (ev) *ev = o.evaluation;
+    return o.result;
+}
+
 Result ParallelProblem::simulate_rule(const ParallelRule& rule, History& h, Evaluation* ev) const {
     h.resize(steps_.size());
     auto o = run<RuleControl, true, true>(make_rule(rule, soc_target_, car_, steps_), &h);
@@ -322,18 +327,41 @@ struct ParallelProblem::EngineOut {
                                                                   double& p_em, double& p_el) const {
     const double p_aux = car_.drivetrain.auxiliary_power;
     double cut = 0;
-    for (int it = 0; it < 2; ++it) {
+    for (int it = 0; it < 4; ++it) {
         const double p_batt = p_el + p_aux;
         double limit_el;
         if (p_batt > lim.discharge) limit_el = lim.discharge - p_aux;
         else if (p_batt < -lim.charge) limit_el = -lim.charge - p_aux;
-        else break;
+        else return cut;
+        // Never more regeneration than asked to carry the accessories: they go short instead
+        // (the caller's battery_power).
+        if (p_el < 0 && limit_el < p_el) return cut;
         const double scaled = (p_el != 0 && limit_el * p_el > 0) ? p_em * (limit_el / p_el) * 0.999 : 0.0;
         cut += std::abs(p_em - scaled);
         p_em = scaled;
         p_el = machine_electric(s, p_em);
     }
+    // A scaling or two land within the limits unless the machine's efficiency moves a lot with
+    // its power: then the machine is left out of this step (the engine or the brakes take its part).
+    if (p_el > std::max(lim.discharge - p_aux, 0.0) || p_el + p_aux < -lim.charge) [[unlikely]] {
+        cut += std::abs(p_em);
+        p_em = 0;
+        p_el = 0;
+    }
     return cut;
+}
+
+/// The battery's terminal power for machine power p_el with the accessories: what lies beyond
+/// the discharge limit (only the accessories can still be there after fit_battery) is not
+/// supplied, added to `short_w` [W].
+[[gnu::always_inline]] inline double ParallelProblem::battery_power(const PackKernel::Point& lim, double p_el,
+                                                                    double& short_w) const {
+    const double p_batt = p_el + car_.drivetrain.auxiliary_power;
+    if (p_batt > lim.discharge) [[unlikely]] {
+        short_w += p_batt - lim.discharge;
+        return lim.discharge;
+    }
+    return p_batt;
 }
 
 /// The engine giving `p_clutch` to clutch 1 at a traction step (started if it was off).
@@ -402,7 +430,7 @@ ParallelCandidate ParallelProblem::candidate(const ParallelNow& now, double p_em
         c.nox = eo.nox;
         c.not_supplied = eo.short_w;
     }
-    c.p_batt = c.p_el + car_.drivetrain.auxiliary_power;
+    c.p_batt = battery_power(now.battery, c.p_el, c.not_supplied);
     bool feasible = true;
     double p = c.p_batt;
     const double i = PackKernel::current(now.battery, now.v_ct, p, feasible);
@@ -434,6 +462,7 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h,
     bool was_on = st.engine_on;
     double e_prev_end = st.engine_energy;
     double fuel_kg = 0, nox_kg = 0, fuel_j = 0, work_j = 0, not_supplied = 0, saturated = 0;
+    double traction_short_j = 0;  // Totals::not_supplied_j: each step's shortfall up to its demand
     double gb_j = 0, fd_j = 0, slip_j = 0, brake_j = 0, machine_j = 0, batt_chem_j = 0, batt_loss_j = 0,
            engine_speed_j = 0;
     Battery::Step bs;
@@ -446,6 +475,7 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h,
         const Step& s = steps_[static_cast<std::size_t>(k)];
         lim = pack_.at(batt, lim);
         double p_em = 0, p_el = 0, p_brake = 0, eps = 1, p_gb_loss = 0, p_ice = 0, torque = 0, fuel = 0, nox = 0;
+        double short_w = 0;  // this step's power not supplied [W]
         bool on = false;
         if (s.kind != Kind::standstill) {
             gb_pos = gearbox_weight_.axis().locate_near(th_gb, OutOfRange::linear, gb_pos.i);
@@ -474,7 +504,7 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h,
                     if constexpr (Full)
                         if (on && !qs) engine_speed_j += was_on ? std::max(0.0, e_prev_end - s.e_start) : 0.0;
                     if constexpr (Full) slip_j += eo.p_slip * dt;
-                    not_supplied += eo.short_w * dt;
+                    short_w += eo.short_w;
                     p_ice = eo.p_ice;
                     torque = eo.torque;
                     fuel = eo.fuel;
@@ -485,7 +515,7 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h,
             } else if (p_need > p_em) {
                 // A braking step whose shaft still asks for power (a gear-change spin-up) beyond
                 // the machine: the rest is not supplied.
-                not_supplied += (p_need - p_em) * dt;
+                short_w += p_need - p_em;
                 p_gb_loss = std::abs(p_mesh_req - s.p_gear);
                 if constexpr (Full) fd_j += std::abs(s.p_gear - s.p_wheel) * dt;
             } else {
@@ -503,14 +533,16 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h,
         e_prev_end = on && !qs ? s.e_end : 0.0;
         was_on = on;
 
-        // Battery: machine plus auxiliaries.
-        const double p_batt = p_el + p_aux;
+        // Battery: machine plus auxiliaries, within its limits.
+        const double p_batt = battery_power(lim, p_el, short_w);
         pack_.advance(batt, lim, p_batt, bs);
         if (qs) {
             batt.v_ct = 0;
             batt.temperature = amb;
         }
-        if (!bs.feasible) not_supplied += (p_batt - bs.voltage * bs.current) * dt;
+        if (!bs.feasible) short_w += p_batt - bs.voltage * bs.current;
+        not_supplied += short_w * dt;
+        traction_short_j += std::min(short_w, std::max(s.p_wheel, 0.0)) * dt;
         fuel_kg += fuel * dt;
         nox_kg += nox * dt;
         if constexpr (Full) {
@@ -577,7 +609,7 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h,
         t.distance_m = distance_;
         t.duration_s = cycle_.duration();
         t.required_energy_j = required_energy_;
-        t.not_supplied_j = not_supplied;
+        t.not_supplied_j = traction_short_j;
         t.final_soc = batt.soc;
         t.final_engine_temperature_k = th_e;
         t.final_gearbox_temperature_k = th_gb;
@@ -591,7 +623,7 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h,
     ev.fuel_kg = fuel_kg;
     ev.nox_kg = nox_kg;
     ev.final_soc = batt.soc;
-    ev.not_supplied_share = required_energy_ > 0 ? not_supplied / required_energy_ : 0.0;
+    ev.not_supplied_share = required_energy_ > 0 ? traction_short_j / required_energy_ : 0.0;
     ev.saturated_j = saturated;
     ev.objective = obj.value(fuel_kg, nox_kg, ev.not_supplied_share, terminal_cost(batt.soc));
     return o;

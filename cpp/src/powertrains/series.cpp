@@ -54,7 +54,7 @@ GeneratorInverse::GeneratorInverse(const Table2D& efficiency) {
 [[gnu::always_inline]] inline double GeneratorInverse::torque(AxisPos gp, double p_el, double inv_w) const noexcept {
     const double q = p_el * inv_w;  // T·ε [N·m]
     const double bf = (q - q_lo_) * inv_bin_;
-    const int b = static_cast<int>(bf <= 0.0 ? 0.0 : (bf >= bins_ - 1 ? bins_ - 1.0 : bf));
+    const int b = static_cast<int>(bf > 0.0 ? (bf < bins_ - 1 ? bf : bins_ - 1.0) : 0.0);  // NaN: bin 0
     int j = cell_[static_cast<std::size_t>(gp.i) * bins_ + b];  // gp.i is a cell: at most the last one
     const double* c0 = coef_.data() + static_cast<std::ptrdiff_t>(gp.i) * cells_ * 2;
     const std::ptrdiff_t next = static_cast<std::ptrdiff_t>(cells_) * 2;
@@ -210,10 +210,9 @@ struct SeriesProblem::Applied {
 };
 
 SeriesProblem::SeriesProblem(SeriesCar car, Cycle cycle, HybridOptions options, std::shared_ptr<const OopCube> oop)
-    : car_(std::move(car)), cycle_(std::move(cycle)), options_(options), oop_(std::move(oop)),
+    : car_(std::move(car)), cycle_(std::move(cycle)), options_((options.validate(), options)), oop_(std::move(oop)),
       pack_(car_.battery, cycle_.dt, options.sim.ambient_k) {
-    if (cycle_.steps() < 1) throw InputError(cycle_.name, "speed", "a cycle needs at least one step");
-    if (options_.hold_steps < 1) throw InputError("options", "hold_steps", "must be >= 1");
+    detail::check_cycle(cycle_);
     const auto& l = car_.battery.layout();
     soc_start_ = std::isnan(options_.soc_start) ? car_.soc_start : options_.soc_start;
     if (soc_start_ < l.soc_min || soc_start_ > l.soc_max)
@@ -483,9 +482,9 @@ RuleControl make_rule(const SeriesRule& rule, const SeriesCar& car, double soc_t
     RuleControl c;
     c.rule = rule;
     const auto& l = car.battery.layout();
-    c.sustain = !std::isnan(rule.sustain_soc) ? rule.sustain_soc
-                : car.plug_in                 ? std::max(soc_target, l.soc_min + l.soc_derating_band)
-                                              : soc_target;
+    // Never sustain inside the lower derating band, where the battery gives no power (a car
+    // started at its SOC floor would otherwise never charge).
+    c.sustain = !std::isnan(rule.sustain_soc) ? rule.sustain_soc : std::max(soc_target, l.soc_min + l.soc_derating_band);
     c.inv_energy = 1.0 / car.battery.nominal_energy_j();
     c.p_aux = car.auxiliary_power;
     c.line_p = p.data();
@@ -497,6 +496,12 @@ RuleControl make_rule(const SeriesRule& rule, const SeriesCar& car, double soc_t
 
 Evaluation SeriesProblem::evaluate_rule(const SeriesRule& rule) const {
     return run<RuleControl, false, false>(make_rule(rule, car_, soc_target_, line_power_, line_speed_), nullptr).evaluation;
+}
+
+Result SeriesProblem::result_rule(const SeriesRule& rule, Evaluation* ev) const {
+    auto o = run<RuleControl, true, false>(make_rule(rule, car_, soc_target_, line_power_, line_speed_), nullptr);
+    if (ev) *ev = o.evaluation;
+    return o.result;
 }
 
 Result SeriesProblem::simulate_rule(const SeriesRule& rule, History& h, Evaluation* ev) const {
@@ -669,6 +674,7 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h, RunState* 
     bool was_on = st.engine_on;
     double w_prev = st.shaft_speed, e_prev = st.shaft_energy;  // at the end of the last step (0 when off)
     double fuel_kg = 0, nox_kg = 0, not_supplied = 0, saturated = 0;
+    double traction_short_j = 0;  // Totals::not_supplied_j: each step's shortfall up to its demand
     // audit only
     double fuel_j = 0, work_j = 0, speed_j = 0, gen_loss_j = 0, batt_chem_j = 0, batt_loss_j = 0;
     double em1_loss_delta = 0, brake_delta = 0, fd_delta = 0;  // regeneration cut by the charge limit
@@ -713,7 +719,7 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h, RunState* 
         was_on = on;
         const double p_ice = torque * w;
 
-        not_supplied += a.short_w * dt;
+        double short_w = a.short_w;
         const double p_batt = a.p_batt;
         pack_.advance(batt, lim, p_batt, bs);
         if (qs) {
@@ -721,7 +727,10 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h, RunState* 
             batt.temperature = amb;
         }
         if (!bs.feasible) [[unlikely]]
-            not_supplied += (p_batt - bs.voltage * bs.current) * dt;
+            short_w += p_batt - bs.voltage * bs.current;
+        not_supplied += short_w * dt;
+        // The bus shortfall (accessories included) and EM1's own, up to the step's demand.
+        traction_short_j += std::min(short_w + s.p_short, std::max(s.p_wheel, 0.0)) * dt;
         fuel_kg += fuel * dt;
         nox_kg += nox * dt;
         if constexpr (Full) {
@@ -790,7 +799,7 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h, RunState* 
         t.distance_m = cycle_.distance();
         t.duration_s = cycle_.duration();
         t.required_energy_j = required_energy_;
-        t.not_supplied_j = ns_total;
+        t.not_supplied_j = traction_short_j;
         t.final_soc = batt.soc;
         t.final_engine_temperature_k = th_e;
         t.final_gearbox_temperature_k = std::numeric_limits<double>::quiet_NaN();  // no gearbox
@@ -802,7 +811,7 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h, RunState* 
     ev.fuel_kg = fuel_kg;
     ev.nox_kg = nox_kg;
     ev.final_soc = batt.soc;
-    ev.not_supplied_share = required_energy_ > 0 ? ns_total / required_energy_ : 0.0;
+    ev.not_supplied_share = required_energy_ > 0 ? traction_short_j / required_energy_ : 0.0;
     ev.saturated_j = saturated;
     ev.objective = obj.value(fuel_kg, nox_kg, ev.not_supplied_share, terminal_cost(batt.soc));
     return o;

@@ -7,7 +7,9 @@
 //   SOC(t) = (Q_0 − ∫i dt)/Q                                            Eq. 3.4
 //   c_p·M·dθ/dt = R_ohm·i² + R_ct·i_ct² − fan·H·(θ − θ_air)              Eq. 3.5/3.6
 // Over a step the current is held constant; v_ct and θ use exact exponential updates.
-// Power limits derate linearly in a band near the SOC bounds and below θ_max (Fig. 3.5).
+// Power limits derate linearly in a band near the SOC bounds and below θ_max (Fig. 3.5). The
+// kernel's limits (PackKernel) also cap the power at what brings the SOC exactly onto a bound
+// in one step, so the SOC never leaves [soc_min, soc_max] whatever the step length.
 #include <filesystem>
 #include <algorithm>
 #include <cmath>
@@ -123,6 +125,10 @@ private:
     double fan_on_k_ = 0;
     ThermalStep fan_, passive_;            // Eq. 3.5/3.6 with the fan on and off
     double soc_min_ = 0, soc_max_ = 1, band_soc_ = 0, inv_soc_band_ = 0, temp_max_ = 0, band_temp_ = 0, inv_temp_band_ = 0;
+    // Below low_check_ (above high_check_) the SOC derating band or the one-step limit may bind:
+    // the band, or the most SOC one step can move (|i| ≤ √(P_rated/R_min), see at()).
+    double low_check_ = 0, high_check_ = 1;
+    double capacity_per_dt_ = 0;           // Q/dt [A per unit SOC]
 };
 
 // The kernels' per-step calls: defined here so that they inline.
@@ -137,11 +143,21 @@ inline PackKernel::Point PackKernel::at(const Battery::State& s, const Point& pr
     p.decay = c[3];
     const double e = p.ocv - s.v_ct;
     // Derating (Fig. 3.5): full power away from the SOC bounds and below the temperature band.
+    // Near a bound the power that would carry the SOC exactly onto it in one step caps the
+    // rating too, so that no step length leaves the window: the current i_b = ΔSOC·Q/dt
+    // delivers P = i_b·(e − R·i_b) discharging (at most the circuit's e²/(4R), reached at
+    // i = e/(2R)) and takes P = i_b·(e + R·i_b) charging.
     double discharge = rated_discharge_, charge = rated_charge_;
-    if (s.soc < soc_min_ + band_soc_) [[unlikely]]
+    if (s.soc < low_check_) [[unlikely]] {
         discharge *= std::clamp((s.soc - soc_min_) * inv_soc_band_, 0.0, 1.0);
-    if (s.soc > soc_max_ - band_soc_) [[unlikely]]
+        const double i_b = std::min(std::max(s.soc - soc_min_, 0.0) * capacity_per_dt_, 0.5 * e / p.r_ohm);
+        discharge = std::min(discharge, std::max(i_b * (e - p.r_ohm * i_b), 0.0));
+    }
+    if (s.soc > high_check_) [[unlikely]] {
         charge *= std::clamp((soc_max_ - s.soc) * inv_soc_band_, 0.0, 1.0);
+        const double i_b = std::max(soc_max_ - s.soc, 0.0) * capacity_per_dt_;
+        charge = std::min(charge, std::max(i_b * (e + p.r_ohm * i_b), 0.0));
+    }
     if (s.temperature > temp_max_ - band_temp_) [[unlikely]] {
         const double t = std::clamp((temp_max_ - s.temperature) * inv_temp_band_, 0.0, 1.0);
         discharge *= t;
@@ -184,6 +200,12 @@ inline void PackKernel::advance(Battery::State& s, const Point& p, double power,
     out.heat = p.r_ohm * i * i + v_mean * v_mean * g_ct;  // R_ct·i_ct² with i_ct = v_ct/R_ct
     s.v_ct = v_rest + v_gain * i;
     s.soc -= i * (dt_ * inv_capacity_);
+    // at() limits the power so that the SOC lands on a bound at most; this only absorbs the
+    // rounding of the current's square root there.
+    if (s.soc < soc_min_) [[unlikely]]
+        s.soc = soc_min_;
+    if (s.soc > soc_max_) [[unlikely]]
+        s.soc = soc_max_;
     s.temperature = (s.temperature > fan_on_k_ ? fan_ : passive_).next(s.temperature, out.heat);
 }
 

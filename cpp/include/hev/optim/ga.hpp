@@ -122,8 +122,8 @@ struct GaSettings {
     double max_seconds = std::numeric_limits<double>::infinity();  ///< wall-time limit of one call, > 0
     int checkpoint_every = 0;                     ///< write a checkpoint every K generations; 0: only at the end
     std::filesystem::path checkpoint_path;        ///< empty: no checkpoints; required if checkpoint_every > 0
-    int threads = 0;                              ///< threads breeding offspring (≤ 0: OpenMP default);
-                                                  ///< results do not depend on it
+    int threads = 0;                              ///< threads breeding offspring, 1..1024 (0: OpenMP
+                                                  ///< default); results do not depend on it
     /// The problem this run optimizes (see Fingerprint); written into checkpoints and compared
     /// on resume before the trajectory settings. Empty: nothing is checked beyond the settings.
     Fingerprint fingerprint;

@@ -23,6 +23,10 @@ struct Objective {
     double soc_target = std::numeric_limits<double>::quiet_NaN();  ///< NaN: the vehicle's default
     double soc_tolerance = 0.0;
 
+    /// Throws InputError `options: objective.FIELD: RULE`: weights finite and >= 0, the target
+    /// NaN or in [0, 1], the tolerance in [0, 1].
+    void validate() const;
+
     /// J from its parts (masses in kg); `soc_term` is w_3·ΔSOC (soc_term()), 0 for one stage.
     double value(double fuel_kg, double nox_kg, double not_supplied_share, double soc_term = 0.0) const {
         return fuel_weight * fuel_kg * 1e3 + nox_weight * nox_kg * 1e3 + soc_term + not_supplied_weight * not_supplied_share;
@@ -43,6 +47,10 @@ struct HybridOptions {
     /// Hot engine and gearbox held at θ_warm and θ_2, battery at ambient with its RC pair at rest,
     /// no engine inertia: SOC is the only state, the model dynamic programming solves.
     bool quasi_static = false;
+
+    /// Throws InputError `options: FIELD: RULE` for sim, objective, soc_start (NaN or in [0, 1];
+    /// the problem checks it against the battery's window) and hold_steps (>= 1).
+    void validate() const;
 };
 
 /// The result of one evaluation of a control vector.
@@ -99,7 +107,7 @@ void hev::detail::evaluate_rows(std::span<const double> population, std::span<Ev
                                 int threads, const Evaluate& evaluate) {
     const auto rows = static_cast<long long>(check_population(population, out.size(), dimension));
     const auto dim = static_cast<std::size_t>(dimension);
-    const int nt = threads > 0 ? threads : omp_get_max_threads();
+    const int nt = thread_count(threads);
     long long first_bad = rows;
     // Rows are independent, so any schedule gives the same results; small dynamic chunks keep
     // both cores busy when one of them is slowed by other work.

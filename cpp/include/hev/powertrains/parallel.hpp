@@ -134,6 +134,8 @@ public:
 
     Evaluation evaluate_rule(const ParallelRule& rule = {}) const;
     Result simulate_rule(const ParallelRule& rule, History& history, Evaluation* evaluation = nullptr) const;
+    /// simulate_rule's totals and audit without the history: no per-step storage.
+    Result result_rule(const ParallelRule& rule = {}, Evaluation* evaluation = nullptr) const;
 
     const ParallelCar& car() const { return car_; }
     const Cycle& cycle() const { return cycle_; }
@@ -183,6 +185,7 @@ private:
     // One traction step's physics, shared by the kernel and candidate().
     double machine_electric(const Step& s, double p_em) const;
     double fit_battery(const Step& s, const PackKernel::Point& lim, double& p_em, double& p_el) const;
+    double battery_power(const PackKernel::Point& lim, double p_el, double& short_w) const;
     EngineOut engine_step(const Step& s, double p_clutch, double th_e, bool was_on, double e_prev_end) const;
 
     ParallelCar car_;

@@ -152,7 +152,7 @@ struct SeriesRule {
     double min_power_w = 8000;       ///< least electric power while running [W]
     double start_above_w = 40000;    ///< bus demand that starts the engine whatever the SOC [W]
     double regen_credit = 0.6;       ///< ε_reg,br of Eq. 3.28
-    /// SOC to sustain; NaN: the problem's target, raised for a plug-in car above its SOC
+    /// SOC to sustain; NaN: the problem's target, raised to at least the top of the lower SOC
     /// derating band (soc_min + soc_derating_band) so that the pack keeps its power.
     double sustain_soc = std::numeric_limits<double>::quiet_NaN();
 };
@@ -269,6 +269,8 @@ public:
 
     Evaluation evaluate_rule(const SeriesRule& rule = {}) const;
     Result simulate_rule(const SeriesRule& rule, History& history, Evaluation* evaluation = nullptr) const;
+    /// simulate_rule's totals and audit without the history: no per-step storage.
+    Result result_rule(const SeriesRule& rule = {}, Evaluation* evaluation = nullptr) const;
 
     const SeriesCar& car() const { return car_; }
     const Cycle& cycle() const { return cycle_; }
