@@ -143,6 +143,16 @@ def test_directory_given_as_vehicle_or_cycle(tmp_path):
     assert_names(message(e), f"{cycle}: (file): is a directory, not a file")
 
 
+def test_component_path_too_long_to_look_up(tmp_path):
+    car = vehicle(tmp_path, "series-si", lambda j: j.__setitem__("wheel", "x" * 300))
+    with pytest.raises(hevcpp.InputError) as e:
+        hevcpp.simulate(car, "nedc")
+    assert_names(message(e), f"{car}: wheel: refers to a file that does not exist")
+    with pytest.raises(hevcpp.InputError) as e:
+        hevcpp.simulate("/" + "y" * 300 + ".json", "nedc")
+    assert_names(message(e), "does not exist")
+
+
 def test_ff_byte_in_a_string_value(tmp_path):
     car = vehicle(tmp_path, "conventional-ci")
     car.write_bytes(car.read_bytes().replace(b'"name": "conventional-ci"', b'"name": "conventional\xffci"'))

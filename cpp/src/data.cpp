@@ -31,12 +31,15 @@ std::filesystem::path resolve(const std::string& name, const std::filesystem::pa
                               const std::string& what) {
     const std::filesystem::path p(name);
     const bool looks_like_path = name.find('/') != std::string::npos || p.extension() == ext;
-    if (looks_like_path || std::filesystem::exists(p)) {
-        if (!std::filesystem::exists(p)) throw InputError(name, "(file)", "does not exist");
+    // Lookups that cannot even be made (a name too long, say) count as "does not exist".
+    std::error_code ec;
+    const bool exists = std::filesystem::exists(p, ec) && !ec;
+    if (looks_like_path || exists) {
+        if (!exists) throw InputError(name, "(file)", "does not exist");
         return p;
     }
     const auto candidate = dir / (name + ext);
-    if (std::filesystem::exists(candidate)) return candidate;
+    if (std::filesystem::exists(candidate, ec) && !ec) return candidate;
     std::string list;
     for (const auto& n : names(dir, ext)) list += (list.empty() ? "" : ", ") + n;
     throw InputError(name, what, "unknown preset (valid: " + list + ") and no such file");

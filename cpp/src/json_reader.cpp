@@ -80,11 +80,19 @@ std::string Range::rule(double v) const {
     return r;
 }
 
+bool path_exists(const std::filesystem::path& path) noexcept {
+    std::error_code ec;
+    return std::filesystem::exists(path, ec) && !ec;
+}
+
 std::string read_text_file(const std::filesystem::path& path) {
     const std::string file = path.string();
     std::error_code ec;
     const auto status = std::filesystem::status(path, ec);
-    if (ec || !std::filesystem::exists(status)) throw InputError(file, "(file)", "cannot be opened (no such file)");
+    if (!std::filesystem::exists(status)) {
+        const bool missing = !ec || ec == std::errc::no_such_file_or_directory;
+        throw InputError(file, "(file)", "cannot be opened (" + (missing ? std::string("no such file") : ec.message()) + ")");
+    }
     if (std::filesystem::is_directory(status)) throw InputError(file, "(file)", "is a directory, not a file");
     // A FIFO or a device could block or never end.
     if (!std::filesystem::is_regular_file(status)) throw InputError(file, "(file)", "is not a regular file");

@@ -39,6 +39,10 @@ struct Range {
 /// Formats a number for messages: shortest of %g with up to 10 significant digits.
 std::string show(double v);
 
+/// Whether `path` names an existing file system entry; false (never an exception) also where
+/// the name cannot be looked up at all (too long, a component not a folder, no permission).
+bool path_exists(const std::filesystem::path& path) noexcept;
+
 /// The bytes of a text file: refuses a missing file, a directory and bytes that are not UTF-8
 /// (naming the line and the byte), and drops a leading UTF-8 byte-order mark.
 std::string read_text_file(const std::filesystem::path& path);

@@ -47,7 +47,7 @@ ConventionalCar read_drivetrain(const JsonReader& r, const std::filesystem::path
 Battery read_battery(const JsonReader& r) {
     const auto b = r.object("battery");
     const auto cell_path = b.path("cell");
-    if (!std::filesystem::exists(cell_path)) b.fail("cell", "refers to a file that does not exist: " + cell_path.string());
+    if (!path_exists(cell_path)) b.fail("cell", "refers to a file that does not exist: " + cell_path.string());
     PackLayout l;
     l.series = b.integer_in("cells_in_series", 1, 10000);
     l.parallel = b.integer_in("strings_in_parallel", 1, 10000);

@@ -13,7 +13,7 @@ namespace hev::io {
 template <class Component>
 Component load_component(const JsonReader& r, const std::string& key) {
     const auto p = r.path(key);
-    if (!std::filesystem::exists(p)) r.fail(key, "refers to a file that does not exist: " + p.string());
+    if (!path_exists(p)) r.fail(key, "refers to a file that does not exist: " + p.string());
     return Component::load(p);
 }
 

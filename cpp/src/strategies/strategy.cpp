@@ -3,6 +3,7 @@
 #include <cmath>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <system_error>
 
 #include "../json_reader.hpp"
 #include "hev/errors.hpp"
@@ -234,7 +235,9 @@ void StrategyParams::save(const std::filesystem::path& path) const {
         out << j.dump(2) << "\n";
         if (!out) throw InputError(path.string(), "parameters", "cannot write " + tmp.string());
     }
-    std::filesystem::rename(tmp, path);
+    std::error_code ec;
+    std::filesystem::rename(tmp, path, ec);
+    if (ec) throw InputError(path.string(), "parameters", "cannot write: " + ec.message());
 }
 
 namespace {
