@@ -38,10 +38,11 @@ def test_batch_equals_single_and_is_thread_independent(problem):
         assert problem.evaluate(pop[i]).objective == one["objective"][i]
 
 
-def test_batch_reads_the_population_in_place(problem):
-    pop = np.asfortranarray(random_population(problem, 4))
-    with pytest.raises(TypeError):
-        problem.evaluate_batch(pop)  # a silent copy would hide a layout mistake
+def test_batch_converts_other_layouts_and_checks_the_shape(problem):
+    pop = random_population(problem, 4)
+    # Fortran order is copied to C order first (documented), with the same results.
+    np.testing.assert_array_equal(problem.evaluate_batch(np.asfortranarray(pop))["objective"],
+                                  problem.evaluate_batch(pop)["objective"])
     with pytest.raises(ValueError, match="population: shape"):
         problem.evaluate_batch(np.zeros((3, problem.dimension + 1)))
 

@@ -458,6 +458,8 @@ std::vector<std::pair<std::string, std::string>> vehicle_digests(const std::file
     const auto walk = [&](const auto& self, const nlohmann::json& node, const std::string& key) -> void {
         if (node.is_object()) {
             for (const auto& [k, v] : node.items()) self(self, v, key + "." + k);
+        } else if (node.is_array()) {
+            for (std::size_t i = 0; i < node.size(); ++i) self(self, node[i], key + "[" + std::to_string(i) + "]");
         } else if (node.is_string()) {
             std::error_code ec;
             const auto file = dir / node.get<std::string>();
