@@ -31,6 +31,14 @@ std::vector<std::string> split(const std::string& line, char separator) {
     return out;
 }
 
+/// A field as a message quotes it: at most 40 bytes, cut at a character boundary.
+std::string clip(const std::string& text) {
+    if (text.size() <= 40) return text;
+    std::size_t cut = 40;
+    while (cut > 0 && (static_cast<unsigned char>(text[cut]) & 0xC0) == 0x80) --cut;
+    return text.substr(0, cut) + "...";
+}
+
 /// How a CSV writes its fields: `,` with a decimal point, or (spreadsheets in many locales) `;`,
 /// where a decimal comma may appear as well.
 struct CsvDialect {
@@ -43,14 +51,14 @@ double parse_number(std::string text, const CsvDialect& dialect, const std::stri
         // "12,5" is unambiguous; "1.234,5" or "1,2,3" could be a thousands separator or a typo.
         if (text.find('.') != std::string::npos || text.find(',') != text.rfind(','))
             throw InputError(where, field,
-                             "is ambiguous (\"" + text + "\" mixes decimal and thousands separators); write it as 1234.5");
+                             "is ambiguous (\"" + clip(text) + "\" mixes decimal and thousands separators); write it as 1234.5");
         text[text.find(',')] = '.';
     }
     double v = 0;
     const auto* end = text.data() + text.size();
     auto [p, ec] = std::from_chars(text.data(), end, v);
-    if (ec != std::errc() || p != end) throw InputError(where, field, "is not a number (\"" + text + "\")");
-    if (!std::isfinite(v)) throw InputError(where, field, "must be finite (got \"" + text + "\")");
+    if (ec != std::errc() || p != end) throw InputError(where, field, "is not a number (\"" + clip(text) + "\")");
+    if (!std::isfinite(v)) throw InputError(where, field, "must be finite (got \"" + clip(text) + "\")");
     return v;
 }
 
@@ -93,9 +101,9 @@ Cycle Cycle::load(const std::filesystem::path& path) {
         int* slot = h == "time_s" ? &col_t : h == "speed_kmh" ? &col_v : h == "grade_pct" ? &col_grade
                   : h == "gear" ? &col_gear : nullptr;
         if (!slot)
-            throw InputError(file, "line 1, column \"" + h + "\"",
+            throw InputError(file, "line 1, column \"" + clip(h) + "\"",
                              "unknown column (expected time_s, speed_kmh, grade_pct, gear)");
-        if (*slot >= 0) throw InputError(file, "line 1, column \"" + h + "\"", "appears twice");
+        if (*slot >= 0) throw InputError(file, "line 1, column \"" + clip(h) + "\"", "appears twice");
         *slot = i;
     }
     if (col_t < 0 || col_v < 0) throw InputError(file, "line 1", "the header needs time_s and speed_kmh");
@@ -114,12 +122,12 @@ Cycle Cycle::load(const std::filesystem::path& path) {
         auto cell = [&](int col) { return cells[static_cast<std::size_t>(col)]; };
         const double t = parse_number(cell(col_t), dialect, file, at + ", time_s");
         if (t < 0 || t > max_cycle_time_s)
-            throw InputError(file, at + ", time_s", "must be in [0, " + show(max_cycle_time_s) + "] s (got " + cell(col_t) + ")");
+            throw InputError(file, at + ", time_s", "must be in [0, " + show(max_cycle_time_s) + "] s (got " + clip(cell(col_t)) + ")");
         const double v = parse_number(cell(col_v), dialect, file, at + ", speed_kmh");
-        if (v < 0) throw InputError(file, at + ", speed_kmh", "must be >= 0 (got " + cell(col_v) + ")");
+        if (v < 0) throw InputError(file, at + ", speed_kmh", "must be >= 0 (got " + clip(cell(col_v)) + ")");
         if (v > max_cycle_speed_kmh)
             throw InputError(file, at + ", speed_kmh",
-                             "must be <= " + show(max_cycle_speed_kmh) + " (got " + cell(col_v) + ")");
+                             "must be <= " + show(max_cycle_speed_kmh) + " (got " + clip(cell(col_v)) + ")");
         if (!time.empty()) {
             const double step = t - time.back();
             if (!(step > 0)) throw InputError(file, at + ", time_s", "must increase");
@@ -147,7 +155,7 @@ Cycle Cycle::load(const std::filesystem::path& path) {
             if (g < 0 || g > max_cycle_gear || g != std::floor(g))
                 throw InputError(file, at + ", gear",
                                  "must be a whole number in [0, " + std::to_string(max_cycle_gear) + "] (got " +
-                                     cell(col_gear) + ")");
+                                     clip(cell(col_gear)) + ")");
             gear.push_back(static_cast<int>(g));
         }
         if (speed.size() >= 2 && time.size() >= 2) {

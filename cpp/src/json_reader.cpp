@@ -153,7 +153,7 @@ const nlohmann::json& JsonReader::node(const std::string& key) const {
 
 void JsonReader::expect_format(const std::string& format, int version) {
     const std::string got = text("format");
-    if (got != format) fail("format", "must be \"" + format + "\" (got \"" + got + "\")");
+    if (got != format) fail("format", "must be \"" + format + "\" (got " + describe(nlohmann::json(got)) + ")");
     const int v = integer_in("format_version", 1, 1000000);
     if (v != version)
         fail("format_version", "must be " + std::to_string(version) + " (got " + std::to_string(v) + ")");
@@ -208,7 +208,7 @@ std::string JsonReader::choice(const std::string& key, const std::vector<std::st
         if (a == v) return v;
         list += (list.empty() ? "" : ", ") + a;
     }
-    fail(key, "must be one of " + list + " (got \"" + v + "\")");
+    fail(key, "must be one of " + list + " (got " + describe(nlohmann::json(v)) + ")");
 }
 
 double JsonReader::element(const nlohmann::json& e, const std::string& at, const Range& range) const {

@@ -231,6 +231,8 @@ TEST_CASE("files: a directory, bytes that are not UTF-8, and every message stays
     const auto deep = test::write_file("loaders_deep.json", "{\"a\": " + std::string(100000, '[') + std::string(100000, ']') + "}");
     CHECK_THROWS_WITH_AS(Engine::load(deep), doctest::Contains("nests arrays and objects deeper than 64 levels"),
                          InputError);
+    rejects("engine_test.json", "e_long.json", [](json& j) { j["fuel_type"] = std::string(5000, 'x'); }, "fuel_type",
+            "must be one of diesel, gasoline (got \"" + std::string(40, 'x') + "\"...)", engine);
     rejects("engine_test.json", "e_nested.json", [](json& j) { j["fuel_g_per_s"][1][2] = json::array({json::array()}); },
             "fuel_g_per_s[1][2]", "must be a finite number (got an array)", engine);
     // A byte-order mark carries no data.
