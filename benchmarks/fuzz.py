@@ -1197,6 +1197,8 @@ def signature(failure: dict, case: dict) -> str:
     if failure["outcome"] in ("crash", "hang", "bad_success", "lax_accept"):
         ms = case["mutations"]
         where = f"{ms[0]['op']} @ {_where(ms[0])}" if len(ms) == 1 else f"{len(ms)} mutations"
+        if "fault" in case:
+            where = f"case not regenerated: {case['fault']}"
         sig += f" | {case['target']}: {where}"
     return sig
 
@@ -1209,7 +1211,11 @@ def summarize(failures: list[dict]) -> list[dict]:
     """One group per distinct signature, most frequent first, with the failure of fewest mutations."""
     groups: dict[str, dict] = {}
     for f in failures:
-        case = make_case(f["seed"], f["index"])
+        try:
+            case = make_case(f["seed"], f["index"])
+        except Exception as e:  # noqa: BLE001 - a fault of the fuzzer must not lose the run's report
+            case = {"vehicle": "?", "cycle": "?", "target": "?", "mutations": [], "seed": f["seed"],
+                    "index": f["index"], "fault": repr(e)}
         sig = signature(f, case)
         g = groups.setdefault(sig, {"signature": sig, "count": 0, "failure": None, "case": None})
         g["count"] += 1
@@ -1231,7 +1237,7 @@ def finish(groups: list[dict], out: Path | None) -> list[dict]:
                  "replay": f"python benchmarks/fuzz.py --replay {f['seed']} {f['index']}{keep}"}
         if f.get("stderr"):
             entry["stderr_tail"] = f["stderr"][-1500:]
-        if out is not None:
+        if out is not None and "fault" not in case:
             entry["files"] = str(write_reproducer(case, entry, Path(out)))
         listed.append(entry)
     return listed
@@ -1279,8 +1285,12 @@ def main(argv=None) -> None:
     if a.replay:
         print(json.dumps(replay(*a.replay, a.keep, a.out), indent=2))
         return
-    print(json.dumps(fuzz(a.cases, a.seed, a.workers, a.timeout, a.out, a.start, a.progress, not a.no_shrink),
-                     indent=2))
+    report = json.dumps(fuzz(a.cases, a.seed, a.workers, a.timeout, a.out, a.start, a.progress, not a.no_shrink),
+                        indent=2)
+    if a.out is not None:
+        a.out.mkdir(parents=True, exist_ok=True)
+        (a.out / f"report-seed{a.seed}-start{a.start}.json").write_text(report + "\n")
+    print(report)
 
 
 if __name__ == "__main__":
