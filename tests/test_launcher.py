@@ -46,10 +46,16 @@ def test_import_hevcpp_is_lazy_and_every_name_resolves():
     assert "benchmark_optimize" in star and "ParallelProblem" in star
 
 
-def test_the_core_finds_the_data_through_any_import_path():
-    out = python("from hevcpp import _core; print(len(_core.vehicle_presets()))")
+@pytest.mark.parametrize("code", ["from hevcpp import _core", "import hevcpp._core as _core",
+                                  "from hevcpp._core import vehicle_presets, data_root; import hevcpp._core as _core"])
+def test_the_core_finds_the_packaged_data_through_any_import_path(code):
+    out = python(code + "\nprint(len(_core.vehicle_presets()), _core.data_root())")
     assert out.returncode == 0, out.stderr
-    assert int(out.stdout) >= 12
+    count, root = out.stdout.split(maxsplit=1)
+    assert int(count) >= 12
+    packaged = Path(hevcpp.__file__).parent / "data"
+    if (packaged / "maps" / "vehicles").is_dir():
+        assert Path(root.strip()) == packaged
 
 
 @pytest.mark.skipif(not BINARY.exists(), reason="the compiled hevsim is not in the package")

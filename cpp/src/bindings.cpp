@@ -1,9 +1,11 @@
 // hevcpp._core — the Python face of the C++ core. Physics stays in C++; python/hevcpp adds
 // presets, plots and conveniences. InputError arrives as hevcpp.InputError (a ValueError).
 #include <omp.h>
+#include <pthread.h>
 #include <pybind11/numpy.h>
 #include <algorithm>
 #include <atomic>
+#include <filesystem>
 #include <chrono>
 #include <span>
 #include <pybind11/pybind11.h>
@@ -145,6 +147,26 @@ py::class_<Problem> bind_problem(py::module_& m, const char* name, const char* d
             py::arg("controls"), py::arg("repeats"), "Wall time of `repeats` single evaluations [ns each].");
 }
 
+/// In the child of a fork() (pthread_atfork): one thread from now on, see bindings::forked.
+extern "C" void after_fork_in_child() {
+    bindings::forked = true;
+    bindings::serial_if_forked();
+}
+
+/// The package ships its maps and cycles in hevcpp/data beside this module: point the core at
+/// them whichever way the module was imported (a build tree without them keeps its default).
+void use_packaged_data() {
+    try {
+        const auto init = py::module_::import("hevcpp").attr("__file__").cast<std::string>();
+        const auto dir = std::filesystem::path(init).parent_path() / "data";
+        std::error_code ec;
+        if (std::filesystem::is_directory(dir / "maps" / "vehicles", ec)) data::set_root(dir);
+    } catch (const py::error_already_set&) {
+        // Not inside the hevcpp package (a bare module): the core's own search applies.
+    } catch (const py::cast_error&) {
+    }
+}
+
 }  // namespace
 
 PYBIND11_MODULE(_core, m) {
@@ -154,14 +176,9 @@ PYBIND11_MODULE(_core, m) {
         "Bad input data; the message reads FILE: FIELD: RULE.";
 
     m.def("set_data_root", &data::set_root, py::arg("root"), "Folder holding the shipped maps/ and cycles/.");
-    m.def(
-        "_mark_forked",
-        [] {
-            bindings::forked = true;
-            bindings::serial_if_forked();
-        },
-        "Called in a child made by fork() (os.register_at_fork): from then on every loop runs on one thread.");
+    pthread_atfork(nullptr, nullptr, &after_fork_in_child);
     m.def("_forked", [] { return bindings::forked.load(); }, "True in a forked child (loops run on one thread).");
+    use_packaged_data();
     m.def("data_root", &data::root);
     m.def("vehicle_presets", &data::vehicle_presets);
     m.def("cycle_presets", &data::cycle_presets);

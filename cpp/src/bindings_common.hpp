@@ -25,7 +25,8 @@ namespace py = pybind11;
 /// True in a child made by fork() from a process that loaded the core. OpenMP's worker threads
 /// do not survive fork(), and a team of more than one thread started in the child waits for them
 /// forever; so there every loop runs on the calling thread (results do not depend on the thread
-/// count). Set by _core._mark_forked, which hevcpp registers with os.register_at_fork.
+/// count). Set by a pthread_atfork child handler that the module installs when it loads, so that
+/// every fork counts: os.fork, multiprocessing, a fork made by other native code.
 inline std::atomic<bool> forked{false};
 
 /// In a forked child: one thread for the OpenMP loops that take the runtime's default team size

@@ -10,9 +10,6 @@ The package loads its compiled core, numpy and the Python helpers on first use o
 """
 from __future__ import annotations
 
-import os
-import sys
-
 # Names re-exported from the compiled core.
 _CORE_NAMES = (
     "Architecture", "ConventionalCar", "ConventionalProblem", "Cycle", "EnergyAudit", "Engine", "Evaluation",
@@ -36,27 +33,13 @@ _HOME = {name: module for module, names in _MODULE_NAMES.items() for name in nam
 __all__ = sorted([*_CORE_NAMES, *_HOME])
 
 
-def _after_fork_in_child() -> None:
-    # The OpenMP runtime's worker threads do not survive fork(); a parallel region entered in
-    # the child would wait on them forever. The child runs every loop on its own thread instead
-    # (results do not depend on the thread count).
-    core = sys.modules.get(__name__ + "._core")
-    if core is not None:
-        core._mark_forked()
-
-
 def _load_core():
-    """Imports the compiled core once: points it at the packaged data and arms the fork guard."""
+    """The compiled core, imported on first use. On import it finds the packaged data beside it
+    and installs its fork handler (a forked child runs every loop on one thread), whichever way
+    it is imported."""
     import importlib
 
-    core = importlib.import_module(__name__ + "._core")
-    if not getattr(core, "_hevcpp_ready", False):
-        packaged = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data")
-        if os.path.isdir(os.path.join(packaged, "maps", "vehicles")):
-            core.set_data_root(packaged)
-        os.register_at_fork(after_in_child=_after_fork_in_child)
-        core._hevcpp_ready = True
-    return core
+    return importlib.import_module(__name__ + "._core")
 
 
 def __getattr__(name: str):
