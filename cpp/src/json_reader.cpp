@@ -28,8 +28,9 @@ std::string describe(const nlohmann::json& e) {
     return e.dump();
 }
 
-/// Deepest nesting the file kinds use is 6 (vehicle → gearbox-like tables); far deeper documents
-/// are refused before parsing, so that no recursive walk over them can exhaust the stack.
+/// The deepest file kind, the gearbox, nests 5 levels (file, efficiency, gear, temperature, speed
+/// row); far deeper documents are refused before parsing, so that no recursive walk over them
+/// can exhaust the stack.
 constexpr int max_json_depth = 64;
 
 int nesting_depth(const std::string& text) {
