@@ -4,6 +4,7 @@ import json
 import shutil
 import signal
 import subprocess
+import threading
 import time
 from pathlib import Path
 
@@ -166,18 +167,47 @@ def test_ctrl_c_while_starting_is_clean(tmp_path, delay):
         assert out.returncode == 0, out.stderr
 
 
+def start_and_wait_for(args, marker, timeout=120):
+    """Starts hevsim and returns once `marker` appeared on its stderr (the progress line), with
+    the process and a function that finishes it: (returncode, stdout, stderr)."""
+    proc = subprocess.Popen([HEVSIM, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    err = bytearray()
+    seen = threading.Event()
+
+    def pump():
+        while chunk := proc.stderr.read1(4096):
+            err.extend(chunk)
+            if marker in err:
+                seen.set()
+        seen.set()
+
+    reader = threading.Thread(target=pump, daemon=True)
+    reader.start()
+    assert seen.wait(timeout), "no progress from hevsim"
+
+    def finish():
+        out = proc.stdout.read()
+        proc.wait(timeout=timeout)
+        reader.join(timeout)
+        proc.stdout.close()
+        proc.stderr.close()
+        return proc.returncode, out.decode(), err.decode()
+
+    return proc, finish
+
+
 @needs_cli
 def test_ctrl_c_on_calibrate_keeps_the_best_so_far_and_exits_130(tmp_path):
     params = tmp_path / "tlm.json"
     args = ["calibrate", "tlm-tot", "--vehicle", "parallel-ci", "--cycle", "nedc", "--hot-start", "--out", str(params),
             "--population", "10", "--generations", "100000", "--json"]
-    proc = subprocess.Popen([HEVSIM, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(3.0)
+    proc, finish = start_and_wait_for(args, b"generation 2/")
     proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=120)
-    assert proc.returncode == 130, stderr
-    assert json.loads(stdout)["status"] == "interrupted"
-    assert params.exists()
+    returncode, stdout, stderr = finish()
+    assert returncode == 130, stderr
+    report = json.loads(stdout)
+    assert report["status"] == "interrupted"
+    assert params.exists() and json.loads(params.read_text())  # the best so far, SOC-steered
 
 
 # ---------------------------------------------------------------- Python: benchmark_optimize

@@ -48,8 +48,11 @@ def benchmark_optimize(problem, *, population: int = 200, generations: int = 500
     ``seed_with_rule`` adds the default rule-based strategy as one individual of the first
     generation; ``seeds`` (rows of genes, e.g. :func:`hevcpp.strategy_genes` of a calibrated
     real-time strategy) adds more. With ``checkpoint`` the state is written every ``checkpoint_every`` generations
-    (atomically) and ``resume`` continues from it. Ctrl-C stops at the end of a generation and
-    returns the best individual so far, leaving a valid checkpoint.
+    (atomically) and ``resume`` continues from it. The checkpoint records the problem (vehicle,
+    cycle, options, objective, and a digest of the problem's response that shows changed vehicle
+    data) and the GA settings; resuming another one raises :class:`InputError` naming the first
+    field that differs. Ctrl-C stops at the end of a generation and returns the best individual
+    so far (``result.ga.status`` is ``GaStatus.interrupted``), leaving a valid checkpoint.
     """
     s = settings or benchmark_settings(problem.dimension)
     if settings is None:
