@@ -893,14 +893,14 @@ def run_cli(case: dict, paths: dict, timeout: float) -> dict:
         p = subprocess.run(cmd, capture_output=True, timeout=timeout)
     except subprocess.TimeoutExpired:
         return {"outcome": "hang", "stage": "cli", "detail": f"hevsim run ran past {timeout} s"}
-    err = p.stderr.decode(errors="replace").strip()[-2000:]
+    err = p.stderr.decode(errors="replace").strip()
     if p.returncode < 0:
         return {"outcome": "crash", "stage": "cli", "detail": f"hevsim killed by {signal.Signals(-p.returncode).name}",
-                "stderr": err}
+                "stderr": err[-2000:]}
     if p.returncode == 1 and err.startswith("hevsim: error:"):
-        return {"outcome": "input_error", "stage": "cli", "detail": err}
+        return {"outcome": "input_error", "stage": "cli", "detail": err[:2000]}
     if p.returncode != 0:
-        return {"outcome": "other_exception", "stage": "cli", "detail": f"exit code {p.returncode}: {err}"}
+        return {"outcome": "other_exception", "stage": "cli", "detail": f"exit code {p.returncode}: {err[:2000]}"}
     try:
         out = json.loads(p.stdout)
         arch = out["architecture"]
