@@ -983,7 +983,8 @@ def worker_main() -> None:
     import faulthandler
 
     faulthandler.enable()
-    root = Path(tempfile.mkdtemp(prefix="hevfuzz-"))
+    # the harness names the folder, so that it can remove what a killed worker leaves behind
+    root = Path(os.environ.get("HEVFUZZ_ROOT") or tempfile.mkdtemp(prefix="hevfuzz-"))
     cli_timeout = 0.8 * float(os.environ.get("HEVFUZZ_TIMEOUT", "10"))  # below the harness's limit
     try:
         for line in sys.stdin:
@@ -1009,11 +1010,12 @@ class Worker:
 
     def __init__(self, slot: int, log: Path, timeout: float):
         self.slot, self.log = slot, log
+        root = tempfile.mkdtemp(prefix="hevfuzz-", dir=log.parent)
         with open(log, "ab") as err:
             self.proc = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--worker"],
                                          stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err,
                                          start_new_session=True,
-                                         env={**os.environ, "HEVFUZZ_TIMEOUT": str(timeout)})
+                                         env={**os.environ, "HEVFUZZ_TIMEOUT": str(timeout), "HEVFUZZ_ROOT": root})
         self.buffer = b""
         self.job = None
         self.stage = None
@@ -1032,12 +1034,26 @@ class Worker:
         *done, self.buffer = self.buffer.split(b"\n")
         return [json.loads(x) for x in done if x]
 
+    def stop(self):
+        """Ends an idle worker: end of input, then a kill if it does not leave in time."""
+        try:
+            self.proc.stdin.close()
+            self.proc.wait(timeout=5)
+        except (OSError, subprocess.TimeoutExpired):
+            pass
+        self.kill()
+
     def kill(self):
         try:
             os.killpg(self.proc.pid, signal.SIGKILL)
         except (ProcessLookupError, PermissionError):
             pass
         self.proc.wait()
+        for pipe in (self.proc.stdin, self.proc.stdout):
+            try:
+                pipe.close()
+            except OSError:  # a pipe to a dead worker may fail its last flush
+                pass
 
     def stderr_tail(self) -> str:
         try:
@@ -1100,8 +1116,7 @@ def run_jobs(jobs, workers: int, timeout: float, on_result) -> None:
                     replace(w, {"outcome": "hang", "stage": w.stage, "detail": f"{w.stage} ran past {timeout} s"})
     finally:
         for w in pool:
-            w.proc.stdin.close()
-            w.kill()
+            w.stop()
         shutil.rmtree(logdir, ignore_errors=True)
 
 
