@@ -89,7 +89,8 @@ class Raw:
         self.text = text
 
     def __repr__(self):
-        return f"Raw({self.text})"
+        text = self.text if len(self.text) <= 60 else f"{self.text[:24]}...{self.text[-24:]} ({len(self.text)} chars)"
+        return f"Raw({text})"
 
     def __deepcopy__(self, memo):
         return self
@@ -226,6 +227,10 @@ def _draw_value_op(rng: random.Random, value):
             return "int_edge", rng.choice((0, -1, 2 ** 31, 2 ** 63 - 1, 10 ** 6, 2.5, 1.0000001))
         return "raw_number", Raw(rng.choice(RAW_TOKENS))
     k = rng.random()
+    if k < 0.05:  # a parser that recurses per level must stop before the stack does
+        depth = rng.choice((65, 1000, 100000))
+        return "deep_nesting", Raw("[" * depth + "1" + "]" * depth if rng.random() < 0.5
+                                   else '{"a":' * depth + "1" + "}" * depth)
     if k < 0.35:
         return "type_swap", _other_type(rng, value)
     if k < 0.7:
