@@ -216,6 +216,14 @@ def test_ambiguous_decimal_comma(tmp_path):
     assert_names(message(e), f"{cycle}: line 3, speed_kmh: is ambiguous")
 
 
+def test_cycle_that_never_moves(tmp_path):
+    cycle = tmp_path / "still.csv"
+    cycle.write_text("time_s,speed_kmh\n0,0\n1,0\n")
+    with pytest.raises(hevcpp.InputError) as e:
+        hevcpp.simulate("conventional-ci", cycle)
+    assert_names(message(e), f"{cycle}: speed_kmh: is 0 throughout")
+
+
 def test_huge_time_step(tmp_path):
     cycle = tmp_path / "slow.csv"
     cycle.write_text("time_s,speed_kmh\n0,0\n1000000,0\n2000000,0\n")

@@ -167,6 +167,9 @@ Cycle Cycle::load(const std::filesystem::path& path) {
         }
     }
     if (time.size() < 2) throw InputError(file, "(data)", "needs at least two samples");
+    // A trip that never moves has no distance: every per-km result would be 0/0.
+    if (std::all_of(speed.begin(), speed.end(), [](double v) { return v == 0.0; }))
+        throw InputError(file, "speed_kmh", "is 0 throughout: a cycle must move (per-km results need a distance)");
     auto c = from_speeds(path.stem().string(), time[1] - time[0], std::move(speed), std::move(grade), std::move(gear));
     c.file = file;
     c.line = std::move(sample_line);

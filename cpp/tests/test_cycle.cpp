@@ -78,6 +78,7 @@ TEST_CASE("cycle ranges: time step, speed, gear; a directory and bytes that are 
     fails("cyc_fast.csv", "time_s,speed_kmh\n0,600\n1,600\n", "line 2, speed_kmh: must be <= 500");
     fails("cyc_gear.csv", "time_s,speed_kmh,gear\n0,0,0\n1,1,31\n", "line 3, gear: must be a whole number in [0, 30]");
     fails("cyc_utf8.csv", "time_s,speed_kmh\n0,0\n1,\xFF\n", "line 3, byte 3: is not valid UTF-8 (byte \\xFF)");
+    fails("cyc_still.csv", "time_s,speed_kmh\n0,0\n1,0\n2,0\n", "speed_kmh: is 0 throughout: a cycle must move");
     fails("cyc_long.csv", "time_s,speed_kmh\n0,0\n1," + std::string(5000, 'z') + "\n",
           "line 3, speed_kmh: is not a number (\"" + std::string(40, 'z') + "...\")");
     const auto dir = test::temp_dir() / "cyc_dir.csv";
