@@ -32,6 +32,7 @@ add_library(hevcore STATIC
   src/strategies/strategy.cpp
   src/strategies/calibration.cpp
   src/strategies/recalibration.cpp
+  src/workflows.cpp
 )
 target_include_directories(hevcore PUBLIC include)
 target_compile_options(hevcore PRIVATE ${HEV_WARNINGS})
@@ -40,10 +41,10 @@ target_link_libraries(hevcore
   PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX
   PRIVATE nlohmann_json::nlohmann_json SUNDIALS::cvode_shared SUNDIALS::nvecserial_shared ${NLOPT_LIBRARIES})
 
-add_executable(hevsim src/hevsim/main.cpp)
+add_executable(hevsim src/hevsim/main.cpp src/hevsim/commands.cpp src/hevsim/json_out.cpp)
 target_compile_options(hevsim PRIVATE ${HEV_WARNINGS})
 target_compile_definitions(hevsim PRIVATE HEV_VERSION="${PROJECT_VERSION}")
-target_link_libraries(hevsim PRIVATE hevcore nlohmann_json::nlohmann_json)
+target_link_libraries(hevsim PRIVATE hevcore nlohmann_json::nlohmann_json CLI11::CLI11)
 
 if(HEV_BUILD_PYTHON)
   find_package(Python 3.10 REQUIRED COMPONENTS Interpreter Development.Module)

@@ -1,0 +1,120 @@
+#pragma once
+// The two workflows both front ends run: the benchmark optimizer (SPEC §6.1, the GA over a
+// hybrid's whole control vector) and the calibration of a real-time strategy (SPEC §6.2, a
+// search over its parameters, then the SOC shot). `hevsim optimize bo`, `hevsim calibrate`,
+// hevcpp.benchmark_optimize and hevcpp.calibrate call these and differ only in how they report.
+#include <atomic>
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <limits>
+#include <optional>
+#include <string>
+#include <variant>
+#include <vector>
+
+#include "hev/optim/benchmark.hpp"
+#include "hev/optim/ga.hpp"
+#include "hev/optim/nlopt.hpp"
+#include "hev/powertrains/parallel.hpp"
+#include "hev/powertrains/series.hpp"
+#include "hev/simulation.hpp"
+#include "hev/strategies/calibration.hpp"
+#include "hev/strategies/strategy.hpp"
+
+namespace hev {
+
+/// A hybrid problem of either architecture: the one place that maps a vehicle file to the
+/// problem class of its architecture; callers std::visit it.
+using AnyHybridProblem = std::variant<ParallelProblem, SeriesProblem>;
+
+/// The hybrid problem of the vehicle file over `cycle`. A conventional car throws
+/// InputError(vehicle, "architecture", "<what> needs a hybrid (parallel or series)").
+AnyHybridProblem load_hybrid_problem(const std::filesystem::path& vehicle, const Cycle& cycle,
+                                     const HybridOptions& options, const std::string& what);
+
+const std::string& vehicle_name(const ParallelProblem& problem);
+const std::string& vehicle_name(const SeriesProblem& problem);
+constexpr Architecture architecture_of(const ParallelProblem&) { return Architecture::parallel; }
+constexpr Architecture architecture_of(const SeriesProblem&) { return Architecture::series; }
+
+/// How a caller watches and stops a workflow. Every member may be empty.
+struct WorkflowHooks {
+    /// Once set, the search ends after its current generation (NLopt: evaluation) with the best
+    /// so far; set before the search starts, the workflow computes and writes nothing.
+    const std::atomic<bool>* stop = nullptr;
+    std::function<void(const optim::GaGeneration&)> progress;  ///< after each GA generation
+    std::function<void()> poll;             ///< NLopt: every 2000 evaluations (e.g. to look at signals)
+    std::function<void()> search_finished;  ///< after the search, before the final runs
+};
+
+// ---- benchmark optimizer --------------------------------------------------------------------
+
+/// GA settings that suit a whole-cycle control vector of `dimension` genes: about two mutated
+/// genes per child with a wide first step (0.3 of the range), no stall test, so that children
+/// explore single time steps rather than blur the whole sequence.
+optim::GaSettings benchmark_settings(int dimension);
+
+struct BenchmarkSettings {
+    /// Population, budget, seed, threads and checkpoint path; `ga.fingerprint` holds the
+    /// caller's own fields, placed before the problem's.
+    optim::GaSettings ga;
+    /// Digests of the files the problem was read from (and named options such as the target),
+    /// recorded in the checkpoint with the problem's fingerprint.
+    optim::FingerprintExtras extras;
+    bool seed_with_rule = true;  ///< the default rule-based strategy as one first individual
+    std::vector<double> seeds;   ///< more first individuals, k × dimension genes row-major
+    std::filesystem::path resume;  ///< non-empty: continue from this checkpoint
+};
+
+struct BenchmarkResult {
+    bool started = false;  ///< false: stopped before the first generation; nothing else is set
+    optim::GaResult ga;
+    Evaluation evaluation;  ///< of the best controls
+    Result result;          ///< the best controls simulated
+    History history;
+};
+
+BenchmarkResult benchmark_optimize(const ParallelProblem& problem, const BenchmarkSettings& settings,
+                                   const WorkflowHooks& hooks = {});
+BenchmarkResult benchmark_optimize(const SeriesProblem& problem, const BenchmarkSettings& settings,
+                                   const WorkflowHooks& hooks = {});
+
+// ---- calibration of a real-time strategy ----------------------------------------------------
+
+enum class CalibrationMethod { ga, nlopt };
+
+struct CalibrationSettings {
+    CalibrationMethod method = CalibrationMethod::ga;
+    int population = 40, generations = 60;  ///< GA
+    std::uint64_t seed = 0;                 ///< GA and NLopt's stochastic algorithms
+    int threads = 0;                        ///< GA: threads breeding and evaluating (0: OpenMP's default)
+    double max_seconds = std::numeric_limits<double>::infinity();  ///< the search's wall time
+    optim::NloptSettings nlopt;  ///< algorithm and evaluations; its seed and time limit come from above
+    /// The parameters to calibrate with their bounds; empty: Calibration::default_parameters.
+    std::optional<std::vector<Calibration::Parameter>> free;
+    double soc_window = 0.005;  ///< the search keeps the final SOC within ± this of the target
+};
+
+struct CalibrationResult {
+    bool started = false;  ///< false: stopped before the search; nothing else is set
+    StrategyParams params;  ///< calibrated, the SOC parameter shot
+    Evaluation evaluation;  ///< of `params`
+    std::string method;     ///< "ga", "nlopt", or "shooting" (ECMS: the shot alone)
+    optim::GaStatus status = optim::GaStatus::generations;  ///< why the search ended (interrupted: Ctrl-C)
+    long long evaluations = 0;  ///< strategy runs, search and shot
+    double search_seconds = 0;  ///< the search's wall time (0 for the shot alone)
+    double wall_seconds = 0;    ///< search and shot
+    bool soc_converged = false;
+    std::vector<optim::GaGeneration> history;  ///< GA: per generation
+};
+
+/// Calibrates `kind` on the problem (its vehicle, cycle and objective) from the defaults:
+/// ECMS, whose only parameter steers the SOC, by the shot alone; the others by the search, then
+/// steer_soc within the free parameters' bounds.
+CalibrationResult calibrate(const ParallelProblem& problem, StrategyKind kind, const CalibrationSettings& settings,
+                            const WorkflowHooks& hooks = {});
+CalibrationResult calibrate(const SeriesProblem& problem, StrategyKind kind, const CalibrationSettings& settings,
+                            const WorkflowHooks& hooks = {});
+
+}  // namespace hev

@@ -1,0 +1,380 @@
+// The commands of hevsim: each loads what its flags name, runs the core, and reports on stdout
+// (text, or JSON from json_out.hpp with --json); progress goes to stderr.
+#include "commands.hpp"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <limits>
+#include <nlohmann/json.hpp>
+#include <utility>
+
+#include "hev/data.hpp"
+#include "hev/errors.hpp"
+#include "hev/optim/benchmark.hpp"
+#include "hev/optim/dp.hpp"
+#include "hev/powertrains/conventional.hpp"
+#include "hev/simulation.hpp"
+#include "hev/units.hpp"
+#include "hev/workflows.hpp"
+#include "json_out.hpp"
+
+namespace hevsim {
+
+namespace {
+
+hev::Run simulate(const std::string& vehicle, const hev::Cycle& cycle, bool hot, bool history) {
+    hev::SimOptions opt;
+    opt.hot_start = hot;
+    return hev::simulate_default(hev::data::vehicle_path(vehicle), cycle, opt, history);
+}
+
+void write_history(const std::string& path, const hev::History& h) {
+    std::ofstream out(path);
+    if (!out) throw hev::InputError(path, "(file)", "cannot be written");
+    out << "time_s,speed_kmh,wheel_power_kw,brake_power_kw,gear,engine_mode,engine_speed_rpm,engine_torque_nm,"
+           "fuel_g_per_s,nox_mg_per_s,engine_temperature_k,gearbox_temperature_k,gearbox_efficiency,"
+           "machine_power_kw,machine_electric_power_kw,battery_power_kw,soc,battery_temperature_k\n";
+    for (std::size_t i = 0; i < h.time_s.size(); ++i) {
+        out << h.time_s[i] << ',' << hev::units::m_s_to_kmh(h.speed_m_s[i]) << ',' << h.wheel_power_w[i] / 1e3 << ','
+            << h.brake_power_w[i] / 1e3 << ',' << h.gear[i] << ',' << h.engine_mode[i] << ','
+            << hev::units::rad_s_to_rpm(h.engine_speed_rad_s[i]) << ',' << h.engine_torque_nm[i] << ','
+            << h.fuel_rate_kg_s[i] * 1e3 << ',' << h.nox_rate_kg_s[i] * 1e6 << ',' << h.engine_temperature_k[i]
+            << ',' << h.gearbox_temperature_k[i] << ',' << h.gearbox_efficiency[i] << ','
+            << h.machine_power_w[i] / 1e3 << ',' << h.machine_electric_power_w[i] / 1e3 << ','
+            << h.battery_power_w[i] / 1e3 << ',' << h.soc[i] << ',' << h.battery_temperature_k[i] << '\n';
+    }
+}
+
+void write_controls(const std::string& path, const hev::History& h) {
+    std::ofstream out(path);
+    if (!out) throw hev::InputError(path, "(file)", "cannot be written");
+    out << "time_s,machine_power_w,engine_speed_rpm,soc\n";
+    for (std::size_t k = 0; k < h.time_s.size(); ++k)
+        out << h.time_s[k] << ',' << h.machine_power_w[k] << ',' << hev::units::rad_s_to_rpm(h.engine_speed_rad_s[k])
+            << ',' << h.soc[k] << '\n';
+}
+
+/// The hybrid options the flags ask for: start, model and target.
+hev::HybridOptions hybrid_options(const Options& o) {
+    hev::HybridOptions opt;
+    opt.sim.hot_start = o.hot_start;
+    opt.hold_steps = o.hold;
+    opt.quasi_static = o.quasi_static || o.method == "dp";
+    if (o.target == "nox") {
+        opt.objective.fuel_weight = 0.0;
+        opt.objective.nox_weight = 1.0;
+    }
+    return opt;
+}
+
+/// The hybrid problem of the flags' vehicle and cycle; `what` names the feature that needs a
+/// hybrid in the error a conventional car gets.
+hev::AnyHybridProblem hybrid_problem(const Options& o, const std::string& what) {
+    const auto cycle = hev::Cycle::load(hev::data::cycle_path(o.cycles.front()));
+    return hev::load_hybrid_problem(hev::data::vehicle_path(o.vehicle), cycle, hybrid_options(o), what);
+}
+
+// ---- run ------------------------------------------------------------------------------------
+
+/// `hevsim run --strategy/--params`: a real-time strategy instead of the default rule.
+hev::Run run_strategy(const Options& o) {
+    return std::visit([&](const auto& problem) {
+        const hev::StrategyParams params = o.params.empty()
+            ? hev::StrategyParams::defaults(hev::strategy_kind(o.strategy, "--strategy"), problem)
+            : hev::StrategyParams::load(o.params);
+        if (!o.strategy.empty() && hev::strategy_kind(o.strategy, "--strategy") != params.kind)
+            throw hev::InputError(o.params, "strategy", "is " + hev::to_string(params.kind) + ", not " + o.strategy);
+        hev::Run run;
+        run.vehicle = hev::vehicle_name(problem);
+        run.architecture = hev::architecture_of(problem);
+        run.result = hev::simulate_strategy(problem, params, run.history);
+        return run;
+    }, hybrid_problem(o, "--strategy"));
+}
+
+}  // namespace
+
+int cmd_run(const Options& o) {
+    const auto cycle = hev::Cycle::load(hev::data::cycle_path(o.cycles.front()));
+    const bool strategy = !o.strategy.empty() || !o.params.empty();
+    const auto run = strategy ? run_strategy(o) : simulate(o.vehicle, cycle, o.hot_start, !o.history.empty());
+    if (!o.history.empty()) write_history(o.history, run.history);
+    if (o.json) {
+        std::cout << to_json(run, cycle.name, o.hot_start).dump(2) << '\n';
+        return 0;
+    }
+    const auto& t = run.result.totals;
+    std::printf("%s on %s (%s start%s%s)\n", run.vehicle.c_str(), cycle.name.c_str(), o.hot_start ? "hot" : "cold",
+                strategy ? ", strategy " : "", strategy ? (o.params.empty() ? o.strategy : o.params).c_str() : "");
+    std::printf("  distance              %10.3f km\n", t.distance_km);
+    std::printf("  fuel                  %10.1f g   %6.2f l/100 km\n", t.fuel_g, t.fuel_l_per_100km);
+    std::printf("  CO2 well-to-wheel     %10.1f g/km\n", t.co2_wtw_g_per_km);
+    std::printf("  NOx                   %10.1f mg/km\n", t.nox_mg_per_km);
+    if (!std::isnan(t.final_soc)) std::printf("  final SOC             %10.4f\n", t.final_soc);
+    std::printf("  energy not supplied   %10.3f %%\n", t.energy_not_supplied_pct);
+    std::printf("  energy audit closure  %10.2e (relative)\n", run.result.audit.closure_rel());
+    return 0;
+}
+
+// ---- table ----------------------------------------------------------------------------------
+
+namespace {
+
+/// The engine of any vehicle file.
+hev::Engine engine_of(const std::filesystem::path& vehicle) {
+    switch (hev::architecture_of(vehicle)) {
+        case hev::Architecture::parallel: return hev::ParallelCar::load(vehicle).drivetrain.engine;
+        case hev::Architecture::series: return hev::SeriesCar::load(vehicle).engine;
+        case hev::Architecture::conventional: break;
+    }
+    return hev::ConventionalCar::load(vehicle).engine;
+}
+
+/// False when the engine file has no NOx table (the loader keeps zeros there): the car's NOx is
+/// then unknown, not zero.
+bool has_nox_map(const hev::Engine& e) {
+    const auto& v = e.nox.values();
+    return std::any_of(v.begin(), v.end(), [](double x) { return x != 0.0; });
+}
+
+/// Below this share of a conventional car's fuel on the same cycle a cold-start penalty is a
+/// ratio of a few grams (a plug-in's engine starting once): shown, but marked.
+constexpr double kTinyFuelShare = 0.05;
+
+struct TableRow {
+    std::string vehicle;
+    hev::Architecture architecture = hev::Architecture::conventional;
+    bool nox_map = true;
+    hev::Totals cold, hot;
+};
+
+}  // namespace
+
+int cmd_table(const Options& o) {
+    const std::vector<std::string> cycles = o.cycles.empty() ? std::vector<std::string>{"nedc"} : o.cycles;
+    std::printf("%-20s %-14s %8s %8s %12s %10s %7s %7s %8s\n", "vehicle", "cycle", "fuel g", "l/100km",
+                "CO2 WTW g/km", "NOx mg/km", "SOC end", "ENS %", "cold +%");
+    bool any_tiny = false, any_unburnt = false, any_no_map = false;
+    for (const auto& c : cycles) {
+        const auto cycle = hev::Cycle::load(hev::data::cycle_path(c));
+        std::vector<TableRow> rows;
+        double conventional_fuel = std::numeric_limits<double>::infinity();  // the least on this cycle
+        for (const auto& v : hev::data::vehicle_presets()) {
+            const auto path = hev::data::vehicle_path(v);
+            TableRow row{v, hev::architecture_of(path), has_nox_map(engine_of(path)),
+                         simulate(v, cycle, false, false).result.totals, simulate(v, cycle, true, false).result.totals};
+            if (row.architecture == hev::Architecture::conventional)
+                conventional_fuel = std::min(conventional_fuel, row.cold.fuel_kg);
+            rows.push_back(std::move(row));
+        }
+        for (const auto& r : rows) {
+            const auto& t = o.hot_start ? r.hot : r.cold;
+            char soc[16] = "      -", nox[16] = "    no map", cold[16] = "       -";
+            if (!std::isnan(t.final_soc)) std::snprintf(soc, sizeof soc, "%7.3f", t.final_soc);
+            if (r.nox_map) std::snprintf(nox, sizeof nox, "%10.1f", t.nox_mg_per_km);
+            any_no_map |= !r.nox_map;
+            if (r.hot.fuel_kg > 0) {
+                const bool tiny = std::min(r.cold.fuel_kg, r.hot.fuel_kg) < kTinyFuelShare * conventional_fuel;
+                std::snprintf(cold, sizeof cold, "%7.1f%s", 100.0 * (r.cold.fuel_kg / r.hot.fuel_kg - 1.0), tiny ? "*" : " ");
+                any_tiny |= tiny;
+            } else {
+                any_unburnt = true;
+            }
+            std::printf("%-20s %-14s %8.1f %8.2f %12.1f %10s %7s %7.3f %8s\n", r.vehicle.c_str(), cycle.name.c_str(),
+                        t.fuel_g, t.fuel_l_per_100km, t.co2_wtw_g_per_km, nox, soc, t.energy_not_supplied_pct, cold);
+        }
+    }
+    std::printf("\nCO2 WTW: well-to-wheel CO2, the fuel's plus that of the electricity taken from the battery\n"
+                "(Eq. 4.2-4.4). cold +%%: the extra fuel of a cold start over a hot one.\n");
+    if (any_no_map) std::printf("no map: the engine file has no NOx table.\n");
+    if (any_unburnt) std::printf("cold +%% -: no fuel burnt from a hot start, so no ratio.\n");
+    if (any_tiny)
+        std::printf("*: fuel under %.0f %% of a conventional car's on the cycle; the ratio is of a few grams and says\n"
+                    "   little.\n",
+                    100.0 * kTinyFuelShare);
+    return 0;
+}
+
+int cmd_list() {
+    std::cout << "vehicles:\n";
+    for (const auto& v : hev::data::vehicle_presets()) std::cout << "  " << v << '\n';
+    std::cout << "cycles:\n";
+    for (const auto& c : hev::data::cycle_presets()) std::cout << "  " << c << '\n';
+    return 0;
+}
+
+// ---- optimize and calibrate -----------------------------------------------------------------
+
+namespace {
+
+std::atomic<bool> interrupted{false};
+extern "C" void on_interrupt(int) { interrupted = true; }
+
+/// From here on Ctrl-C only sets `interrupted`: the search stops after its generation, saves
+/// its checkpoint and reports. Armed before the problem is built, so that a Ctrl-C while loading
+/// is not lost.
+void catch_interrupts() { std::signal(SIGINT, on_interrupt); }
+/// Once the search has returned, a (second) Ctrl-C ends the program at once.
+void release_interrupts() { std::signal(SIGINT, SIG_DFL); }
+
+/// The hooks of a search run from the command line: Ctrl-C stops it, a progress line on stderr.
+hev::WorkflowHooks cli_hooks(std::function<void(const hev::optim::GaGeneration&)> progress) {
+    hev::WorkflowHooks hooks;
+    hooks.stop = &interrupted;
+    hooks.progress = std::move(progress);
+    hooks.search_finished = [] {
+        release_interrupts();
+        std::fprintf(stderr, "\n");
+    };
+    return hooks;
+}
+
+/// Says that Ctrl-C came before the first generation: nothing was computed, and a checkpoint
+/// being resumed is left as it was.
+int report_interrupted_before_start() {
+    std::fprintf(stderr, "hevsim: interrupted before the first generation; nothing written\n");
+    return kInterruptedStatus;
+}
+
+/// The digests of the vehicle file and of every component file it names (a string value that
+/// names an existing file beside it), keyed "vehicle.file", "vehicle.engine", "vehicle.battery.cell".
+std::vector<std::pair<std::string, std::string>> vehicle_digests(const std::filesystem::path& vehicle) {
+    std::vector<std::pair<std::string, std::string>> out{{"vehicle.file", hev::optim::file_digest(vehicle)}};
+    std::ifstream in(vehicle, std::ios::binary);
+    const auto j = nlohmann::json::parse(in, nullptr, /*allow_exceptions=*/false);
+    const auto dir = vehicle.parent_path();
+    const auto walk = [&](const auto& self, const nlohmann::json& node, const std::string& key) -> void {
+        if (node.is_object()) {
+            for (const auto& [k, v] : node.items()) self(self, v, key + "." + k);
+        } else if (node.is_array()) {
+            for (std::size_t i = 0; i < node.size(); ++i) self(self, node[i], key + "[" + std::to_string(i) + "]");
+        } else if (node.is_string()) {
+            std::error_code ec;
+            const auto file = dir / node.get<std::string>();
+            if (std::filesystem::is_regular_file(file, ec)) out.emplace_back(key, hev::optim::file_digest(file));
+        }
+    };
+    walk(walk, j, "vehicle");
+    return out;
+}
+
+/// What a checkpoint of `hevsim optimize bo` records beside the problem's own fingerprint: the
+/// digests of the files it was read from and the target's name.
+hev::optim::FingerprintExtras file_fingerprint(const Options& o) {
+    hev::optim::FingerprintExtras extras;
+    extras.vehicle = vehicle_digests(hev::data::vehicle_path(o.vehicle));
+    extras.cycle = {{"cycle.file", hev::optim::file_digest(hev::data::cycle_path(o.cycles.front()))}};
+    extras.options = {{"target", o.target}};
+    return extras;
+}
+
+/// The benchmark optimizer over either hybrid: progress on stderr, result on stdout.
+template <class Problem>
+int optimize_bo(const Options& o, const Problem& problem) {
+    hev::BenchmarkSettings s;
+    s.ga = hev::benchmark_settings(problem.dimension());
+    s.ga.population = o.population;
+    s.ga.generations = o.generations;
+    s.ga.seed = o.seed;
+    if (!o.checkpoint.empty()) {
+        s.ga.checkpoint_path = o.checkpoint;
+        s.ga.checkpoint_every = 25;
+        s.extras = file_fingerprint(o);
+        if (o.resume) s.resume = o.checkpoint;
+    }
+    const auto r = hev::benchmark_optimize(problem, s, cli_hooks([&](const hev::optim::GaGeneration& g) {
+        std::fprintf(stderr, "\rgeneration %6d/%d  best J %12.4f  mean %12.4f  %7.1f s", g.generation, o.generations,
+                     g.best_so_far, g.mean, g.seconds);
+        std::fflush(stderr);
+    }));
+    if (!r.started) return report_interrupted_before_start();
+    if (!o.controls.empty()) write_controls(o.controls, r.history);
+    if (o.json) {
+        std::cout << to_json(r, problem.soc_start()).dump(2) << '\n';
+    } else {
+        std::printf("%s: stopped on %s after %d generations (%lld evaluations, %.1f s)\n", problem.cycle().name.c_str(),
+                    hev::optim::to_string(r.ga.status).c_str(), r.ga.generations,
+                    static_cast<long long>(r.ga.evaluations), r.ga.wall_seconds);
+        std::printf("  J %.4f  fuel %.1f g  NOx %.1f mg  SOC %.4f -> %.4f\n", r.ga.best_fitness,
+                    r.evaluation.fuel_kg * 1e3, r.evaluation.nox_kg * 1e6, problem.soc_start(),
+                    r.evaluation.final_soc);
+    }
+    return r.ga.status == hev::optim::GaStatus::interrupted ? kInterruptedStatus : 0;
+}
+
+/// Dynamic programming on either hybrid (quasi-static), the kernel re-simulating its path.
+template <class Problem>
+int optimize_dp(const Options& o, const Problem& problem) {
+    hev::optim::DpSettings s;
+    s.soc_points = o.soc_points;
+    s.control_points = o.control_points;
+    const auto r = hev::optim::solve_dp(problem, s);
+    hev::History h;
+    hev::Evaluation ev;
+    const auto result = problem.simulate(r.genes, h, &ev);
+    if (!o.controls.empty()) write_controls(o.controls, h);
+    if (o.json) {
+        std::cout << to_json(r, ev, result, problem.soc_start(), s).dump(2) << '\n';
+    } else {
+        std::printf("%s: DP on %d SOC x %d controls in %.1f s\n", problem.cycle().name.c_str(), s.soc_points,
+                    s.control_points, r.wall_seconds);
+        std::printf("  J %.4f (DP value %.4f)  fuel %.1f g  NOx %.1f mg  SOC %.4f -> %.4f\n", ev.objective, r.value,
+                    ev.fuel_kg * 1e3, ev.nox_kg * 1e6, problem.soc_start(), ev.final_soc);
+    }
+    return 0;
+}
+
+/// `hevsim calibrate`: the shared workflow, its parameter file written, the result reported.
+template <class Problem>
+int calibrate(const Options& o, const Problem& problem) {
+    const auto kind = hev::strategy_kind(o.strategy, "calibrate");
+    hev::CalibrationSettings s;
+    s.population = o.population;
+    s.generations = o.generations;
+    s.seed = o.seed;
+    const auto r = hev::calibrate(problem, kind, s, cli_hooks([&](const hev::optim::GaGeneration& g) {
+        std::fprintf(stderr, "\rcalibrating %s: generation %d/%d  best J %.3f", o.strategy.c_str(), g.generation,
+                     o.generations, g.best_so_far);
+    }));
+    if (!r.started) return report_interrupted_before_start();
+    release_interrupts();  // ECMS: no search ran to release them; the shot is short
+    const int exit_status = r.status == hev::optim::GaStatus::interrupted ? kInterruptedStatus : 0;
+    r.params.save(o.out);
+    const auto& name = hev::vehicle_name(problem);
+    if (o.json) {
+        std::cout << to_json(r, {o.strategy, name, problem.cycle().name, o.target, o.out, problem.soc_start()}).dump(2)
+                  << '\n';
+        return exit_status;
+    }
+    if (exit_status != 0) std::printf("interrupted: the best parameters so far\n");
+    std::printf("%s calibrated on %s / %s (%s target): %lld runs, %.1f s\n", o.strategy.c_str(), name.c_str(),
+                problem.cycle().name.c_str(), o.target.c_str(), r.evaluations, r.search_seconds);
+    for (const auto& n : r.params.names()) std::printf("  %-16s %14.6g\n", n.c_str(), r.params.get(n));
+    std::printf("  fuel %.2f g, NOx %.1f mg, SOC %.4f -> %.4f; written to %s\n", r.evaluation.fuel_kg * 1e3,
+                r.evaluation.nox_kg * 1e6, problem.soc_start(), r.evaluation.final_soc, o.out.c_str());
+    return exit_status;
+}
+
+}  // namespace
+
+int cmd_optimize(const Options& o) {
+    if (o.method == "dp")
+        return std::visit([&](const auto& problem) { return optimize_dp(o, problem); },
+                          hybrid_problem(o, "dynamic programming"));
+    catch_interrupts();
+    return std::visit([&](const auto& problem) { return optimize_bo(o, problem); },
+                      hybrid_problem(o, "the benchmark optimizer"));
+}
+
+int cmd_calibrate(const Options& o) {
+    catch_interrupts();
+    return std::visit([&](const auto& problem) { return calibrate(o, problem); }, hybrid_problem(o, "calibrate"));
+}
+
+}  // namespace hevsim

@@ -1,0 +1,37 @@
+#pragma once
+// The commands of hevsim, each given the parsed command line; main.cpp defines the flags.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace hevsim {
+
+/// The command line, parsed. One struct for every command: a flag a command does not take is
+/// never set.
+struct Options {
+    std::string vehicle;
+    std::vector<std::string> cycles;
+    std::string history;
+    bool hot_start = false;
+    bool json = false;
+    std::string method;           ///< optimize: "bo" or "dp"
+    std::string target = "fuel";  ///< fuel | nox
+    int population = 200, generations = 500, hold = 1;
+    std::uint64_t seed = 0;
+    std::string checkpoint, controls;
+    bool resume = false;
+    bool quasi_static = false;
+    int soc_points = 1001, control_points = 101;
+    std::string strategy, params, out;  ///< run --strategy/--params; calibrate NAME --out
+};
+
+/// Exit status of a run stopped by Ctrl-C (128 + SIGINT, as a shell reports a killed program).
+constexpr int kInterruptedStatus = 130;
+
+int cmd_run(const Options& o);
+int cmd_table(const Options& o);
+int cmd_list();
+int cmd_optimize(const Options& o);
+int cmd_calibrate(const Options& o);
+
+}  // namespace hevsim

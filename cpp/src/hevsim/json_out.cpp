@@ -1,0 +1,107 @@
+#include "json_out.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace hevsim {
+
+namespace {
+/// NaN (no battery: no final SOC) as JSON null, which every reader takes.
+nlohmann::json number_or_null(double x) { return std::isnan(x) ? nlohmann::json(nullptr) : nlohmann::json(x); }
+
+nlohmann::json audit_json(const hev::EnergyAudit& a) {
+    return {{"unit", "J"},
+            {"sources", {{"fuel_chemical", a.fuel_chemical}, {"battery_chemical", a.battery_chemical},
+                         {"not_supplied", a.not_supplied}}},
+            {"sinks", {{"engine_losses", a.engine_losses}, {"auxiliaries", a.auxiliaries},
+                       {"speed_changes", a.speed_changes}, {"clutch_slip", a.clutch_slip},
+                       {"gearbox_losses", a.gearbox_losses}, {"final_drive_losses", a.final_drive_losses},
+                       {"machine_losses", a.machine_losses}, {"battery_losses", a.battery_losses},
+                       {"friction_brakes", a.friction_brakes}, {"rolling", a.rolling}, {"aero", a.aero}}},
+            {"stored", {{"potential", a.potential}, {"kinetic", a.kinetic}, {"rotational", a.rotational}}},
+            {"residual", a.residual()},
+            {"closure_rel", a.closure_rel()}};
+}
+}  // namespace
+
+nlohmann::json to_json(const hev::Run& run, const std::string& cycle, bool hot_start) {
+    const auto& t = run.result.totals;
+    nlohmann::json j;
+    j["vehicle"] = run.vehicle;
+    j["architecture"] = hev::to_string(run.architecture);
+    j["cycle"] = cycle;
+    j["hot_start"] = hot_start;
+    j["fuel_g"] = t.fuel_g;
+    j["fuel_l"] = t.fuel_l;
+    j["fuel_l_per_100km"] = t.fuel_l_per_100km;
+    j["nox_mg"] = t.nox_mg;
+    j["nox_mg_per_km"] = t.nox_mg_per_km;
+    j["co2_wtw_g_per_km"] = t.co2_wtw_g_per_km;
+    j["distance_km"] = t.distance_km;
+    j["duration_s"] = t.duration_s;
+    j["energy_not_supplied_pct"] = t.energy_not_supplied_pct;
+    j["final_soc"] = number_or_null(t.final_soc);
+    j["final_engine_temperature_k"] = t.final_engine_temperature_k;
+    j["final_gearbox_temperature_k"] = t.final_gearbox_temperature_k;
+    j["energy_audit"] = audit_json(run.result.audit);
+    return j;
+}
+
+nlohmann::json to_json(const hev::BenchmarkResult& r, double soc_start) {
+    const auto& ev = r.evaluation;
+    nlohmann::json j;
+    j["status"] = hev::optim::to_string(r.ga.status);
+    j["generations"] = r.ga.generations;
+    j["evaluations"] = r.ga.evaluations;
+    j["objective"] = r.ga.best_fitness;
+    j["fuel_g"] = ev.fuel_kg * 1e3;
+    j["nox_mg"] = ev.nox_kg * 1e6;
+    j["final_soc"] = ev.final_soc;
+    j["soc_start"] = soc_start;
+    j["energy_not_supplied_pct"] = 100.0 * ev.not_supplied_share;
+    j["co2_wtw_g_per_km"] = r.result.totals.co2_wtw_g_per_km;
+    j["wall_s"] = r.ga.wall_seconds;
+    j["evals_per_s"] = r.ga.evaluations / std::max(r.ga.wall_seconds, 1e-9);
+    j["operator_share"] = r.ga.operator_share();
+    return j;
+}
+
+nlohmann::json to_json(const hev::optim::DpResult& r, const hev::Evaluation& ev, const hev::Result& result,
+                       double soc_start, const hev::optim::DpSettings& grid) {
+    nlohmann::json j;
+    j["value"] = r.value;
+    j["objective"] = ev.objective;
+    j["interpolation_error_pct"] = 100.0 * (r.value / ev.objective - 1.0);
+    j["fuel_g"] = ev.fuel_kg * 1e3;
+    j["nox_mg"] = ev.nox_kg * 1e6;
+    j["final_soc"] = ev.final_soc;
+    j["soc_start"] = soc_start;
+    j["co2_wtw_g_per_km"] = result.totals.co2_wtw_g_per_km;
+    j["wall_s"] = r.wall_seconds;
+    j["grid"] = {grid.soc_points, grid.control_points};
+    return j;
+}
+
+nlohmann::json to_json(const hev::CalibrationResult& r, const CalibrationRequest& request) {
+    const auto& ev = r.evaluation;
+    nlohmann::json j;
+    j["status"] = hev::optim::to_string(r.status);
+    j["strategy"] = request.strategy;
+    j["vehicle"] = request.vehicle;
+    j["cycle"] = request.cycle;
+    j["target"] = request.target;
+    j["parameters"] = nlohmann::json::object();
+    for (const auto& n : r.params.names()) j["parameters"][n] = r.params.get(n);
+    j["objective"] = ev.objective;
+    j["fuel_g"] = ev.fuel_kg * 1e3;
+    j["nox_mg"] = ev.nox_kg * 1e6;
+    j["soc_start"] = request.soc_start;
+    j["final_soc"] = ev.final_soc;
+    j["soc_converged"] = r.soc_converged;
+    j["runs"] = r.evaluations;
+    j["ga_seconds"] = r.search_seconds;
+    j["out"] = request.out;
+    return j;
+}
+
+}  // namespace hevsim

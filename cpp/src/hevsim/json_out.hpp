@@ -1,0 +1,31 @@
+#pragma once
+// The JSON of every `hevsim ... --json`: one function per result type, so that a key is named
+// in one place and every command spells it the same way.
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "hev/optim/dp.hpp"
+#include "hev/simulation.hpp"
+#include "hev/workflows.hpp"
+
+namespace hevsim {
+
+/// `hevsim run`: totals, final state and the energy audit of one run.
+nlohmann::json to_json(const hev::Run& run, const std::string& cycle, bool hot_start);
+
+/// `hevsim optimize bo`: the GA's outcome and the best controls' run.
+nlohmann::json to_json(const hev::BenchmarkResult& r, double soc_start);
+
+/// `hevsim optimize dp`: the DP value, the kernel's re-simulation of its path, and the grid.
+nlohmann::json to_json(const hev::optim::DpResult& r, const hev::Evaluation& ev, const hev::Result& result,
+                       double soc_start, const hev::optim::DpSettings& grid);
+
+/// What `hevsim calibrate` was asked: names the JSON repeats beside the result.
+struct CalibrationRequest {
+    std::string strategy, vehicle, cycle, target, out;
+    double soc_start = 0;
+};
+/// `hevsim calibrate`: the calibrated parameters and their run.
+nlohmann::json to_json(const hev::CalibrationResult& r, const CalibrationRequest& request);
+
+}  // namespace hevsim
