@@ -55,7 +55,7 @@ HUGE = [
     ("cw_a_m2", 1e308, "must be <= 20 (range (0, 20]"),
     ("rolling_resistance", 1e308, "must be <= 0.1 (range [0, 0.1]"),
     ("air_density_kg_per_m3", 1e308, "must be <= 2 (range [0.5, 2]"),
-    ("final_drive_ratio", 1e308, "must be <= 30 (range (0, 30]"),
+    ("final_drive_ratio", 1e308, "must be <= 30 (range [0.2, 30]"),
     ("auxiliary_power_w", 1e308, "must be <= 50000 (range [0, 50000]"),
     ("final_drive_efficiency", 1e-308, "must be >= 0.5 (range [0.5, 1]; got 1e-308)"),
 ]

@@ -84,7 +84,7 @@ TEST_CASE("machine, cell and gearbox files") {
     auto cell = [](const std::filesystem::path& p) { return Cell::load(p); };
     rejects("cell_test.json", "c_soc.json", [](json& j) { j["soc"] = {0.5, 0.2}; }, "soc[1]", "strictly increasing",
             cell);
-    rejects("cell_test.json", "c_r.json", [](json& j) { j["r_ohm_ohm"][0][0] = 0; }, "r_ohm_ohm", "> 0", cell);
+    rejects("cell_test.json", "c_r.json", [](json& j) { j["r_ohm_ohm"][0][0] = 0; }, "r_ohm_ohm[0][0]", "must be >= 1e-06", cell);
     auto gearbox = [](const std::filesystem::path& p) { return Gearbox::load(p); };
     rejects("gearbox_test.json", "g_ratio.json", [](json& j) { j["ratios"] = {1.0, 2.0}; }, "ratios[1]",
             "below the previous", gearbox);

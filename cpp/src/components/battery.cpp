@@ -11,15 +11,15 @@
 namespace hev {
 
 Cell Cell::load(const std::filesystem::path& path) {
-    auto r = io::JsonReader::open(path);
     // Physical ranges per cell: docs/file-formats.md lists the same numbers.
     using io::Range;
+    auto r = io::JsonReader::open(path);
     r.expect_format("hevcpp-cell", 1);
     Cell c;
     c.name = r.has("name") ? r.text("name") : path.stem().string();
-    c.capacity_c = units::ah_to_coulomb(r.in_range("capacity_ah", Range::left_open(0, 1000)));
+    c.capacity_c = units::ah_to_coulomb(r.in_range("capacity_ah", Range::closed(0.001, 1000)));
     c.nominal_voltage = r.in_range("nominal_voltage_v", Range::closed(0.5, 60));
-    c.mass_kg = r.in_range("mass_kg", Range::left_open(0, 100));
+    c.mass_kg = r.in_range("mass_kg", Range::closed(0.001, 100));
     c.specific_heat = r.in_range("specific_heat_j_per_kg_k", Range::closed(100, 5000));
     c.max_discharge_power = r.in_range("max_discharge_power_w", Range::left_open(0, 100000));
     c.max_charge_power = r.in_range("max_charge_power_w", Range::left_open(0, 100000));
@@ -30,9 +30,9 @@ Cell Cell::load(const std::filesystem::path& path) {
         return Table2D(temp, soc, r.matrix_in(key, nt, ns, range), r.file() + ": " + key);
     };
     c.ocv = table("ocv_v", Range::closed(0.5, 60));
-    c.r_ohm = table("r_ohm_ohm", Range::left_open(0, 10));
-    c.r_ct = table("r_ct_ohm", Range::left_open(0, 10));
-    c.c_dl = table("c_dl_f", Range::left_open(0, 1e7));
+    c.r_ohm = table("r_ohm_ohm", Range::closed(1e-6, 10));
+    c.r_ct = table("r_ct_ohm", Range::closed(1e-6, 10));
+    c.c_dl = table("c_dl_f", Range::closed(0.001, 1e7));
     r.finish();
     return c;
 }

@@ -39,7 +39,7 @@ Engine Engine::load(const std::filesystem::path& path) {
     e.fuel_type = r.choice("fuel_type", {"diesel", "gasoline"}) == "diesel" ? FuelType::diesel : FuelType::gasoline;
     e.lhv_j_per_kg = units::mj_to_j(r.in_range("fuel_lhv_mj_per_kg", Range::closed(10, 150)));
     e.density_kg_per_m3 = r.in_range("fuel_density_kg_per_l", Range::closed(0.01, 1.5)) * 1e3;
-    e.displacement_m3 = units::litre_to_m3(r.in_range("displacement_l", Range::left_open(0, 30)));
+    e.displacement_m3 = units::litre_to_m3(r.in_range("displacement_l", Range::closed(0.01, 30)));
     e.inertia = r.in_range("inertia_kg_m2", Range::closed(0, 50));
 
     const Axis speed = r.axis_in("speed_rpm", speed_range, units::rpm_to_rad_s(1.0));

@@ -21,7 +21,7 @@ Gearbox Gearbox::load(const std::filesystem::path& path) {
     r.expect_format("hevcpp-gearbox", 1);
     Gearbox g;
     g.name = r.has("name") ? r.text("name") : path.stem().string();
-    g.ratios = r.vector_in("ratios", Range::left_open(0, 50));
+    g.ratios = r.vector_in("ratios", Range::closed(0.2, 50));
     if (g.ratios.empty()) r.fail("ratios", "needs at least one gear");
     if (g.ratios.size() > max_gears) r.fail("ratios", "holds at most " + std::to_string(max_gears) + " gears");
     for (std::size_t i = 1; i < g.ratios.size(); ++i)
