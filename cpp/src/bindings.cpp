@@ -31,6 +31,7 @@
 #include "hev/optim/nlopt.hpp"
 
 #include "hev/strategies/calibration.hpp"
+#include "hev/workflows.hpp"
 
 #include "bindings_common.hpp"
 
@@ -165,6 +166,139 @@ void use_packaged_data() {
         // Not inside the hevcpp package (a bare module): the core's own search applies.
     } catch (const py::cast_error&) {
     }
+}
+
+/// Hooks for a workflow run from Python: Ctrl-C (seen between generations, or every 2000 NLopt
+/// runs) sets `stop`, so that the search ends with the best so far; `progress(generation, best,
+/// mean)` is called under the GIL.
+WorkflowHooks python_hooks(std::atomic<bool>& stop, const py::object& progress) {
+    WorkflowHooks hooks;
+    hooks.stop = &stop;
+    const auto check_signals = [&stop] {
+        py::gil_scoped_acquire hold;
+        if (PyErr_CheckSignals() != 0) {
+            PyErr_Clear();
+            stop = true;
+        }
+    };
+    hooks.poll = check_signals;
+    hooks.progress = [check_signals, &progress](const optim::GaGeneration& g) {
+        check_signals();
+        if (!progress.is_none()) {
+            py::gil_scoped_acquire hold;
+            progress(g.generation, g.best_so_far, g.mean);
+        }
+    };
+    return hooks;
+}
+
+template <class Problem>
+BenchmarkResult run_benchmark(const Problem& problem, const optim::GaSettings& ga, py::object seeds,
+                              bool seed_with_rule, py::object resume, py::object progress) {
+    BenchmarkSettings settings;
+    settings.ga = ga;
+    settings.ga.threads = threads_for(ga.threads);
+    settings.seed_with_rule = seed_with_rule;
+    if (!seeds.is_none()) {
+        const auto a = bindings::real_array(seeds, "seeds");
+        if (a.ndim() > 2 || (a.ndim() == 2 && a.shape(1) != problem.dimension()) ||
+            a.size() % std::max(problem.dimension(), 1) != 0)
+            throw InputError("seeds", "shape",
+                             "must be (k, " + std::to_string(problem.dimension()) + ") or (" +
+                                 std::to_string(problem.dimension()) + ",) (got " + bindings::shape_text(a) + ")");
+        settings.seeds.assign(a.data(), a.data() + a.size());
+    }
+    if (!resume.is_none()) settings.resume = resume.cast<std::filesystem::path>();
+    bindings::serial_if_forked();
+    std::atomic<bool> stop{false};
+    const auto hooks = python_hooks(stop, progress);
+    py::gil_scoped_release release;  // no Python object is touched below, but in the hooks under the GIL
+    return benchmark_optimize(problem, settings, hooks);
+}
+
+template <class Problem>
+CalibrationResult run_calibration(const Problem& problem, StrategyKind kind, const std::string& method,
+                                  int population, int generations, std::uint64_t seed, py::object threads,
+                                  py::object max_seconds, const optim::NloptSettings& nlopt, py::object free,
+                                  double soc_window, py::object progress) {
+    CalibrationSettings s;
+    if (method == "ga") s.method = CalibrationMethod::ga;
+    else if (method == "nlopt") s.method = CalibrationMethod::nlopt;
+    else throw InputError("calibrate", "method", "must be 'ga' or 'nlopt' (got '" + method + "')");
+    s.population = population;
+    s.generations = generations;
+    s.seed = seed;
+    s.threads = threads_for(threads);
+    if (!max_seconds.is_none()) s.max_seconds = max_seconds.cast<double>();
+    s.nlopt = nlopt;
+    if (!free.is_none()) {
+        std::vector<Calibration::Parameter> f;
+        for (auto item : free) {
+            auto t = item.cast<py::tuple>();
+            f.push_back({t[0].cast<std::string>(), t[1].cast<double>(), t[2].cast<double>()});
+        }
+        s.free = std::move(f);
+    }
+    s.soc_window = soc_window;
+    bindings::serial_if_forked();
+    std::atomic<bool> stop{false};
+    const auto hooks = python_hooks(stop, progress);
+    py::gil_scoped_release release;
+    return calibrate(problem, kind, s, hooks);
+}
+
+template <class Problem>
+void def_calibrate(py::module_& m, const char* doc) {
+    m.def("calibrate", &run_calibration<Problem>, py::arg("problem"), py::arg("kind"), py::arg("method") = "ga",
+          py::arg("population") = 40, py::arg("generations") = 60, py::arg("seed") = 0, py::arg("threads") = 0,
+          py::arg("max_seconds") = py::none(), py::arg("nlopt") = optim::NloptSettings{}, py::arg("free") = py::none(),
+          py::arg("soc_window") = 0.005, py::arg("progress") = py::none(), doc);
+}
+
+void bind_workflows(py::module_& m) {
+    using optim::GaGeneration;
+    m.def("benchmark_settings", &benchmark_settings, py::arg("dimension"),
+          "GA settings that suit a whole-cycle control vector (hev/workflows.hpp).");
+    py::class_<BenchmarkResult>(m, "BenchmarkRun", "What the benchmark-optimize workflow returns.")
+        .def_readonly("started", &BenchmarkResult::started)
+        .def_readonly("ga", &BenchmarkResult::ga)
+        .def_readonly("evaluation", &BenchmarkResult::evaluation)
+        .def_readonly("result", &BenchmarkResult::result)
+        .def_readonly("history", &BenchmarkResult::history);
+    const auto bench = [](const auto& p, const optim::GaSettings& s, py::object seeds, bool seed_with_rule,
+                          py::object resume, py::object progress) {
+        return run_benchmark(p, s, std::move(seeds), seed_with_rule, std::move(resume), std::move(progress));
+    };
+    m.def("benchmark_optimize", [bench](const ParallelProblem& p, const optim::GaSettings& s, py::object seeds,
+                                        bool seed_with_rule, py::object resume, py::object progress) {
+        return bench(p, s, seeds, seed_with_rule, resume, progress);
+    }, py::arg("problem"), py::arg("settings"), py::arg("seeds") = py::none(), py::arg("seed_with_rule") = true,
+       py::arg("resume") = py::none(), py::arg("progress") = py::none());
+    m.def("benchmark_optimize", [bench](const SeriesProblem& p, const optim::GaSettings& s, py::object seeds,
+                                        bool seed_with_rule, py::object resume, py::object progress) {
+        return bench(p, s, seeds, seed_with_rule, resume, progress);
+    }, py::arg("problem"), py::arg("settings"), py::arg("seeds") = py::none(), py::arg("seed_with_rule") = true,
+       py::arg("resume") = py::none(), py::arg("progress") = py::none(),
+       "The benchmark-optimize workflow (hev/workflows.hpp): the GA over the problem's controls seeded with its "
+       "rule and `seeds`, checkpoints, Ctrl-C; then the best controls simulated.");
+
+    py::class_<CalibrationResult>(m, "CalibrationRun", "What the calibrate workflow returns.")
+        .def_readonly("started", &CalibrationResult::started)
+        .def_readonly("params", &CalibrationResult::params)
+        .def_readonly("evaluation", &CalibrationResult::evaluation)
+        .def_readonly("method", &CalibrationResult::method)
+        .def_readonly("status", &CalibrationResult::status)
+        .def_readonly("evaluations", &CalibrationResult::evaluations)
+        .def_readonly("search_seconds", &CalibrationResult::search_seconds)
+        .def_readonly("wall_seconds", &CalibrationResult::wall_seconds)
+        .def_readonly("soc_converged", &CalibrationResult::soc_converged)
+        .def_property_readonly("history", [](const CalibrationResult& r) -> py::object {
+            if (r.history.empty()) return py::none();
+            return py::array_t<GaGeneration>(static_cast<py::ssize_t>(r.history.size()), r.history.data());
+        }, "GA: structured array per generation; otherwise None.");
+    def_calibrate<ParallelProblem>(m, "");
+    def_calibrate<SeriesProblem>(m, "The calibrate workflow (hev/workflows.hpp): ECMS by the SOC shot alone, the others "
+                                    "by the GA or NLopt from the defaults, then steer_soc.");
 }
 
 }  // namespace
@@ -339,7 +473,7 @@ PYBIND11_MODULE(_core, m) {
         .value("conventional", Architecture::conventional)
         .value("parallel", Architecture::parallel)
         .value("series", Architecture::series);
-    m.def("architecture_of", &architecture_of, py::arg("vehicle_file"));
+    m.def("architecture_of", py::overload_cast<const std::filesystem::path&>(&architecture_of), py::arg("vehicle_file"));
 
     py::class_<Run>(m, "Run", "A vehicle over a cycle with its default strategy.")
         .def_readonly("vehicle", &Run::vehicle)
@@ -668,6 +802,7 @@ PYBIND11_MODULE(_core, m) {
         return run_nlopt(c, s, x0);
     }, py::arg("problem"), py::arg("settings"), py::arg("start"));
     bind_strategies(m);
+    bind_workflows(m);
 
     py::class_<GoldenResult>(m, "GoldenResult", "The best point of a golden-section search.")
         .def_readonly("x", &GoldenResult::x)

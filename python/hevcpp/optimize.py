@@ -30,12 +30,9 @@ class BenchmarkResult:
 def benchmark_settings(dimension: int) -> _core.GaSettings:
     """GA settings that suit a whole-cycle control vector: about two mutated genes per child with
     a wide initial step (0.3 of the gene's range, shrinking geometrically to 0.001), so that
-    children explore single time steps rather than blur the whole sequence."""
-    s = _core.GaSettings()
-    s.mutation_rate = min(1.0, 2.0 / max(dimension, 1))
-    s.mutation_scale_start = 0.3
-    s.stall_generations = 0
-    return s
+    children explore single time steps rather than blur the whole sequence (the settings
+    ``hevsim optimize bo`` uses)."""
+    return _core.benchmark_settings(dimension)
 
 
 def benchmark_optimize(problem, *, population: int = 200, generations: int = 500, seed: int = 0,
@@ -62,13 +59,10 @@ def benchmark_optimize(problem, *, population: int = 200, generations: int = 500
     if checkpoint is not None:
         s.checkpoint_path = str(checkpoint)
         s.checkpoint_every = checkpoint_every
-    rows = [problem.rule_genes()[None, :]] if seed_with_rule else []
     if seeds is not None:
-        extra = np.atleast_2d(np.asarray(seeds, dtype=float))
-        if extra.ndim != 2 or extra.shape[1] != problem.dimension:
+        seeds = np.atleast_2d(np.asarray(seeds, dtype=float))
+        if seeds.ndim != 2 or seeds.shape[1] != problem.dimension:
             raise _core.InputError(f"seeds: shape: must be (k, {problem.dimension}) (got {np.shape(seeds)})")
-        rows.append(extra)
-    seeds = np.vstack(rows) if rows else None
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -82,12 +76,11 @@ def benchmark_optimize(problem, *, population: int = 200, generations: int = 500
             bar.refresh()
 
     try:
-        ga = _core.run_ga(problem, s, seeds, str(checkpoint) if resume else None, report)
+        run = _core.benchmark_optimize(problem, s, seeds, seed_with_rule, str(checkpoint) if resume else None, report)
     finally:
         if bar is not None:
             bar.close()
-    result, history, evaluation = problem.simulate(ga.best)
-    return BenchmarkResult(ga.best, ga.best_fitness, evaluation, result, history, ga)
+    return BenchmarkResult(run.ga.best, run.ga.best_fitness, run.evaluation, run.result, run.history, run.ga)
 
 
 def nlopt_optimize(problem, start=None, *, algorithm: str = "LN_BOBYQA", max_evaluations: int = 20000,
@@ -104,16 +97,18 @@ def nlopt_optimize(problem, start=None, *, algorithm: str = "LN_BOBYQA", max_eva
     return r.best, problem.evaluate(r.best), r
 
 
-def time_independence(vehicle: str, cycle: str, holds=(1, 2, 4, 8, 16), *, seconds_each: float = 30.0,
+def time_independence(vehicle, cycle,  holds=(1, 2, 4, 8, 16), *, seconds_each: float = 30.0,
                       population: int = 200, seed: int = 0, hot_start: bool = True) -> list[dict]:
     """Results against the number of genes (thesis Fig. 3.17): the benchmark optimizer with each
     gene holding the control over ``hold`` traction steps, each run given the same wall time."""
-    from .simulation import parallel_problem, series_problem
+    from .simulation import load_cycle, load_vehicle, parallel_problem, series_problem
 
-    make = series_problem if vehicle.startswith("series") else parallel_problem
+    car = vehicle if isinstance(vehicle, (_core.ParallelCar, _core.SeriesCar)) else load_vehicle(vehicle)
+    make = series_problem if isinstance(car, _core.SeriesCar) else parallel_problem
+    cyc = load_cycle(cycle)
     rows = []
     for hold in holds:
-        problem = make(vehicle, cycle, hot_start=hot_start, hold_steps=hold)
+        problem = make(car, cyc, hot_start=hot_start, hold_steps=hold)
         s = benchmark_settings(problem.dimension)
         s.population, s.generations, s.seed, s.max_seconds = population, 10**7, seed, seconds_each
         r = benchmark_optimize(problem, settings=s, progress=False)

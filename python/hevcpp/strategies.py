@@ -3,7 +3,6 @@ with the GA or NLopt (progress bar), and on-road recalibration by golden-section
 Every function takes a ParallelProblem or a SeriesProblem (on-road recalibration: parallel only)."""
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 from os import PathLike
 
@@ -78,54 +77,32 @@ def calibrate(problem, strategy: str, *, method: str = "ga", population: int = 4
     target (within 0.001; the search itself keeps it within ``soc_window``). ECMS has only that
     parameter: it is shot directly. A-ECMS needs no calibration; it is calibrated like the
     others when asked."""
-    base = strategy_params(problem, strategy)
-    kind = base.kind
-    t0 = time.perf_counter()
-    if kind == _core.StrategyKind.ecms:
-        lower, upper = _core.Calibration(problem, base).bounds()
-        shot = _core.shoot_soc(problem, base, lower[0], upper[0])
-        return CalibrationResult(shot.params, shot.evaluation, "shooting", shot.runs,
-                                 time.perf_counter() - t0, shot.converged)
-    cal = _core.Calibration(problem, base, free, soc_window)
-    x0 = cal.vector(base)
-    history = None
-    if method == "ga":
-        s = _core.GaSettings()
-        s.population, s.generations, s.seed, s.threads = population, generations, seed, threads
-        s.stall_generations = 0
-        s.mutation_rate = min(1.0, 2.0 / cal.dimension)
-        s.mutation_scale_start = 0.2
-        if max_seconds is not None:
-            s.max_seconds = max_seconds
-        bar = None
-        if progress:
-            from tqdm.auto import tqdm
-
-            bar = tqdm(total=generations + 1, desc=f"calibrating {base.name}", unit="gen")
-
-        def report(generation, best, mean):
-            if bar is not None:
-                bar.n = generation + 1
-                bar.set_postfix(best=f"{best:.2f}", refresh=False)
-                bar.refresh()
-
-        try:
-            ga = _core.run_ga(cal, s, np.asarray(x0)[None, :], None, report)
-        finally:
-            if bar is not None:
-                bar.close()
-        best, evaluations, history = ga.best, int(ga.history["evaluations"][-1]), ga.history
-    elif method == "nlopt":
-        s = _core.NloptSettings()
-        s.algorithm, s.max_evaluations, s.seed = algorithm, max_evaluations, seed
-        s.max_seconds = max_seconds if max_seconds is not None else 60.0
-        r = _core.run_nlopt(cal, s, np.asarray(x0))
-        best, evaluations = r.best, r.evaluations
-    else:
+    kind = _core.strategy_kind(strategy) if isinstance(strategy, str) else strategy
+    if method not in ("ga", "nlopt"):
         raise ValueError(f"calibrate: method: must be 'ga' or 'nlopt' (got {method!r})")
-    shot = _core.steer_soc(problem, cal.params(best), cal)
-    params, evaluation, converged, evaluations = shot.params, shot.evaluation, shot.converged, evaluations + shot.runs
-    return CalibrationResult(params, evaluation, method, evaluations, time.perf_counter() - t0, converged, history)
+    nlopt = _core.NloptSettings()
+    nlopt.algorithm, nlopt.max_evaluations, nlopt.max_seconds = algorithm, max_evaluations, 60.0
+    bar = None
+    if progress and method == "ga" and kind != _core.StrategyKind.ecms:
+        from tqdm.auto import tqdm
+
+        name = strategy if isinstance(strategy, str) else _core.StrategyParams.defaults(kind, problem).name
+        bar = tqdm(total=generations + 1, desc=f"calibrating {name}", unit="gen")
+
+    def report(generation, best, mean):
+        if bar is not None:
+            bar.n = generation + 1
+            bar.set_postfix(best=f"{best:.2f}", refresh=False)
+            bar.refresh()
+
+    try:
+        run = _core.calibrate(problem, kind, method, population, generations, seed, threads, max_seconds, nlopt,
+                              free, soc_window, report)
+    finally:
+        if bar is not None:
+            bar.close()
+    return CalibrationResult(run.params, run.evaluation, run.method, run.evaluations, run.wall_seconds,
+                             run.soc_converged, run.history)
 
 
 def recalibrate_on_road(reference, achieved, params, *, interval_s: float = 10.0, lower: float | None = None,
