@@ -44,9 +44,64 @@ def test_history_csv(tmp_path):
 def test_list_and_help():
     listing = hevsim("list")
     assert "conventional-ci-ss" in listing.stdout and "artemis-motorway-130" in listing.stdout
-    for cmd in ([], ["run"], ["table"], ["list"], ["optimize"]):
+    for cmd in ([], ["run"], ["table"], ["list"], ["optimize"], ["calibrate"]):
         out = hevsim(*cmd, "--help")
         assert out.returncode == 0 and "usage: hevsim" in out.stdout
+
+
+@pytest.mark.parametrize(
+    "command, flags",
+    [
+        ("run", ["--vehicle", "--cycle", "--hot-start", "--json", "--history", "--strategy", "--params", "--target"]),
+        ("table", ["--cycle", "--hot-start"]),
+        ("optimize", ["--population", "--generations", "--hold", "--seed", "--checkpoint", "--resume", "--controls",
+                      "--quasi-static", "--soc-points", "--control-points", "Ctrl-C"]),
+        ("calibrate", ["--out", "--population", "--generations", "--seed", "--quasi-static", "--json"]),
+    ],
+)
+def test_help_of_each_command_lists_its_flags(command, flags):
+    out = hevsim(command, "--help")
+    assert out.stdout.startswith(f"usage: hevsim {command}")
+    for flag in flags:
+        assert flag in out.stdout, flag
+
+
+def test_help_shows_each_commands_own_defaults():
+    assert "--population N=200" in hevsim("optimize", "--help").stdout
+    assert "--population N=40" in hevsim("calibrate", "--help").stdout
+
+
+def test_version():
+    out = hevsim("--version")
+    assert out.returncode == 0 and out.stdout.startswith("hevsim ")
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        ([], "a command is required"),
+        (["fly"], "unknown command 'fly'"),
+        (["run", "--vehicle", "conventional-ci", "--cycle", "nedc", "--frobnicate"],
+         "unknown option '--frobnicate' for `hevsim run`"),
+        (["table", "--vehicle", "conventional-ci"], "unknown option '--vehicle' for `hevsim table`"),
+        (["list", "extra"], "unexpected argument 'extra' for `hevsim list`"),
+        (["run", "--vehicle"], "--vehicle"),
+        (["run", "--vehicle", "conventional-ci", "--cycle", "nedc", "--target", "co2"], "--target"),
+        (["optimize", "bo", "--vehicle", "parallel-ci", "--cycle", "nedc", "--seed", "-1"], "whole number >= 0"),
+        (["optimize", "bo", "--vehicle", "parallel-ci", "--cycle", "nedc", "--hold", "2.5"], "whole number"),
+        (["optimize", "--vehicle", "parallel-ci", "--cycle", "nedc"], "optimize needs a method"),
+        (["optimize", "bo", "--cycle", "nedc"], "optimize needs --vehicle"),
+        (["calibrate", "--vehicle", "parallel-ci", "--cycle", "nedc", "--out", "x.json"], "calibrate needs a strategy"),
+        (["calibrate", "tlst", "--vehicle", "parallel-ci", "--cycle", "nedc"], "calibrate needs --out"),
+        (["calibrate", "tlst", "--vehicle", "parallel-ci", "--cycle", "nedc", "--cycle", "udds", "--out", "x.json"],
+         "calibrate needs exactly one --cycle"),
+    ],
+)
+def test_usage_errors_exit_2_and_say_what_is_wrong(args, message):
+    out = hevsim(*args)
+    assert out.returncode == 2, out.stderr
+    assert message in out.stderr
+    assert out.stdout == ""
 
 
 @pytest.mark.parametrize(
@@ -164,3 +219,41 @@ def test_table_marks_cold_penalties_on_tiny_or_no_fuel(table):
     assert "*: fuel under 5 % of a conventional car's on the cycle" in text
     for key in (("conventional-ci", "nedc"), ("parallel-si", "nedc"), ("series-ci", "artemis-urban")):
         assert not rows[key].rstrip().endswith(("*", "-")), rows[key]
+
+
+def test_calibrate_json_has_the_documented_keys(tmp_path):
+    out = hevsim("calibrate", "tlst", "--vehicle", "series-ci", "--cycle", "nedc", "--hot-start", "--population", "6",
+                 "--generations", "2", "--seed", "1", "--out", str(tmp_path / "p.json"), "--json")
+    assert out.returncode == 0, out.stderr
+    j = json.loads(out.stdout)
+    assert set(j) == {"status", "strategy", "vehicle", "cycle", "target", "parameters", "objective", "fuel_g",
+                      "nox_mg", "soc_start", "final_soc", "soc_converged", "runs", "ga_seconds", "out"}
+    assert j["status"] == "generations" and j["strategy"] == "tlst" and j["vehicle"] == "series-ci"
+    assert json.loads((tmp_path / "p.json").read_text())["strategy"] == "tlst"
+
+
+def test_cli_and_python_run_the_same_benchmark_workflow():
+    import hevcpp
+
+    args = ["--vehicle", "series-ci", "--cycle", "nedc", "--hot-start", "--hold", "8", "--population", "10",
+            "--generations", "3", "--seed", "4"]
+    out = hevsim("optimize", "bo", *args, "--json")
+    assert out.returncode == 0, out.stderr
+    j = json.loads(out.stdout)
+    problem = hevcpp.series_problem("series-ci", "nedc", hot_start=True, hold_steps=8)
+    r = hevcpp.benchmark_optimize(problem, population=10, generations=3, seed=4, progress=False)
+    assert j["objective"] == r.objective  # bit for bit: one workflow, the same settings
+    assert j["evaluations"] == r.ga.evaluations
+
+
+def test_cli_and_python_run_the_same_calibration(tmp_path):
+    import hevcpp
+
+    out = hevsim("calibrate", "tlm-tot", "--vehicle", "parallel-ci", "--cycle", "nedc", "--hot-start",
+                 "--population", "6", "--generations", "2", "--seed", "3", "--out", str(tmp_path / "p.json"), "--json")
+    assert out.returncode == 0, out.stderr
+    j = json.loads(out.stdout)
+    problem = hevcpp.parallel_problem("parallel-ci", "nedc", hot_start=True)
+    c = hevcpp.calibrate(problem, "tlm-tot", population=6, generations=2, seed=3, progress=False)
+    assert j["parameters"] == {n: c.params[n] for n in c.params.names()}
+    assert j["objective"] == c.evaluation.objective and j["runs"] == c.evaluations
