@@ -194,6 +194,22 @@ def test_byte_flipped_files_are_input_errors(tmp_path, kind):
 
 # --- 4. cycle CSVs from spreadsheets ---------------------------------------------------------------
 
+def test_a_key_set_twice_is_an_input_error(tmp_path):
+    car = vehicle(tmp_path, "conventional-ci")
+    text = car.read_text()
+    car.write_text(text.replace('"launch": {', '"launch": {"clutch_engage_speed_rpm": 1100, ', 1))
+    with pytest.raises(hevcpp.InputError) as e:
+        hevcpp.simulate(car, "nedc")
+    assert_names(message(e), f"{car}: launch.clutch_engage_speed_rpm: appears twice")
+
+
+def test_derating_bands_that_overlap_name_the_key_once(tmp_path):
+    car = vehicle(tmp_path, "parallel-ci", lambda j: j["battery"].__setitem__("soc_derating_band", 0.4))
+    with pytest.raises(hevcpp.InputError) as e:
+        hevcpp.simulate(car, "nedc")
+    assert message(e).startswith(f"{car}: battery.soc_derating_band: must fit twice inside the SOC window")
+
+
 def nedc_lines():
     return (MAPS.parent / "cycles" / "nedc.csv").read_text().splitlines()
 

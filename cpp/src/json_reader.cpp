@@ -120,17 +120,49 @@ std::string read_text_file(const std::filesystem::path& path) {
     return bytes;
 }
 
+namespace {
+// JSON parsers keep the last of two equal keys; a file that sets a value twice is a mistake whose
+// intended value we cannot know, so the parse records the first repeated key (with its object path).
+struct DuplicateKeyFinder {
+    struct Frame {
+        std::string prefix;
+        std::set<std::string> keys;
+    };
+    std::vector<Frame> frames;
+    std::string last_key;
+    std::string first;
+
+    bool operator()(int, nlohmann::json::parse_event_t event, nlohmann::json& parsed) {
+        using E = nlohmann::json::parse_event_t;
+        if (event == E::object_start) {
+            const std::string parent = frames.empty() ? "" : frames.back().prefix + last_key + ".";
+            frames.push_back({frames.empty() ? "" : parent, {}});
+        } else if (event == E::object_end) {
+            if (!frames.empty()) frames.pop_back();
+        } else if (event == E::key && !frames.empty()) {
+            last_key = parsed.get<std::string>();
+            if (!frames.back().keys.insert(last_key).second && first.empty())
+                first = frames.back().prefix + last_key;
+        }
+        return true;
+    }
+};
+}  // namespace
+
 JsonReader JsonReader::open(const std::filesystem::path& path) {
     const std::string bytes = read_text_file(path);
     if (nesting_depth(bytes) > max_json_depth)
         throw InputError(path.string(), "(file)",
                          "nests arrays and objects deeper than " + std::to_string(max_json_depth) + " levels");
     auto doc = std::make_shared<nlohmann::json>();
+    DuplicateKeyFinder duplicates;
     try {
-        *doc = nlohmann::json::parse(bytes);
+        *doc = nlohmann::json::parse(bytes, std::ref(duplicates));
     } catch (const nlohmann::json::exception& e) {
         throw InputError(path.string(), "(file)", std::string("is not valid JSON: ") + e.what());
     }
+    if (!duplicates.first.empty())
+        throw InputError(path.string(), duplicates.first, "appears twice in one object (which one was meant?)");
     if (!doc->is_object()) throw InputError(path.string(), "(file)", "must hold a JSON object");
     return JsonReader(path.string(), "", doc.get(), doc);
 }

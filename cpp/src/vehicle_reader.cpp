@@ -60,12 +60,11 @@ Battery read_battery(const JsonReader& r) {
     l.fan_on_temperature_k = b.in_range("fan_on_temperature_k", Range::kelvin_closed(200, 400));
     l.fan_conductance_w_per_k = b.in_range("fan_conductance_w_per_k", Range::closed(0, 10000));
     l.passive_conductance_w_per_k = b.in_range("passive_conductance_w_per_k", Range::closed(0, 10000));
+    // The derating ramps at both SOC bounds must not overlap (Battery's own rule, named here by key).
+    if (!(2 * l.soc_derating_band < l.soc_max - l.soc_min))
+        b.fail("soc_derating_band", "must fit twice inside the SOC window soc_max - soc_min");
     b.finish();
-    try {
-        return Battery(Cell::load(cell_path), l);
-    } catch (const InputError& e) {
-        b.fail("(layout)", e.what());
-    }
+    return Battery(Cell::load(cell_path), l);
 }
 
 double read_soc_start(const JsonReader& r, const Battery& battery) {
