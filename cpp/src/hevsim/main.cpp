@@ -41,18 +41,20 @@ public:
     }
 };
 
+bool is_digit(char c) { return c >= '0' && c <= '9'; }
+
 /// A whole number, optionally negative (the core checks the range and names the setting).
 const CLI::Validator whole_number(
     [](std::string& v) {
         const std::size_t digits = v.rfind('-', 0) == 0 ? 1 : 0;
-        const bool ok = v.size() > digits && std::all_of(v.begin() + digits, v.end(), [](char c) { return c >= '0' && c <= '9'; });
+        const bool ok = v.size() > digits && std::all_of(v.begin() + digits, v.end(), is_digit);
         return ok ? std::string() : "needs a whole number (got '" + v + "')";
     },
     "");
 /// A whole number ≥ 0 (the GA's seed).
 const CLI::Validator natural_number(
     [](std::string& v) {
-        const bool ok = !v.empty() && std::all_of(v.begin(), v.end(), [](char c) { return c >= '0' && c <= '9'; });
+        const bool ok = !v.empty() && std::all_of(v.begin(), v.end(), is_digit);
         return ok ? std::string() : "needs a whole number >= 0 (got '" + v + "')";
     },
     "");
@@ -64,12 +66,20 @@ void add_vehicle_and_cycle(CLI::App& cmd, Options& o, const char* vehicle_help) 
 }
 
 void add_target(CLI::App& cmd, Options& o, const char* help) {
-    cmd.add_option("--target", o.target, help)->check(CLI::IsMember({"fuel", "nox"}).description(""))->type_name("fuel|nox");
+    cmd.add_option("--target", o.target, help)
+        ->check(CLI::IsMember({"fuel", "nox"}).description(""))
+        ->type_name("fuel|nox");
 }
 
 void add_ga_budget(CLI::App& cmd, Options& o) {
-    cmd.add_option("--population", o.population, "individuals per generation")->check(whole_number)->type_name("N")->capture_default_str();
-    cmd.add_option("--generations", o.generations, "generations")->check(whole_number)->type_name("N")->capture_default_str();
+    cmd.add_option("--population", o.population, "individuals per generation")
+        ->check(whole_number)
+        ->type_name("N")
+        ->capture_default_str();
+    cmd.add_option("--generations", o.generations, "generations")
+        ->check(whole_number)
+        ->type_name("N")
+        ->capture_default_str();
     cmd.add_option("--seed", o.seed, "random seed")->check(natural_number)->type_name("S")->capture_default_str();
 }
 
@@ -110,14 +120,20 @@ void define_optimize(CLI::App& app, Options& o) {
     add_target(*cmd, o, "what to minimize (default fuel; final SOC held at its start)");
     cmd->add_flag("--hot-start", o.hot_start, "start with a warm engine and gearbox");
     add_ga_budget(*cmd, o);
-    cmd->add_option("--hold", o.hold, "one gene per K steps")->check(whole_number)->type_name("K")->capture_default_str();
+    cmd->add_option("--hold", o.hold, "one gene per K steps")
+        ->check(whole_number)
+        ->type_name("K")
+        ->capture_default_str();
     cmd->add_option("--checkpoint", o.checkpoint, "write the optimizer's state every 25 generations and at the end")
         ->type_name("FILE");
     cmd->add_flag("--resume", o.resume, "continue from --checkpoint");
     cmd->add_option("--controls", o.controls, "write the best control per step")->type_name("FILE.csv");
     cmd->add_flag("--json", o.json, "print the result as one JSON object");
     cmd->add_flag("--quasi-static", o.quasi_static, "the model DP solves (always on for dp)");
-    cmd->add_option("--soc-points", o.soc_points, "dp: SOC grid nodes")->check(whole_number)->type_name("N")->capture_default_str();
+    cmd->add_option("--soc-points", o.soc_points, "dp: SOC grid nodes")
+        ->check(whole_number)
+        ->type_name("N")
+        ->capture_default_str();
     cmd->add_option("--control-points", o.control_points, "dp: control candidates per step")
         ->check(whole_number)
         ->type_name("N")
@@ -132,7 +148,8 @@ void define_optimize(CLI::App& app, Options& o) {
 
 void define_calibrate(CLI::App& app, Options& o) {
     auto* cmd = app.add_subcommand("calibrate", "Calibrates a real-time strategy for a hybrid on a cycle.");
-    cmd->add_option("strategy", o.strategy, "the strategy to calibrate")->type_name("tlm-tot|tlm-rec|tlst|ecms|aecms");
+    cmd->add_option("strategy", o.strategy, "the strategy to calibrate")
+        ->type_name("tlm-tot|tlm-rec|tlst|ecms|aecms");
     add_vehicle_and_cycle(*cmd, o, "a parallel or series hybrid (see `hevsim list`)");
     cmd->add_option("--out", o.out, "the parameter file to write (JSON), for `hevsim run --params FILE`")
         ->type_name("FILE");
@@ -170,6 +187,12 @@ void refuse_extras(const CLI::App& cmd) {
     const bool flag = extra.front().rfind('-', 0) == 0;
     throw UsageError(std::string(flag ? "unknown option '" : "unexpected argument '") + extra.front() +
                      "' for `hevsim " + cmd.get_name() + "`");
+}
+
+/// A command line that asks for nothing hevsim does: the reason, where help is, status 2.
+int usage_error(const char* what) {
+    std::cerr << "hevsim: " << what << "\n`hevsim --help` lists the commands, `hevsim COMMAND --help` their options.\n";
+    return 2;
 }
 
 int run_command(const std::string& command, const Options& o) {
@@ -224,11 +247,9 @@ int main(int argc, char** argv) {
         check_required(command, options_of(command));
     } catch (const CLI::ParseError& e) {
         if (e.get_exit_code() == 0) return app.exit(e);  // --help, --version
-        std::cerr << "hevsim: " << e.what() << "\n`hevsim --help` lists the commands, `hevsim COMMAND --help` their options.\n";
-        return 2;
+        return usage_error(e.what());
     } catch (const UsageError& e) {
-        std::cerr << "hevsim: " << e.what() << "\n`hevsim --help` lists the commands, `hevsim COMMAND --help` their options.\n";
-        return 2;
+        return usage_error(e.what());
     }
     return run_command(command, options_of(command));
 }
