@@ -257,6 +257,11 @@ void def_calibrate(py::module_& m, const char* doc) {
 
 void bind_workflows(py::module_& m) {
     using optim::GaGeneration;
+    m.def("control_genes", [](const ParallelProblem& p, const History& h) { return array(control_genes(p, h)); },
+          py::arg("problem"), py::arg("history"));
+    m.def("control_genes", [](const SeriesProblem& p, const History& h) { return array(control_genes(p, h)); },
+          py::arg("problem"), py::arg("history"),
+          "The controls of a run as the problem's genes (each the mean of its steps): a GA seed.");
     m.def("benchmark_settings", &benchmark_settings, py::arg("dimension"),
           "GA settings that suit a whole-cycle control vector (hev/workflows.hpp).");
     py::class_<BenchmarkResult>(m, "BenchmarkRun", "What the benchmark-optimize workflow returns.")
@@ -538,7 +543,7 @@ PYBIND11_MODULE(_core, m) {
         .def("rule_genes", [](const ParallelProblem& p, const ParallelRule& rule) {
             History h;
             p.simulate_rule(rule, h);
-            return array(optim::genes_from_steps(p.genome(), h.machine_power_w));
+            return array(control_genes(p, h));
         }, py::arg("rule") = ParallelRule{}, "The default strategy's controls as genes (a GA seed).");
 
     py::enum_<OopTarget>(m, "OopTarget").value("fuel", OopTarget::fuel).value("nox", OopTarget::nox);
@@ -617,7 +622,7 @@ PYBIND11_MODULE(_core, m) {
         .def("rule_genes", [](const SeriesProblem& p, const SeriesRule& rule) {
             History h;
             p.simulate_rule(rule, h);
-            return array(optim::genes_from_steps(p.genome(), h.engine_speed_rad_s));
+            return array(control_genes(p, h));
         }, py::arg("rule") = SeriesRule{}, "The default strategy's controls as genes (a GA seed).");
 
     py::class_<ForwardHistory>(m, "ForwardHistory", "Per-sample history of the forward mode; numpy views.")

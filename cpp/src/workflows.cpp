@@ -24,6 +24,13 @@ AnyHybridProblem load_hybrid_problem(const std::filesystem::path& vehicle, const
 const std::string& vehicle_name(const ParallelProblem& problem) { return problem.car().drivetrain.name; }
 const std::string& vehicle_name(const SeriesProblem& problem) { return problem.car().name; }
 
+std::vector<double> control_genes(const ParallelProblem& problem, const History& history) {
+    return optim::genes_from_steps(problem.genome(), history.machine_power_w);
+}
+std::vector<double> control_genes(const SeriesProblem& problem, const History& history) {
+    return optim::genes_from_steps(problem.genome(), history.engine_speed_rad_s);
+}
+
 optim::GaSettings benchmark_settings(int dimension) {
     optim::GaSettings s;
     s.mutation_rate = std::min(1.0, 2.0 / std::max(dimension, 1));
@@ -47,17 +54,12 @@ optim::GaHooks ga_hooks(const WorkflowHooks& hooks) {
     return h;
 }
 
-/// The controls of the default rule-based strategy as genes: the architecture's control per
-/// step is P_EM (parallel) or the engine speed (series).
-std::vector<double> rule_genes(const ParallelProblem& problem) {
+/// The controls of the default rule-based strategy as genes.
+template <class Problem>
+std::vector<double> rule_genes(const Problem& problem) {
     History h;
     problem.simulate_rule({}, h);
-    return optim::genes_from_steps(problem.genome(), h.machine_power_w);
-}
-std::vector<double> rule_genes(const SeriesProblem& problem) {
-    History h;
-    problem.simulate_rule({}, h);
-    return optim::genes_from_steps(problem.genome(), h.engine_speed_rad_s);
+    return control_genes(problem, h);
 }
 
 template <class Problem>

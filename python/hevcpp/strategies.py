@@ -37,13 +37,7 @@ def strategy_genes(problem, strategy) -> np.ndarray:
     """The controls a strategy applies, as the problem's genes (each gene the mean of its steps):
     a seed for the benchmark optimizer."""
     _, history, _ = run_strategy(problem, strategy)
-    # the control of each step: P_EM (parallel) or the engine speed (series)
-    series = isinstance(problem, _core.SeriesProblem)
-    per_step = np.asarray(history.engine_speed_rad_s if series else history.machine_power_w)
-    gene = np.asarray(problem.gene_of_step)
-    sums = np.bincount(gene[gene >= 0], weights=per_step[gene >= 0], minlength=problem.dimension)
-    counts = np.bincount(gene[gene >= 0], minlength=problem.dimension)
-    return sums / np.maximum(counts, 1)
+    return _core.control_genes(problem, history)
 
 
 @dataclass(frozen=True)

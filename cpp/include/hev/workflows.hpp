@@ -38,6 +38,11 @@ const std::string& vehicle_name(const SeriesProblem& problem);
 constexpr Architecture architecture_of(const ParallelProblem&) { return Architecture::parallel; }
 constexpr Architecture architecture_of(const SeriesProblem&) { return Architecture::series; }
 
+/// The controls a run applied, as the problem's genes (each gene the mean of its steps): P_EM
+/// (parallel) or the engine speed (series) per step. A seed for the benchmark optimizer.
+std::vector<double> control_genes(const ParallelProblem& problem, const History& history);
+std::vector<double> control_genes(const SeriesProblem& problem, const History& history);
+
 /// How a caller watches and stops a workflow. Every member may be empty.
 struct WorkflowHooks {
     /// Once set, the search ends after its current generation (NLopt: evaluation) with the best
