@@ -327,7 +327,7 @@ struct ParallelProblem::EngineOut {
                                                                   double& p_em, double& p_el) const {
     const double p_aux = car_.drivetrain.auxiliary_power;
     double cut = 0;
-    for (int it = 0; it < 4; ++it) {
+    for (int it = 0; it < 2; ++it) {
         const double p_batt = p_el + p_aux;
         double limit_el;
         if (p_batt > lim.discharge) limit_el = lim.discharge - p_aux;
@@ -541,8 +541,10 @@ ParallelProblem::Output ParallelProblem::run(const Control& control, History* h,
             batt.temperature = amb;
         }
         if (!bs.feasible) short_w += p_batt - bs.voltage * bs.current;
-        not_supplied += short_w * dt;
-        traction_short_j += std::min(short_w, std::max(s.p_wheel, 0.0)) * dt;
+        if (short_w != 0.0) [[unlikely]] {
+            not_supplied += short_w * dt;
+            traction_short_j += std::min(short_w, std::max(s.p_wheel, 0.0)) * dt;
+        }
         fuel_kg += fuel * dt;
         nox_kg += nox * dt;
         if constexpr (Full) {

@@ -252,6 +252,7 @@ void SeriesProblem::build() {
     fixed_audit_ = {};
     required_energy_ = 0;
     fixed_not_supplied_ = 0;
+    fixed_traction_short_ = 0;
 
     const Axis& machine_torque_axis = m.efficiency.y();
     for (int k = 0; k < n; ++k) {
@@ -286,6 +287,7 @@ void SeriesProblem::build() {
             s.p_mech = std::min(p_need, t_motor * s.w_m);
             s.p_short = p_need - s.p_mech;
             fixed_not_supplied_ += s.p_short * dt;
+            fixed_traction_short_ += std::min(s.p_short, s.p_wheel) * dt;
             fixed_audit_.final_drive_losses += (p_need - s.p_wheel) * dt;
         } else {
             s.kind = Kind::braking;
@@ -728,9 +730,12 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h, RunState* 
         }
         if (!bs.feasible) [[unlikely]]
             short_w += p_batt - bs.voltage * bs.current;
-        not_supplied += short_w * dt;
-        // The bus shortfall (accessories included) and EM1's own, up to the step's demand.
-        traction_short_j += std::min(short_w + s.p_short, std::max(s.p_wheel, 0.0)) * dt;
+        // The bus shortfall (accessories included) and EM1's own, up to the step's demand; EM1's
+        // alone is at most its demand (fixed_traction_short_ holds its sum).
+        if (short_w != 0.0) [[unlikely]] {
+            not_supplied += short_w * dt;
+            traction_short_j += (std::min(short_w + s.p_short, std::max(s.p_wheel, 0.0)) - std::min(s.p_short, std::max(s.p_wheel, 0.0))) * dt;
+        }
         fuel_kg += fuel * dt;
         nox_kg += nox * dt;
         if constexpr (Full) {
@@ -779,6 +784,15 @@ SeriesProblem::Output SeriesProblem::run(Control control, History* h, RunState* 
     Output o;
     auto& ev = o.evaluation;
     const double ns_total = fixed_ns + not_supplied;
+    double fixed_traction = fixed_traction_short_;
+    if (k0 != 0 || n != steps()) {
+        fixed_traction = 0;
+        for (int k = k0; k < n; ++k) {
+            const Step& s = steps_[static_cast<std::size_t>(k)];
+            fixed_traction += std::min(s.p_short, std::max(s.p_wheel, 0.0)) * dt;
+        }
+    }
+    traction_short_j += fixed_traction;
     if constexpr (Full) {
         auto& a = o.result.audit;
         a = fixed_audit_;

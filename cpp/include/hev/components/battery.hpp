@@ -143,20 +143,22 @@ inline PackKernel::Point PackKernel::at(const Battery::State& s, const Point& pr
     p.decay = c[3];
     const double e = p.ocv - s.v_ct;
     // Derating (Fig. 3.5): full power away from the SOC bounds and below the temperature band.
+    double discharge = rated_discharge_, charge = rated_charge_;
     // Near a bound the power that would carry the SOC exactly onto it in one step caps the
     // rating too, so that no step length leaves the window: the current i_b = ΔSOC·Q/dt
     // delivers P = i_b·(e − R·i_b) discharging (at most the circuit's e²/(4R), reached at
     // i = e/(2R)) and takes P = i_b·(e + R·i_b) charging.
-    double discharge = rated_discharge_, charge = rated_charge_;
     if (s.soc < low_check_) [[unlikely]] {
         discharge *= std::clamp((s.soc - soc_min_) * inv_soc_band_, 0.0, 1.0);
-        const double i_b = std::min(std::max(s.soc - soc_min_, 0.0) * capacity_per_dt_, 0.5 * e / p.r_ohm);
-        discharge = std::min(discharge, std::max(i_b * (e - p.r_ohm * i_b), 0.0));
+        // Beyond i = e/(2R) the circuit's own limit (below) rules; tested without a division.
+        const double i_b = std::max(s.soc - soc_min_, 0.0) * capacity_per_dt_;
+        const double r_i = p.r_ohm * i_b;
+        if (r_i + r_i < e) discharge = std::min(discharge, i_b * (e - r_i));
     }
     if (s.soc > high_check_) [[unlikely]] {
         charge *= std::clamp((soc_max_ - s.soc) * inv_soc_band_, 0.0, 1.0);
         const double i_b = std::max(soc_max_ - s.soc, 0.0) * capacity_per_dt_;
-        charge = std::min(charge, std::max(i_b * (e + p.r_ohm * i_b), 0.0));
+        charge = std::min(charge, i_b * (e + p.r_ohm * i_b));
     }
     if (s.temperature > temp_max_ - band_temp_) [[unlikely]] {
         const double t = std::clamp((temp_max_ - s.temperature) * inv_temp_band_, 0.0, 1.0);
@@ -202,10 +204,8 @@ inline void PackKernel::advance(Battery::State& s, const Point& p, double power,
     s.soc -= i * (dt_ * inv_capacity_);
     // at() limits the power so that the SOC lands on a bound at most; this only absorbs the
     // rounding of the current's square root there.
-    if (s.soc < soc_min_) [[unlikely]]
-        s.soc = soc_min_;
-    if (s.soc > soc_max_) [[unlikely]]
-        s.soc = soc_max_;
+    if (s.soc < soc_min_ || s.soc > soc_max_) [[unlikely]]
+        s.soc = std::clamp(s.soc, soc_min_, soc_max_);
     s.temperature = (s.temperature > fan_on_k_ ? fan_ : passive_).next(s.temperature, out.heat);
 }
 

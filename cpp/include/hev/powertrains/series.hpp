@@ -340,6 +340,7 @@ private:
     EnergyAudit fixed_audit_;        ///< road load, stored energy, and the control-independent EM1 and final-drive terms
     double required_energy_ = 0;
     double fixed_not_supplied_ = 0;  ///< EM1 beyond its motoring limit, whole cycle [J]
+    double fixed_traction_short_ = 0;///< its part within each step's demand, Σ min(p_short, P_req)·dt [J]
 };
 
 }  // namespace hev
