@@ -150,6 +150,15 @@ PackKernel::PackKernel(const Battery& b, double dt, double ambient_k) : dt_(dt) 
     };
     low_check_ = soc_min_ + std::max(band_soc_, reach(rated_discharge_));
     high_check_ = soc_max_ - std::max(band_soc_, reach(rated_charge_));
+    // Inside the band the power is at most P_r·x/band, x the SOC left to the bound, and a step
+    // moves the SOC by P·dt/(V·Q). The terminal voltage is V ≥ e/2 discharging (the smaller root
+    // of P = e·i − R·i²) and V ≥ e charging, so the step stays within x whenever e reaches the
+    // thresholds below (1 % margin; the clamp in advance() absorbs rounding).
+    if (band_soc_ > 0) {
+        const double per_band = 1.01 * dt * inv_capacity_ / band_soc_;
+        e_uncapped_discharge_ = 2 * rated_discharge_ * per_band;
+        e_uncapped_charge_ = rated_charge_ * per_band;
+    }
 }
 
 }  // namespace hev

@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <string>
 
 #include "hev/components/thermal.hpp"
@@ -128,11 +129,16 @@ private:
     // Below low_check_ (above high_check_) the SOC derating band or the one-step limit may bind:
     // the band, or the most SOC one step can move (|i| ≤ √(P_rated/R_min), see at()).
     double low_check_ = 0, high_check_ = 1;
+    // At or above these e = V_oc − v_ct the linear derating band alone keeps a step inside the
+    // window (see the constructor): the one-step caps are then skipped by a predicted branch
+    // and stay off the SOC's step-to-step dependency chain.
+    double e_uncapped_discharge_ = std::numeric_limits<double>::infinity();
+    double e_uncapped_charge_ = std::numeric_limits<double>::infinity();
     double capacity_per_dt_ = 0;           // Q/dt [A per unit SOC]
 };
 
 // The kernels' per-step calls: defined here so that they inline.
-inline PackKernel::Point PackKernel::at(const Battery::State& s, const Point& previous) const noexcept {
+[[gnu::always_inline]] inline PackKernel::Point PackKernel::at(const Battery::State& s, const Point& previous) const noexcept {
     Point p;
     p.temperature = circuit_.x().locate_near(s.temperature, OutOfRange::clamp, previous.temperature.i);
     p.soc = circuit_.y().locate_near(s.soc, OutOfRange::clamp, previous.soc.i);
@@ -151,14 +157,18 @@ inline PackKernel::Point PackKernel::at(const Battery::State& s, const Point& pr
     if (s.soc < low_check_) [[unlikely]] {
         discharge *= std::clamp((s.soc - soc_min_) * inv_soc_band_, 0.0, 1.0);
         // Beyond i = e/(2R) the circuit's own limit (below) rules; tested without a division.
-        const double i_b = std::max(s.soc - soc_min_, 0.0) * capacity_per_dt_;
-        const double r_i = p.r_ohm * i_b;
-        if (r_i + r_i < e) discharge = std::min(discharge, i_b * (e - r_i));
+        if (e < e_uncapped_discharge_) [[unlikely]] {
+            const double i_b = std::max(s.soc - soc_min_, 0.0) * capacity_per_dt_;
+            const double r_i = p.r_ohm * i_b;
+            if (r_i + r_i < e) discharge = std::min(discharge, i_b * (e - r_i));
+        }
     }
     if (s.soc > high_check_) [[unlikely]] {
         charge *= std::clamp((soc_max_ - s.soc) * inv_soc_band_, 0.0, 1.0);
-        const double i_b = std::max(soc_max_ - s.soc, 0.0) * capacity_per_dt_;
-        charge = std::min(charge, i_b * (e + p.r_ohm * i_b));
+        if (e < e_uncapped_charge_) [[unlikely]] {
+            const double i_b = std::max(soc_max_ - s.soc, 0.0) * capacity_per_dt_;
+            charge = std::min(charge, i_b * (e + p.r_ohm * i_b));
+        }
     }
     if (s.temperature > temp_max_ - band_temp_) [[unlikely]] {
         const double t = std::clamp((temp_max_ - s.temperature) * inv_temp_band_, 0.0, 1.0);
