@@ -78,13 +78,27 @@ def test_range_ends_are_accepted():
 
 
 @pytest.mark.parametrize("field, value", [("fuel_weight", float("nan")), ("nox_weight", -1.0),
-                                          ("soc_weight", float("inf")), ("soc_target", 1.5),
+                                          ("soc_weight", float("inf")), ("fuel_weight", 1e308),
+                                          ("not_supplied_weight", 2e9), ("soc_target", 1.5),
                                           ("soc_tolerance", -0.1)])
 def test_objective_out_of_range_is_an_input_error(field, value):
     objective = hevcpp.Objective()
     setattr(objective, field, value)
     with pytest.raises(hevcpp.InputError, match=f"options: objective.{field}"):
         hevcpp.parallel_problem("parallel-ci", "nedc", objective=objective)
+
+
+@pytest.mark.parametrize("make", [hevcpp.parallel_problem, hevcpp.series_problem])
+def test_huge_controls_are_refused_and_limits_saturate_the_rest(make):
+    problem = make(make.__name__.split("_")[0] + "-ci", "nedc", hot_start=True)
+    lo, hi = problem.bounds()
+    with pytest.raises(hevcpp.InputError, match=r"controls: \[0\]: must be within \+-1e9"):
+        problem.evaluate(np.full(problem.dimension, 1e308))
+    with pytest.raises(hevcpp.InputError, match=r"population: \[1\]\[0\]: must be within \+-1e9"):
+        problem.evaluate_batch(np.vstack([lo, np.full(problem.dimension, -1e10)]))
+    # The largest accepted controls are saturated by the car's limits: every output stays finite.
+    e = problem.evaluate(np.full(problem.dimension, 1e9))
+    assert np.isfinite([e.objective, e.fuel_kg, e.saturated_j]).all() and e.saturated_j > 0
 
 
 @pytest.mark.parametrize("soc_start", [float("inf"), -0.5, 2.0])

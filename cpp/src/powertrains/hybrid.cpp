@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <sstream>
 #include <string>
 
 #include "hev/errors.hpp"
@@ -15,9 +16,10 @@ std::string shown(double v) {
     std::snprintf(buf, sizeof buf, "%.6g", v);
     return buf;
 }
+// Weights beyond 1e9 would only overflow J (Eq. 3.16) to infinity: no ranking needs them.
 void require_weight(double w, const char* field) {
-    if (!(std::isfinite(w) && w >= 0))
-        throw InputError("options", std::string("objective.") + field, "must be finite and >= 0 (got " + shown(w) + ")");
+    if (!(w >= 0 && w <= 1e9))
+        throw InputError("options", std::string("objective.") + field, "must be in [0, 1e9] (got " + shown(w) + ")");
 }
 void require_fraction(double v, const std::string& field, bool nan_allowed) {
     if (nan_allowed && std::isnan(v)) return;
@@ -69,12 +71,21 @@ std::vector<double> GenomeMap::expand(std::span<const double> genes) const {
 
 namespace detail {
 
+namespace {
+std::string control_rule(double u) {
+    if (!std::isfinite(u)) return "must be finite";
+    std::ostringstream s;
+    s << "must be within +-1e9 (got " << u << "; the car's limits saturate any control beyond them)";
+    return s.str();
+}
+}  // namespace
+
 void check_controls(std::span<const double> u, int dimension) {
     if (static_cast<int>(u.size()) != dimension)
         throw InputError("controls", "length", "expected " + std::to_string(dimension) + " values (one per gene), got " +
                                                    std::to_string(u.size()));
     for (std::size_t i = 0; i < u.size(); ++i)
-        if (!std::isfinite(u[i])) throw InputError("controls", "[" + std::to_string(i) + "]", "must be finite");
+        if (!control_in_range(u[i])) throw InputError("controls", "[" + std::to_string(i) + "]", control_rule(u[i]));
 }
 
 std::size_t check_population(std::span<const double> population, std::size_t out_size, int dimension) {
@@ -87,8 +98,8 @@ std::size_t check_population(std::span<const double> population, std::size_t out
 }
 
 void refuse_row(std::span<const double> row, std::size_t index) {
-    const auto j = static_cast<std::size_t>(std::find_if(row.begin(), row.end(), [](double v) { return !std::isfinite(v); }) - row.begin());
-    throw InputError("population", "[" + std::to_string(index) + "][" + std::to_string(j) + "]", "must be finite");
+    const auto j = static_cast<std::size_t>(std::find_if(row.begin(), row.end(), [](double v) { return !control_in_range(v); }) - row.begin());
+    throw InputError("population", "[" + std::to_string(index) + "][" + std::to_string(j) + "]", control_rule(row[j]));
 }
 
 }  // namespace detail

@@ -81,13 +81,20 @@ private:
     int genes_ = 0;
 };
 
+/// The largest control magnitude a problem accepts (W for the parallel hybrid's P_EM, rad/s for
+/// the series hybrid's engine speed): far beyond any car's limits, which saturate a control, yet
+/// small enough that the saturated energy Σ|requested − applied|·dt stays finite.
+inline constexpr double max_control_magnitude = 1e9;
+
 namespace detail {
-/// Throws InputError unless `controls` holds `dimension` finite values.
+/// Whether a control value is finite and within ±max_control_magnitude (NaN is not).
+inline bool control_in_range(double u) { return std::abs(u) <= max_control_magnitude; }
+/// Throws InputError unless `controls` holds `dimension` values that pass control_in_range.
 void check_controls(std::span<const double> controls, int dimension);
 /// Throws InputError unless `population` is rows × dimension values with one slot per row in
 /// `out`; returns the number of rows.
 std::size_t check_population(std::span<const double> population, std::size_t out_size, int dimension);
-/// Throws InputError naming population[row][column], its first value that is not finite.
+/// Throws InputError naming population[row][column], its first value out of control_in_range.
 [[noreturn]] void refuse_row(std::span<const double> row, std::size_t index);
 /// out[i] = evaluate(row i) for every row, OpenMP over rows (each row alone: the result does not
 /// depend on the thread count or the schedule). A row with a NaN or infinite value is refused
@@ -115,7 +122,7 @@ void hev::detail::evaluate_rows(std::span<const double> population, std::span<Ev
     for (long long i = 0; i < rows; ++i) {
         const double* row = population.data() + static_cast<std::size_t>(i) * dim;
         bool finite = true;
-        for (std::size_t j = 0; j < dim; ++j) finite &= std::isfinite(row[j]);
+        for (std::size_t j = 0; j < dim; ++j) finite &= control_in_range(row[j]);
         if (!finite) {
             first_bad = std::min(first_bad, i);
             continue;
