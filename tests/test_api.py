@@ -56,7 +56,7 @@ def test_bad_vehicle_file_is_a_value_error_naming_file_and_field(tmp_path):
     src["mass_kg"] = -5
     bad = tmp_path / "car.json"
     bad.write_text(json.dumps(src))
-    with pytest.raises(ValueError, match=r"car\.json: mass_kg: must be > 0"):
+    with pytest.raises(ValueError, match=r"car\.json: mass_kg: must be >= 50"):
         hevcpp.simulate(bad, "nedc")
     with pytest.raises(hevcpp.InputError):
         hevcpp.simulate(bad, "nedc")

@@ -51,7 +51,7 @@ def assert_names(msg, *parts):
 # --- 1. physical ranges: the values that crashed a run now stop at load --------------------------
 
 HUGE = [
-    ("mass_kg", 1e308, "must be <= 100000 (range (0, 100000]; got 1e+308)"),
+    ("mass_kg", 1e308, "must be <= 100000 (range [50, 100000]; got 1e+308)"),
     ("cw_a_m2", 1e308, "must be <= 20 (range (0, 20]"),
     ("rolling_resistance", 1e308, "must be <= 0.1 (range [0, 0.1]"),
     ("air_density_kg_per_m3", 1e308, "must be <= 2 (range [0.5, 2]"),

@@ -209,6 +209,11 @@ Cycle Cycle::from_speeds(std::string name, double dt, std::vector<double> speed_
         if (gear[i] < 0 || gear[i] > max_cycle_gear)
             throw InputError(name, "gear[" + std::to_string(i) + "]",
                              "must be in [0, " + std::to_string(max_cycle_gear) + "]");
+    // Speeds below 1 µm/s are the numeric noise of exported traces (1e-320 km/h, say): they are
+    // read as standstill, because shaft speeds derived from them would be subnormal and the
+    // torques that deliver a power at them infinite.
+    for (double& v : speed_m_s)
+        if (v < 1e-6) v = 0;
     if (grade_rad.empty()) grade_rad.assign(speed_m_s.size(), 0.0);
     if (grade_rad.size() != speed_m_s.size()) throw InputError(name, "grade", "must have one value per sample");
     if (!gear.empty() && gear.size() != speed_m_s.size()) throw InputError(name, "gear", "must have one value per sample");

@@ -20,7 +20,7 @@ Component load_component(const JsonReader& r, const std::string& key) {
 /// The physical ranges of the vehicle file's keys that every architecture shares
 /// (docs/file-formats.md lists the same numbers).
 namespace vehicle_range {
-inline const Range mass_kg = Range::left_open(0, 100000);
+inline const Range mass_kg = Range::closed(50, 100000);
 inline const Range cw_a_m2 = Range::left_open(0, 20);
 inline const Range rolling_resistance = Range::closed(0, 0.1);
 inline const Range air_density_kg_per_m3 = Range::closed(0.5, 2);

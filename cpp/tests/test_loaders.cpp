@@ -177,7 +177,7 @@ TEST_CASE("vehicle file: every value at 1e308 or 1e-308 that crashed a run is an
         for (const char* k : {"engine", "gearbox", "wheel"}) j[k] = test::data(j[k].get<std::string>()).string();
     };
     const std::vector<std::pair<std::string, std::string>> huge = {
-        {"mass_kg", "must be <= 100000 (range (0, 100000]"}, {"cw_a_m2", "must be <= 20"},
+        {"mass_kg", "must be <= 100000 (range [50, 100000]"}, {"cw_a_m2", "must be <= 20"},
         {"rolling_resistance", "must be <= 0.1"},  {"air_density_kg_per_m3", "must be <= 2"},
         {"final_drive_ratio", "must be <= 30"},    {"auxiliary_power_w", "must be <= 50000"}};
     for (const auto& [key, rule] : huge)
