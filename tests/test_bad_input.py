@@ -224,6 +224,21 @@ def test_cycle_with_bom_and_semicolons_runs_like_the_original(tmp_path):
     assert hevcpp.simulate("conventional-ci", semi, history=False).totals.fuel_g == reference
 
 
+def test_subnormal_speed_is_standstill(tmp_path):
+    lines = nedc_lines()
+    header, rows = lines[0], lines[1:]
+    v = header.split(",").index("speed_kmh")
+    assert float(rows[0].split(",")[v]) == 0.0
+    cells = rows[0].split(",")
+    cells[v] = "1e-320"
+    noisy = tmp_path / "noisy.csv"
+    noisy.write_text("\n".join([header, ",".join(cells), *rows[1:]]) + "\n")
+    run = hevcpp.simulate("conventional-ci", noisy, history=False)
+    reference = hevcpp.simulate("conventional-ci", "nedc", history=False)
+    assert run.audit.not_supplied == reference.audit.not_supplied  # finite: 1e-320 km/h is read as 0
+    assert run.totals.fuel_g == reference.totals.fuel_g
+
+
 def test_ambiguous_decimal_comma(tmp_path):
     cycle = tmp_path / "amb.csv"
     cycle.write_text("time_s;speed_kmh\n0;0\n1;1.234,5\n")
