@@ -336,7 +336,7 @@ def test_strategy_parameter_out_of_range(tmp_path):
 
 # --- documented ranges are the code's ranges ------------------------------------------------------
 
-DOCS = MAPS.parent / "docs" / "file-formats.md"
+DOCS = Path(__file__).resolve().parent.parent / "docs" / "file-formats.md"
 RANGE = re.compile(r"^([\[(])\s*([-+0-9.e]+),\s*([-+0-9.e]+)\s*([\])])$")
 # section of docs/file-formats.md → (vehicle preset, the vehicle key naming the component file or None)
 SECTIONS = {
