@@ -255,6 +255,16 @@ def test_cycle_that_never_moves(tmp_path):
     assert_names(message(e), f"{cycle}: speed_kmh: is 0 throughout")
 
 
+def test_cycle_that_only_creeps_below_standstill_never_moves(tmp_path):
+    cycle = tmp_path / "creep.csv"
+    cycle.write_text("time_s,speed_kmh\n0,0\n1,1e-9\n2,2e-9\n")
+    with pytest.raises(hevcpp.InputError) as e:
+        hevcpp.simulate("conventional-ci", cycle)
+    assert_names(message(e), f"{cycle}: speed_kmh: is 0 throughout")
+    with pytest.raises(hevcpp.InputError, match="speed: is 0 throughout"):
+        hevcpp.Cycle.from_speeds("creep", 1.0, [0.0, 1e-9, 2e-9])
+
+
 def test_huge_time_step(tmp_path):
     cycle = tmp_path / "slow.csv"
     cycle.write_text("time_s,speed_kmh\n0,0\n1000000,0\n2000000,0\n")

@@ -15,6 +15,11 @@
 namespace hev {
 
 namespace {
+// Speeds below 1 µm/s are the numeric noise of exported traces (1e-320 km/h, say): they are
+// read as standstill, because shaft speeds derived from them would be subnormal and the torques
+// that deliver a power at them infinite.
+constexpr double standstill_below_m_s = 1e-6;
+
 
 std::string trim(const std::string& cell) {
     const auto b = cell.find_first_not_of(" \t\r");
@@ -168,7 +173,7 @@ Cycle Cycle::load(const std::filesystem::path& path) {
     }
     if (time.size() < 2) throw InputError(file, "(data)", "needs at least two samples");
     // A trip that never moves has no distance: every per-km result would be 0/0.
-    if (std::all_of(speed.begin(), speed.end(), [](double v) { return v == 0.0; }))
+    if (std::all_of(speed.begin(), speed.end(), [](double v) { return v < standstill_below_m_s; }))
         throw InputError(file, "speed_kmh", "is 0 throughout: a cycle must move (per-km results need a distance)");
     auto c = from_speeds(path.stem().string(), time[1] - time[0], std::move(speed), std::move(grade), std::move(gear));
     c.file = file;
@@ -209,11 +214,10 @@ Cycle Cycle::from_speeds(std::string name, double dt, std::vector<double> speed_
         if (gear[i] < 0 || gear[i] > max_cycle_gear)
             throw InputError(name, "gear[" + std::to_string(i) + "]",
                              "must be in [0, " + std::to_string(max_cycle_gear) + "]");
-    // Speeds below 1 µm/s are the numeric noise of exported traces (1e-320 km/h, say): they are
-    // read as standstill, because shaft speeds derived from them would be subnormal and the
-    // torques that deliver a power at them infinite.
     for (double& v : speed_m_s)
-        if (v < 1e-6) v = 0;
+        if (v < standstill_below_m_s) v = 0;
+    if (std::all_of(speed_m_s.begin(), speed_m_s.end(), [](double v) { return v == 0.0; }))
+        throw InputError(name, "speed", "is 0 throughout: a cycle must move (per-km results need a distance)");
     if (grade_rad.empty()) grade_rad.assign(speed_m_s.size(), 0.0);
     if (grade_rad.size() != speed_m_s.size()) throw InputError(name, "grade", "must have one value per sample");
     if (!gear.empty() && gear.size() != speed_m_s.size()) throw InputError(name, "gear", "must have one value per sample");
