@@ -261,8 +261,6 @@ def test_cycle_that_only_creeps_below_standstill_never_moves(tmp_path):
     with pytest.raises(hevcpp.InputError) as e:
         hevcpp.simulate("conventional-ci", cycle)
     assert_names(message(e), f"{cycle}: speed_kmh: is 0 throughout")
-    with pytest.raises(hevcpp.InputError, match="speed: is 0 throughout"):
-        hevcpp.Cycle.from_speeds("creep", 1.0, [0.0, 1e-9, 2e-9])
 
 
 def test_huge_time_step(tmp_path):

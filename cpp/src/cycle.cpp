@@ -216,8 +216,6 @@ Cycle Cycle::from_speeds(std::string name, double dt, std::vector<double> speed_
                              "must be in [0, " + std::to_string(max_cycle_gear) + "]");
     for (double& v : speed_m_s)
         if (v < standstill_below_m_s) v = 0;
-    if (std::all_of(speed_m_s.begin(), speed_m_s.end(), [](double v) { return v == 0.0; }))
-        throw InputError(name, "speed", "is 0 throughout: a cycle must move (per-km results need a distance)");
     if (grade_rad.empty()) grade_rad.assign(speed_m_s.size(), 0.0);
     if (grade_rad.size() != speed_m_s.size()) throw InputError(name, "grade", "must have one value per sample");
     if (!gear.empty() && gear.size() != speed_m_s.size()) throw InputError(name, "gear", "must have one value per sample");
