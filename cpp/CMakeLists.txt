@@ -12,6 +12,7 @@ add_library(hevcore STATIC
   src/components/gearbox.cpp
   src/components/vehicle.cpp
   src/vehicle_reader.cpp
+  src/io/vehicle.cpp
   src/powertrains/driveline.cpp
   src/powertrains/conventional.cpp
   src/powertrains/hybrid.cpp

@@ -24,6 +24,7 @@
 #include "hev/powertrains/oop.hpp"
 #include "hev/simulation.hpp"
 #include "hev/forward/cvode.hpp"
+#include "hev/forward/hybrid.hpp"
 #include "hev/optim/benchmark.hpp"
 #include "hev/optim/dp.hpp"
 #include "hev/optim/ga.hpp"
@@ -146,6 +147,48 @@ py::class_<Problem> bind_problem(py::module_& m, const char* name, const char* d
                 return ns;
             },
             py::arg("controls"), py::arg("repeats"), "Wall time of `repeats` single evaluations [ns each].");
+}
+
+/// The hybrids' forward mode and the comparison of any forward run with the kernel's.
+void bind_hybrid_forward(py::module_& m) {
+    py::class_<HybridForwardHistory>(m, "HybridForwardHistory",
+                                     "Per-sample battery and machine history of a hybrid's forward run; numpy views.")
+#define HEV_FIELD(f) \
+    .def_property_readonly(#f, [](py::object self) { return view(self.cast<const HybridForwardHistory&>().f, self); })
+        HEV_FIELD(soc) HEV_FIELD(v_ct_v) HEV_FIELD(battery_temperature_k) HEV_FIELD(battery_current_a)
+        HEV_FIELD(battery_power_w) HEV_FIELD(machine_power_w) HEV_FIELD(machine_electric_power_w)
+        HEV_FIELD(generator_electric_power_w)
+#undef HEV_FIELD
+        ;
+    py::class_<HybridForwardDetail>(m, "HybridForwardDetail", "Battery and machine results of a hybrid's forward run.")
+        .def_readonly("final_v_ct_v", &HybridForwardDetail::final_v_ct_v)
+        .def_readonly("final_battery_temperature_k", &HybridForwardDetail::final_battery_temperature_k)
+        .def_readonly("battery_chemical_j", &HybridForwardDetail::battery_chemical_j)
+        .def_readonly("battery_loss_j", &HybridForwardDetail::battery_loss_j)
+        .def_readonly("machine_electric_j", &HybridForwardDetail::machine_electric_j)
+        .def_readonly("generator_electric_j", &HybridForwardDetail::generator_electric_j)
+        .def_readonly("history", &HybridForwardDetail::history);
+    py::class_<ForwardComparison>(m, "ForwardComparison", "A forward run beside the kernel's for the same controls.")
+        .def_readonly("forward", &ForwardComparison::forward)
+        .def_readonly("detail", &ForwardComparison::detail)
+        .def_readonly("kernel", &ForwardComparison::kernel)
+        .def_property_readonly("controls", [](const ForwardComparison& c) { return array(c.controls); });
+    m.def("compare_forward", [](const ConventionalProblem& p) {
+        py::gil_scoped_release release;
+        return compare_forward(p);
+    }, py::arg("problem"));
+    const auto hybrid = [](const auto& p, const py::object& controls) {
+        const auto u = real_vector(controls, "controls");
+        const auto s = span_of(u);
+        py::gil_scoped_release release;
+        return compare_forward(p, s);
+    };
+    m.def("compare_forward", [hybrid](const ParallelProblem& p, const py::object& u) { return hybrid(p, u); },
+          py::arg("problem"), py::arg("controls"));
+    m.def("compare_forward", [hybrid](const SeriesProblem& p, const py::object& u) { return hybrid(p, u); },
+          py::arg("problem"), py::arg("controls"),
+          "The forward mode (virtual driver, CVODE) and the fast kernel over the problem's cycle: for a hybrid\n"
+          "with `controls` (the problem's genes; InputError for a wrong length or a non-finite value).");
 }
 
 /// In the child of a fork() (pthread_atfork): one thread from now on, see bindings::forked.
@@ -381,7 +424,7 @@ PYBIND11_MODULE(_core, m) {
         .def_property_readonly("distance_m", &Cycle::distance);
 
     py::class_<ConventionalCar>(m, "ConventionalCar", "Conventional car: engine, gearbox, final drive, body.")
-        .def_static("load", &ConventionalCar::load, py::arg("path"))
+        .def_static("load", &io::load_conventional_car, py::arg("path"))
         .def_readonly("name", &ConventionalCar::name)
         .def_readonly("engine", &ConventionalCar::engine)
         .def_readonly("stop_start", &ConventionalCar::stop_start)
@@ -479,6 +522,8 @@ PYBIND11_MODULE(_core, m) {
         .value("parallel", Architecture::parallel)
         .value("series", Architecture::series);
     m.def("architecture_of", py::overload_cast<const std::filesystem::path&>(&architecture_of), py::arg("vehicle_file"));
+    m.def("load_vehicle", &io::load_vehicle, py::arg("path"),
+          "The car a vehicle file describes (ConventionalCar, ParallelCar or SeriesCar), parsed once.");
 
     py::class_<Run>(m, "Run", "A vehicle over a cycle with its default strategy.")
         .def_readonly("vehicle", &Run::vehicle)
@@ -527,7 +572,7 @@ PYBIND11_MODULE(_core, m) {
         .def_readwrite("max_shift_w", &ParallelRule::max_shift_w);
 
     py::class_<ParallelCar>(m, "ParallelCar", "P2 parallel hybrid: engine, clutch, 30 kW machine, gearbox, battery.")
-        .def_static("load", &ParallelCar::load, py::arg("path"))
+        .def_static("load", &io::load_parallel_car, py::arg("path"))
         .def_property_readonly("name", [](const ParallelCar& c) { return c.drivetrain.name; })
         .def_property_readonly("engine", [](const ParallelCar& c) { return c.drivetrain.engine; })
         .def_readonly("soc_start", &ParallelCar::soc_start)
@@ -603,13 +648,13 @@ PYBIND11_MODULE(_core, m) {
         .def_readwrite("min_power_w", &SeriesRule::min_power_w)
         .def_readwrite("start_above_w", &SeriesRule::start_above_w);
     py::class_<SeriesCar>(m, "SeriesCar", "Series hybrid: EM1 traction, engine-generator EM2, battery.")
-        .def_static("load", &SeriesCar::load, py::arg("path"))
+        .def_static("load", &io::load_series_car, py::arg("path"))
         .def_readonly("name", &SeriesCar::name)
         .def_readonly("engine", &SeriesCar::engine)
         .def_readonly("generator", &SeriesCar::generator)
         .def_readonly("soc_start", &SeriesCar::soc_start)
         .def_readonly("plug_in", &SeriesCar::plug_in)
-        .def("oop_options", &SeriesCar::oop_options, py::arg("target"));
+        .def("oop_options", [](const SeriesCar& c, OopTarget t) { return oop_options(c, t); }, py::arg("target"));
     bind_problem<SeriesProblem>(m, "SeriesProblem",
                                 "Per-cycle demand of a series hybrid and its kernel: control vectors of ω_ICE [rad/s].")
         .def(py::init([](SeriesCar car, Cycle cycle, HybridOptions o, std::shared_ptr<OopCube> oop) {
@@ -641,12 +686,15 @@ PYBIND11_MODULE(_core, m) {
         .def_readonly("brake_energy_j", &ForwardResult::brake_energy_j)
         .def_readonly("max_speed_error_m_s", &ForwardResult::max_speed_error_m_s)
         .def_readonly("rms_speed_error_m_s", &ForwardResult::rms_speed_error_m_s)
+        .def_readonly("gearbox_loss_j", &ForwardResult::gearbox_loss_j)
         .def_readonly("internal_steps", &ForwardResult::internal_steps)
+        .def_readonly("rhs_evaluations", &ForwardResult::rhs_evaluations)
         .def_readonly("history", &ForwardResult::history);
     m.def(
         "simulate_forward", [](const ConventionalProblem& p) { return simulate_forward(p); }, py::arg("problem"),
         py::call_guard<py::gil_scoped_release>(),
         "Drives the conventional car of `problem` along its cycle with the virtual driver, integrated by CVODE.");
+    bind_hybrid_forward(m);
 
     using namespace optim;
     py::enum_<Selection>(m, "Selection").value("tournament", Selection::tournament)

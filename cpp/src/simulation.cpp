@@ -29,7 +29,7 @@ Run simulate_default(const std::filesystem::path& vehicle_file, const Cycle& cyc
     run.architecture = architecture_of(vehicle_file);
     switch (run.architecture) {
         case Architecture::conventional: {
-            const ConventionalProblem p(ConventionalCar::load(vehicle_file), cycle, options);
+            const ConventionalProblem p(io::load_conventional_car(vehicle_file), cycle, options);
             run.vehicle = p.car().name;
             run.result = with_history ? p.simulate(run.history) : p.evaluate();
             break;
@@ -37,7 +37,7 @@ Run simulate_default(const std::filesystem::path& vehicle_file, const Cycle& cyc
         case Architecture::parallel: {
             HybridOptions o;
             o.sim = options;
-            const ParallelProblem p(ParallelCar::load(vehicle_file), cycle, o);
+            const ParallelProblem p(io::load_parallel_car(vehicle_file), cycle, o);
             run.vehicle = p.car().drivetrain.name;
             run.result = with_history ? p.simulate_rule(ParallelRule{}, run.history) : p.result_rule(ParallelRule{});
             break;
@@ -45,7 +45,7 @@ Run simulate_default(const std::filesystem::path& vehicle_file, const Cycle& cyc
         case Architecture::series: {
             HybridOptions o;
             o.sim = options;
-            const SeriesProblem p(SeriesCar::load(vehicle_file), cycle, o);
+            const SeriesProblem p(io::load_series_car(vehicle_file), cycle, o);
             run.vehicle = p.car().name;
             run.result = with_history ? p.simulate_rule(SeriesRule{}, run.history) : p.result_rule(SeriesRule{});
             break;

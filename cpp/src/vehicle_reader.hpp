@@ -4,7 +4,7 @@
 #include <string>
 
 #include "hev/components/battery.hpp"
-#include "hev/powertrains/conventional.hpp"
+#include "hev/vehicle/cars.hpp"
 #include "json_reader.hpp"
 
 namespace hev::io {

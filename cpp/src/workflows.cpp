@@ -1,4 +1,5 @@
 // The benchmark-optimize and calibrate workflows, shared by hevsim and the Python module.
+#include "hev/io/vehicle.hpp"
 #include "hev/workflows.hpp"
 
 #include <algorithm>
@@ -13,9 +14,9 @@ AnyHybridProblem load_hybrid_problem(const std::filesystem::path& vehicle, const
                                      const HybridOptions& options, const std::string& what) {
     switch (architecture_of(vehicle)) {
         case Architecture::parallel:
-            return AnyHybridProblem(std::in_place_type<ParallelProblem>, ParallelCar::load(vehicle), cycle, options);
+            return AnyHybridProblem(std::in_place_type<ParallelProblem>, io::load_parallel_car(vehicle), cycle, options);
         case Architecture::series:
-            return AnyHybridProblem(std::in_place_type<SeriesProblem>, SeriesCar::load(vehicle), cycle, options);
+            return AnyHybridProblem(std::in_place_type<SeriesProblem>, io::load_series_car(vehicle), cycle, options);
         case Architecture::conventional: break;
     }
     throw InputError(vehicle.string(), "architecture", what + " needs a hybrid (parallel or series)");

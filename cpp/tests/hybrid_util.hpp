@@ -5,6 +5,7 @@
 #include <memory>
 #include <string>
 
+#include "hev/io/vehicle.hpp"
 #include "hev/cycle.hpp"
 #include "hev/data.hpp"
 #include "hev/powertrains/parallel.hpp"
@@ -17,7 +18,7 @@ inline Cycle nedc() { return Cycle::load(source("cycles/nedc.csv")); }
 
 inline ParallelCar parallel_car(const std::string& name = "parallel-ci") {
     data::set_root(source(""));
-    return ParallelCar::load(data::vehicle_path(name));
+    return io::load_parallel_car(data::vehicle_path(name));
 }
 
 /// A shipped series car, loaded once per suite.
@@ -25,7 +26,7 @@ inline const SeriesCar& series_car(const std::string& name = "series-ci") {
     static std::map<std::string, SeriesCar> cache;
     data::set_root(source(""));
     auto it = cache.find(name);
-    if (it == cache.end()) it = cache.emplace(name, SeriesCar::load(data::vehicle_path(name))).first;
+    if (it == cache.end()) it = cache.emplace(name, io::load_series_car(data::vehicle_path(name))).first;
     return it->second;
 }
 
@@ -33,7 +34,7 @@ inline const SeriesCar& series_car(const std::string& name = "series-ci") {
 inline std::shared_ptr<const OopCube> fuel_cube(const SeriesCar& c) {
     static std::map<std::string, std::shared_ptr<const OopCube>> cache;
     auto& p = cache[c.engine.name + "|" + c.generator.name];
-    if (!p) p = std::make_shared<const OopCube>(OopCube::generate(c.engine, c.generator, c.oop_options(OopTarget::fuel)));
+    if (!p) p = std::make_shared<const OopCube>(OopCube::generate(c.engine, c.generator, oop_options(c, OopTarget::fuel)));
     return p;
 }
 

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 
+#include "hev/io/vehicle.hpp"
 #include "hev/data.hpp"
 #include "hev/errors.hpp"
 #include "hev/powertrains/conventional.hpp"
@@ -17,7 +18,7 @@ using doctest::Approx;
 
 namespace {
 const ConventionalCar& test_car() {
-    static const ConventionalCar c = ConventionalCar::load(test::data("car_test.json"));
+    static const ConventionalCar c = io::load_conventional_car(test::data("car_test.json"));
     return c;
 }
 Cycle constant(double kmh, int samples, double grade_pct = 0) {
@@ -129,7 +130,7 @@ TEST_CASE("energy audit closes on every shipped cycle for every preset, cold and
     data::set_root(test::source(""));
     for (const auto& v : data::vehicle_presets()) {
         if (architecture_of(data::vehicle_path(v)) != Architecture::conventional) continue;
-        const auto car = ConventionalCar::load(data::vehicle_path(v));
+        const auto car = io::load_conventional_car(data::vehicle_path(v));
         for (const auto& c : data::cycle_presets()) {
             const auto cycle = Cycle::load(data::cycle_path(c));
             for (bool warm : {false, true}) {
@@ -151,9 +152,9 @@ TEST_CASE("Stop&Start saves fuel on NEDC") {
     data::set_root(test::source(""));
     const auto cycle = Cycle::load(data::cycle_path("nedc"));
     for (std::string v : {"conventional-ci", "conventional-si"}) {
-        const double base = ConventionalProblem(ConventionalCar::load(data::vehicle_path(v)), cycle).evaluate().totals.fuel_kg;
+        const double base = ConventionalProblem(io::load_conventional_car(data::vehicle_path(v)), cycle).evaluate().totals.fuel_kg;
         const double ss =
-            ConventionalProblem(ConventionalCar::load(data::vehicle_path(v + "-ss")), cycle).evaluate().totals.fuel_kg;
+            ConventionalProblem(io::load_conventional_car(data::vehicle_path(v + "-ss")), cycle).evaluate().totals.fuel_kg;
         CHECK(ss < base * 0.99);
     }
 }
@@ -163,7 +164,7 @@ TEST_CASE("the gear schedule never turns the engine beyond its limit within a st
     // is still below it (US06 at 139 s in first gear): the schedule takes the next gear up.
     data::set_root(test::source(""));
     for (const char* v : {"conventional-ci", "conventional-si"}) {
-        const auto car = ConventionalCar::load(data::vehicle_path(v));
+        const auto car = io::load_conventional_car(data::vehicle_path(v));
         for (const auto& c : data::cycle_presets()) {
             const Cycle cycle = Cycle::load(data::cycle_path(c));
             const ConventionalProblem p(car, cycle, SimOptions{});
@@ -175,7 +176,7 @@ TEST_CASE("the gear schedule never turns the engine beyond its limit within a st
             }
         }
     }
-    const auto ci = ConventionalCar::load(data::vehicle_path("conventional-ci"));
+    const auto ci = io::load_conventional_car(data::vehicle_path("conventional-ci"));
     const ConventionalProblem us06(ci, Cycle::load(data::cycle_path("us06")), SimOptions{});
     CHECK(us06.demand()[139].mode == EngineMode::drive);
     CHECK(us06.demand()[139].gear == 2);

@@ -2,6 +2,7 @@
 // cycles (SPEC §6.5) are reproducible, stay close to their reference and can be followed.
 #include <doctest/doctest.h>
 
+#include "hev/io/vehicle.hpp"
 #include "hev/cycle.hpp"
 #include "hev/errors.hpp"
 #include "hev/powertrains/conventional.hpp"
@@ -94,7 +95,7 @@ TEST_CASE("a gear the gearbox does not have is an error naming the cycle file, t
     CHECK_NOTHROW(check_gears(c, 7));
     CHECK_THROWS_WITH_AS(check_gears(c, 6), (p.string() + ": line 4, gear: names gear 7, the gearbox has 6 gears").c_str(),
                          InputError);
-    const auto car = ConventionalCar::load(test::source("maps/vehicles/conventional-ci.json"));
+    const auto car = io::load_conventional_car(test::source("maps/vehicles/conventional-ci.json"));
     CHECK_THROWS_WITH_AS(ConventionalProblem(car, c), doctest::Contains("the gearbox has 6 gears"), InputError);
 }
 

@@ -7,6 +7,7 @@
 #include <memory>
 #include <random>
 
+#include "hev/io/vehicle.hpp"
 #include "hev/data.hpp"
 #include "hev/errors.hpp"
 #include "hev/optim/dp.hpp"
@@ -22,14 +23,14 @@ ParallelProblem quasi_static(const std::string& cycle, int hold = 1) {
     HybridOptions o;
     o.quasi_static = true;
     o.hold_steps = hold;
-    return ParallelProblem(ParallelCar::load(data::vehicle_path("parallel-ci")), Cycle::load(data::cycle_path(cycle)), o);
+    return ParallelProblem(io::load_parallel_car(data::vehicle_path("parallel-ci")), Cycle::load(data::cycle_path(cycle)), o);
 }
 /// series-ci on NEDC, hot, quasi-static; one OOP cube for all (its generation is the costly part).
 SeriesProblem series_quasi_static(bool qs = true, int hold = 1) {
     data::set_root(test::source(""));
-    static const SeriesCar car = SeriesCar::load(data::vehicle_path("series-ci"));
+    static const SeriesCar car = io::load_series_car(data::vehicle_path("series-ci"));
     static const auto cube =
-        std::make_shared<const OopCube>(OopCube::generate(car.engine, car.generator, car.oop_options(OopTarget::fuel)));
+        std::make_shared<const OopCube>(OopCube::generate(car.engine, car.generator, oop_options(car, OopTarget::fuel)));
     HybridOptions o;
     o.sim.hot_start = true;
     o.quasi_static = qs;
@@ -76,7 +77,7 @@ TEST_CASE("refining the SOC grid from 501 to 1001 points moves the fuel by < 0.2
 
 TEST_CASE("DP refuses problems it cannot solve") {
     data::set_root(test::source(""));
-    const ParallelProblem full(ParallelCar::load(data::vehicle_path("parallel-ci")), Cycle::load(data::cycle_path("nedc")));
+    const ParallelProblem full(io::load_parallel_car(data::vehicle_path("parallel-ci")), Cycle::load(data::cycle_path("nedc")));
     CHECK_THROWS_WITH_AS(optim::solve_dp(full), doctest::Contains("quasi_static"), InputError);
     CHECK_THROWS_WITH_AS(optim::solve_dp(quasi_static("nedc", 3)), doctest::Contains("hold_steps"), InputError);
     optim::DpSettings s;
@@ -183,7 +184,7 @@ TEST_CASE("DP refuses thread counts beyond the cap and grids beyond its limits")
     HybridOptions o;
     o.quasi_static = true;
     data::set_root(test::source(""));
-    const ParallelProblem p(ParallelCar::load(data::vehicle_path("parallel-ci")),
+    const ParallelProblem p(io::load_parallel_car(data::vehicle_path("parallel-ci")),
                             Cycle::from_speeds("short", 1.0, {0.0, 5.0, 10.0, 10.0, 0.0}), o);
     optim::DpSettings s;
     s.soc_points = 11;

@@ -6,6 +6,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "hev/io/vehicle.hpp"
 #include "hev/forward/cvode.hpp"
 #include "hev/forward/driver.hpp"
 #include "hev/powertrains/conventional.hpp"
@@ -17,7 +18,7 @@ using doctest::Approx;
 
 namespace {
 ConventionalCar preset(const std::string& name) {
-    return ConventionalCar::load(test::source("maps/vehicles/" + name + ".json"));
+    return io::load_conventional_car(test::source("maps/vehicles/" + name + ".json"));
 }
 Cycle constant(double kmh, int samples) {
     return Cycle::from_speeds("constant", 1.0, std::vector<double>(static_cast<std::size_t>(samples), kmh / 3.6));

@@ -6,6 +6,7 @@
 #include <iterator>
 #include <nlohmann/json.hpp>
 
+#include "hev/io/vehicle.hpp"
 #include "hev/components/battery.hpp"
 #include "hev/components/engine.hpp"
 #include "hev/components/gearbox.hpp"
@@ -95,7 +96,7 @@ TEST_CASE("machine, cell and gearbox files") {
 }
 
 TEST_CASE("vehicle file: missing component file and bad values") {
-    const auto car = [](const std::filesystem::path& p) { return ConventionalCar::load(p); };
+    const auto car = [](const std::filesystem::path& p) { return io::load_conventional_car(p); };
     // Component paths are relative to the vehicle file: make them absolute for the mutated copy.
     auto absolute = [](json& j) {
         for (const char* k : {"engine", "gearbox", "wheel"}) j[k] = test::data(j[k].get<std::string>()).string();
@@ -172,7 +173,7 @@ TEST_CASE("machine torque axis without 0 is refused") {
 }
 
 TEST_CASE("vehicle file: every value at 1e308 or 1e-308 that crashed a run is an InputError") {
-    const auto car = [](const std::filesystem::path& p) { return ConventionalCar::load(p); };
+    const auto car = [](const std::filesystem::path& p) { return io::load_conventional_car(p); };
     auto absolute = [](json& j) {
         for (const char* k : {"engine", "gearbox", "wheel"}) j[k] = test::data(j[k].get<std::string>()).string();
     };
@@ -202,7 +203,7 @@ TEST_CASE("a hybrid vehicle file with stop_start is refused (the key would be ig
         j["battery"]["cell"] = (preset.parent_path() / j["battery"]["cell"].get<std::string>()).string();
         j["stop_start"] = true;
     });
-    CHECK_THROWS_WITH_AS(ParallelCar::load(p), doctest::Contains((p.string() + ": stop_start: is for conventional cars only").c_str()),
+    CHECK_THROWS_WITH_AS(io::load_parallel_car(p), doctest::Contains((p.string() + ": stop_start: is for conventional cars only").c_str()),
                          InputError);
 }
 

@@ -6,6 +6,7 @@
 #include <limits>
 #include <random>
 
+#include "hev/io/vehicle.hpp"
 #include "hev/data.hpp"
 #include "hev/errors.hpp"
 #include "hev/powertrains/parallel.hpp"
@@ -18,7 +19,7 @@ using doctest::Approx;
 namespace {
 ParallelCar car(const std::string& name = "parallel-ci") {
     data::set_root(test::source(""));
-    return ParallelCar::load(data::vehicle_path(name));
+    return io::load_parallel_car(data::vehicle_path(name));
 }
 Cycle nedc() { return Cycle::load(test::source("cycles/nedc.csv")); }
 Cycle constant(double kmh, int samples) {
@@ -218,7 +219,7 @@ TEST_CASE("the default rule is charge-sustaining on NEDC and beats the conventio
         CHECK(std::abs(ev.final_soc - p.soc_start()) < 0.01);
         CHECK(ev.not_supplied_share == 0.0);
         const auto conv =
-            ConventionalProblem(ConventionalCar::load(data::vehicle_path("conventional-" + name.substr(9))), nedc())
+            ConventionalProblem(io::load_conventional_car(data::vehicle_path("conventional-" + name.substr(9))), nedc())
                 .evaluate();
         CHECK(ev.fuel_kg < 0.95 * conv.totals.fuel_kg);
     }
@@ -231,7 +232,7 @@ TEST_CASE("a plug-in flag on a small battery is rejected") {
         j["battery"]["cell"] = test::source("maps/cell_liion_4p5ah.json").string();
         j["plug_in"] = true;
     });
-    CHECK_THROWS_WITH_AS(ParallelCar::load(p), doctest::Contains("plug_in: needs a battery of at least 3 kWh"),
+    CHECK_THROWS_WITH_AS(io::load_parallel_car(p), doctest::Contains("plug_in: needs a battery of at least 3 kWh"),
                          InputError);
 }
 

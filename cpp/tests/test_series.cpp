@@ -8,6 +8,7 @@
 #include <memory>
 #include <random>
 
+#include "hev/io/vehicle.hpp"
 #include "hev/data.hpp"
 #include "hev/errors.hpp"
 #include "hev/powertrains/series.hpp"
@@ -424,20 +425,20 @@ TEST_CASE("bad input: wrong length, NaN, no generator, small plug-in battery, fo
     CHECK_THROWS_AS(p.evaluate_batch(u, two, 1), InputError);
 
     const auto no_gen = mutated("series-ci", "s_nogen.json", [](json& j) { j.erase("generator"); });
-    CHECK_THROWS_WITH_AS(SeriesCar::load(no_gen), doctest::Contains((no_gen.string() + ": generator: is required").c_str()),
+    CHECK_THROWS_WITH_AS(io::load_series_car(no_gen), doctest::Contains((no_gen.string() + ": generator: is required").c_str()),
                          InputError);
     const auto small = mutated("series-ci", "s_small.json", [](json& j) {
         j["plug_in"] = true;
         j["soc_start"] = 0.75;
     });
-    CHECK_THROWS_WITH_AS(SeriesCar::load(small), doctest::Contains((small.string() + ": plug_in: needs a battery of at least 3 kWh").c_str()),
+    CHECK_THROWS_WITH_AS(io::load_series_car(small), doctest::Contains((small.string() + ": plug_in: needs a battery of at least 3 kWh").c_str()),
                          InputError);
     const auto arch = mutated("series-ci", "s_arch.json", [](json& j) { j["architecture"] = "parallel"; });
-    CHECK_THROWS_WITH_AS(SeriesCar::load(arch), doctest::Contains("architecture"), InputError);
+    CHECK_THROWS_WITH_AS(io::load_series_car(arch), doctest::Contains("architecture"), InputError);
     const auto blend = mutated("series-ci", "s_blend.json", [](json& j) { j["oop_blend_speed_rpm"] = 700; });
-    CHECK_THROWS_WITH_AS(SeriesCar::load(blend), doctest::Contains("oop_blend_speed_rpm"), InputError);
+    CHECK_THROWS_WITH_AS(io::load_series_car(blend), doctest::Contains("oop_blend_speed_rpm"), InputError);
     const auto gearbox = mutated("series-ci", "s_gb.json", [](json& j) { j["gearbox"] = "../gearbox_6mt.json"; });
-    CHECK_THROWS_WITH_AS(SeriesCar::load(gearbox), doctest::Contains("gearbox: unknown key"), InputError);
+    CHECK_THROWS_WITH_AS(io::load_series_car(gearbox), doctest::Contains("gearbox: unknown key"), InputError);
     // A cube of the SI pair does not fit the CI car.
     CHECK_THROWS_WITH_AS(SeriesProblem(car("series-ci"), constant(30, 11), hot(), cube(car("series-si"))),
                          doctest::Contains("oop: cube"), InputError);
@@ -445,7 +446,7 @@ TEST_CASE("bad input: wrong length, NaN, no generator, small plug-in battery, fo
 
 TEST_CASE("a cube on a speed grid the maps do not share: resampled, and the audit still closes") {
     const auto& c = car("series-ci");
-    OopOptions o = c.oop_options(OopTarget::fuel);
+    OopOptions o = oop_options(c, OopTarget::fuel);
     o.speed_step = units::rpm_to_rad_s(70);  // 850 rpm + k·(about 70 rpm): the maps' 50 rpm nodes miss it
     o.acceleration_points = 3;
     o.temperature_points = 2;

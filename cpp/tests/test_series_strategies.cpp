@@ -8,6 +8,7 @@
 #include <map>
 #include <memory>
 
+#include "hev/io/vehicle.hpp"
 #include "hev/data.hpp"
 #include "hev/errors.hpp"
 #include "hev/strategies/candidates.hpp"
@@ -233,7 +234,7 @@ TEST_CASE("every strategy closes the energy audit on NEDC, hot and cold, and sus
 
 TEST_CASE("parameters steer one architecture: the other is refused, and files keep it") {
     data::set_root(test::source(""));
-    const ParallelProblem par(ParallelCar::load(data::vehicle_path("parallel-ci")), nedc(), options(true, true));
+    const ParallelProblem par(io::load_parallel_car(data::vehicle_path("parallel-ci")), nedc(), options(true, true));
     const auto& ser = hot_nedc();
     for (const auto kind : kAll) {
         const auto sp = StrategyParams::defaults(kind, ser);

@@ -12,13 +12,7 @@ from . import _core
 def load_vehicle(name_or_path: str | PathLike):
     """A vehicle preset (see :func:`hevcpp.vehicle_presets`) or a vehicle JSON file, as the
     object of its architecture (:class:`ConventionalCar`, :class:`ParallelCar` or :class:`SeriesCar`)."""
-    path = _core.vehicle_path(str(name_or_path))
-    arch = _core.architecture_of(path)
-    if arch == _core.Architecture.parallel:
-        return _core.ParallelCar.load(path)
-    if arch == _core.Architecture.series:
-        return _core.SeriesCar.load(path)
-    return _core.ConventionalCar.load(path)
+    return _core.load_vehicle(_core.vehicle_path(str(name_or_path)))
 
 
 def load_cycle(name_or_path: str | PathLike | np.ndarray, dt: float = 1.0) -> _core.Cycle:

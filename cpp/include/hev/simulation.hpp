@@ -6,11 +6,11 @@
 #include <string>
 
 #include "hev/cycle.hpp"
+#include "hev/io/vehicle.hpp"
 #include "hev/kernel.hpp"
 
 namespace hev {
 
-enum class Architecture { conventional, parallel, series };
 std::string to_string(Architecture a);
 /// Reads only the `architecture` key of a vehicle file (InputError when missing or unknown).
 Architecture architecture_of(const std::filesystem::path& vehicle_file);

@@ -1,5 +1,6 @@
 // The commands of hevsim: each loads what its flags name, runs the core, and reports on stdout
 // (text, or JSON from json_out.hpp with --json); progress goes to stderr.
+#include "hev/io/vehicle.hpp"
 #include "commands.hpp"
 
 #include <algorithm>
@@ -128,12 +129,10 @@ namespace {
 
 /// The engine of any vehicle file.
 hev::Engine engine_of(const std::filesystem::path& vehicle) {
-    switch (hev::architecture_of(vehicle)) {
-        case hev::Architecture::parallel: return hev::ParallelCar::load(vehicle).drivetrain.engine;
-        case hev::Architecture::series: return hev::SeriesCar::load(vehicle).engine;
-        case hev::Architecture::conventional: break;
-    }
-    return hev::ConventionalCar::load(vehicle).engine;
+    const auto car = hev::io::load_vehicle(vehicle);
+    if (const auto* p = std::get_if<hev::ParallelCar>(&car)) return p->drivetrain.engine;
+    if (const auto* s = std::get_if<hev::SeriesCar>(&car)) return s->engine;
+    return std::get<hev::ConventionalCar>(car).engine;
 }
 
 /// False when the engine file has no NOx table (the loader keeps zeros there): the car's NOx is

@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 
-#include "../vehicle_reader.hpp"
 #include "driveline.hpp"
 #include "hev/errors.hpp"
 #include "hev/units.hpp"
@@ -15,15 +14,6 @@ namespace {
 double co2_per_litre(FuelType f) { return f == FuelType::diesel ? 2640.0 : 2340.0; }  // SPEC §7 [g/l]
 
 }  // namespace
-
-ConventionalCar ConventionalCar::load(const std::filesystem::path& path) {
-    auto r = io::JsonReader::open(path);
-    r.expect_format("hevcpp-vehicle", 1);
-    r.choice("architecture", {"conventional"});
-    auto c = io::read_drivetrain(r, path);
-    r.finish();
-    return c;
-}
 
 ConventionalProblem::ConventionalProblem(ConventionalCar car, Cycle cycle, SimOptions options)
     : car_(std::move(car)), cycle_(std::move(cycle)), options_(options) {

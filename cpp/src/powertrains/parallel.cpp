@@ -3,29 +3,10 @@
 #include <algorithm>
 #include <cmath>
 
-#include "../vehicle_reader.hpp"
 #include "driveline.hpp"
 #include "hev/errors.hpp"
 
 namespace hev {
-
-ParallelCar ParallelCar::load(const std::filesystem::path& path) {
-    auto r = io::JsonReader::open(path);
-    r.expect_format("hevcpp-vehicle", 1);
-    r.choice("architecture", {"parallel"});
-    // The hybrid's own rule stops the engine at standstill: the key would be ignored.
-    if (r.has("stop_start"))
-        r.fail("stop_start", "is for conventional cars only (a hybrid's engine is off at standstill anyway); remove it");
-    ParallelCar c;
-    c.drivetrain = io::read_drivetrain(r, path);
-    c.machine = io::load_component<Machine>(r, "machine");
-    c.battery = io::read_battery(r);
-    c.plug_in = io::read_plug_in(r, c.battery);
-    c.soc_start = io::read_soc_start(r, c.battery);
-    c.regen_share = r.in_range("regenerative_braking_share", io::vehicle_range::regenerative_braking_share);
-    r.finish();
-    return c;
-}
 
 namespace {
 

@@ -4,7 +4,6 @@
 #include <cmath>
 #include <limits>
 
-#include "../vehicle_reader.hpp"
 #include "driveline.hpp"
 #include "hev/errors.hpp"
 #include "hev/units.hpp"
@@ -77,51 +76,10 @@ GeneratorInverse::GeneratorInverse(const Table2D& efficiency) {
 
 }  // namespace detail
 
-SeriesCar SeriesCar::load(const std::filesystem::path& path) {
-    auto r = io::JsonReader::open(path);
-    r.expect_format("hevcpp-vehicle", 1);
-    r.choice("architecture", {"series"});
-    // The hybrid's own rule stops the engine at standstill: the key would be ignored.
-    if (r.has("stop_start"))
-        r.fail("stop_start", "is for conventional cars only (a hybrid's engine is off at standstill anyway); remove it");
-    namespace range = io::vehicle_range;
-    SeriesCar c;
-    c.name = r.has("name") ? r.text("name") : path.stem().string();
-    io::read_body(r, c.body);
-    c.engine = io::load_component<Engine>(r, "engine");
-    c.wheel = io::load_component<Wheel>(r, "wheel");
-    c.wheel_count = r.integer_in("wheel_count", 1, range::max_wheels);
-    c.final_drive_ratio = r.in_range("final_drive_ratio", range::final_drive_ratio);
-    c.final_drive_efficiency = r.in_range("final_drive_efficiency", range::final_drive_efficiency);
-    c.auxiliary_power = r.in_range("auxiliary_power_w", range::auxiliary_power_w);
-    c.traction = io::load_component<Machine>(r, "traction_machine");
-    c.generator = io::load_component<Machine>(r, "generator");
-    c.battery = io::read_battery(r);
-    c.plug_in = io::read_plug_in(r, c.battery);
-    c.soc_start = io::read_soc_start(r, c.battery);
-    c.regen_share = r.in_range("regenerative_braking_share", range::regenerative_braking_share);
-    auto blend = [&](const std::string& key) -> std::optional<double> {
-        if (!r.has(key)) return std::nullopt;
-        const double w = units::rpm_to_rad_s(r.in_range(key, range::engine_speed_rpm));
-        if (!(w > c.engine.idle_speed) || w > std::min(c.engine.max_speed(), c.generator.max_speed()))
-            r.fail(key, "must lie above the engine's idle speed and within the engine's and the generator's speed range");
-        return w;
-    };
-    c.oop_blend_speed = blend("oop_blend_speed_rpm");
-    c.oop_nox_blend_speed = blend("oop_nox_blend_speed_rpm");
-    r.finish();
-    // The wheels and EM1 (through the reduction) always turn with the car: lumped into M_eq.
-    const double radius = c.wheel.dynamic_radius;
-    c.body.wheel_inertia_mass = (c.wheel_count * c.wheel.inertia +
-                                 c.traction.inertia * c.final_drive_ratio * c.final_drive_ratio) /
-                                (radius * radius);
-    return c;
-}
-
-OopOptions SeriesCar::oop_options(OopTarget target) const {
+OopOptions oop_options(const SeriesCar& car, OopTarget target) {
     OopOptions o;
     o.target = target;
-    o.blend_speed = target == OopTarget::fuel ? oop_blend_speed : oop_nox_blend_speed;
+    o.blend_speed = target == OopTarget::fuel ? car.oop_blend_speed : car.oop_nox_blend_speed;
     return o;
 }
 
@@ -223,7 +181,7 @@ SeriesProblem::SeriesProblem(SeriesCar car, Cycle cycle, HybridOptions options, 
     if (!oop_) {
         const auto& obj = options_.objective;
         const OopTarget target = obj.nox_weight > 0 && obj.fuel_weight == 0 ? OopTarget::nox : OopTarget::fuel;
-        oop_ = std::make_shared<const OopCube>(OopCube::generate(e, car_.generator, car_.oop_options(target)));
+        oop_ = std::make_shared<const OopCube>(OopCube::generate(e, car_.generator, oop_options(car_, target)));
     } else {
         const double inertia = e.inertia + car_.generator.inertia;
         if (std::abs(oop_->inertia() - inertia) > 1e-12 * std::max(1.0, inertia) ||

@@ -27,34 +27,9 @@
 #include "hev/components/vehicle.hpp"
 #include "hev/cycle.hpp"
 #include "hev/kernel.hpp"
+#include "hev/vehicle/cars.hpp"
 
 namespace hev {
-
-struct ShiftSchedule {
-    double min_engine_speed = 0;     ///< [rad/s]
-    double max_load_fraction = 0.9;
-};
-
-struct ConventionalCar {
-    /// Reads an `hevcpp-vehicle` file with architecture "conventional" and its component files.
-    static ConventionalCar load(const std::filesystem::path& path);
-
-    std::string name;
-    Body body;
-    Wheel wheel;
-    int wheel_count = 4;
-    Engine engine;
-    Gearbox gearbox;
-    double final_drive_ratio = 1, final_drive_efficiency = 1;
-    double auxiliary_power = 0;      ///< [W] on the running engine
-    bool stop_start = false;
-    ShiftSchedule shift;
-    double clutch_engage_speed = 0;  ///< [rad/s]
-    double fuel_cutoff_min_speed = 0;///< [rad/s]
-
-    /// Overall ratio from wheel to engine in gear g (from 0).
-    double overall_ratio(int g) const { return gearbox.ratios[static_cast<std::size_t>(g)] * final_drive_ratio; }
-};
 
 /// The per-cycle demand of a conventional car and its fast kernel.
 class ConventionalProblem {

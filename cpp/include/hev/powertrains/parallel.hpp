@@ -27,18 +27,6 @@
 
 namespace hev {
 
-struct ParallelCar {
-    /// Reads an `hevcpp-vehicle` file with architecture "parallel".
-    static ParallelCar load(const std::filesystem::path& path);
-
-    ConventionalCar drivetrain;     ///< body, engine, gearbox, final drive, shift schedule, launch
-    Machine machine;
-    Battery battery{Cell{}, PackLayout{}};
-    double soc_start = 0.6;
-    bool plug_in = false;
-    double regen_share = 0.9;
-};
-
 /// The default rule-based strategy: regenerate, drive electrically below a power threshold,
 /// otherwise engine with a load shift proportional to the SOC error (charge sustaining).
 struct ParallelRule {

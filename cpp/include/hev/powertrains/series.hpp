@@ -88,6 +88,7 @@
 #include "hev/cycle.hpp"
 #include "hev/powertrains/hybrid.hpp"
 #include "hev/powertrains/oop.hpp"
+#include "hev/vehicle/cars.hpp"
 
 namespace hev {
 
@@ -114,29 +115,8 @@ private:
 };
 }  // namespace detail
 
-struct SeriesCar {
-    /// Reads an `hevcpp-vehicle` file with architecture "series".
-    static SeriesCar load(const std::filesystem::path& path);
-
-    std::string name;
-    Body body;                       ///< M_eq includes the wheels and EM1 (I_EM1·r_fd²/R²)
-    Wheel wheel;
-    int wheel_count = 4;
-    Engine engine;
-    Machine traction;                ///< EM1
-    Machine generator;               ///< EM2, on the engine shaft
-    double final_drive_ratio = 1, final_drive_efficiency = 1;
-    double auxiliary_power = 0;      ///< [W], electric, on the DC bus
-    Battery battery{Cell{}, PackLayout{}};
-    double soc_start = 0.6;
-    bool plug_in = false;
-    double regen_share = 0.9;
-    std::optional<double> oop_blend_speed;      ///< ω_b for the fuel target [rad/s]; default by fuel type
-    std::optional<double> oop_nox_blend_speed;  ///< ω_b for the NOx target [rad/s]; default by fuel type
-
-    /// OOP options for `target` with this car's blend speed.
-    OopOptions oop_options(OopTarget target) const;
-};
+/// OOP options for `target` with the car's blend speed.
+OopOptions oop_options(const SeriesCar& car, OopTarget target);
 
 /// The default rule-based strategy (charge sustaining). The SOC reference is lowered by the
 /// kinetic energy braking is expected to return (Eq. 3.28):
