@@ -149,4 +149,21 @@ ForwardResult simulate_forward(const ParallelProblem& problem, std::span<const d
 ForwardResult simulate_forward(const SeriesProblem& problem, std::span<const double> controls,
                                const ForwardOptions& options = {}, HybridForwardDetail* detail = nullptr);
 
+/// A forward run beside the fast kernel's run of the same car, cycle and controls: the check of
+/// SPEC §4 that Python (`hevcpp.simulate_forward`) and `hevsim run --forward` report.
+struct ForwardComparison {
+    ForwardResult forward;
+    HybridForwardDetail detail;    ///< battery and machines; empty for the conventional car
+    Result kernel;                 ///< the kernel's totals and audit for the same controls
+    std::vector<double> controls;  ///< the genes both ran; empty for the conventional car
+};
+
+/// The conventional car: its kernel follows the same driving rules (gears, modes).
+ForwardComparison compare_forward(const ConventionalProblem& problem, const ForwardOptions& options = {});
+/// A hybrid for `controls` (the problem's genes); the errors of simulate_forward.
+ForwardComparison compare_forward(const ParallelProblem& problem, std::span<const double> controls,
+                                  const ForwardOptions& options = {});
+ForwardComparison compare_forward(const SeriesProblem& problem, std::span<const double> controls,
+                                  const ForwardOptions& options = {});
+
 }  // namespace hev
