@@ -13,6 +13,7 @@ add_library(hevcore STATIC
   src/components/vehicle.cpp
   src/vehicle_reader.cpp
   src/io/vehicle.cpp
+  src/io/component_cache.cpp
   src/powertrains/driveline.cpp
   src/powertrains/conventional.cpp
   src/powertrains/hybrid.cpp

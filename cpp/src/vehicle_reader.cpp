@@ -64,7 +64,7 @@ Battery read_battery(const JsonReader& r) {
     if (!(2 * l.soc_derating_band < l.soc_max - l.soc_min))
         b.fail("soc_derating_band", "must fit twice inside the SOC window soc_max - soc_min");
     b.finish();
-    return Battery(Cell::load(cell_path), l);
+    return Battery(load_cached<Cell>(cell_path), l);
 }
 
 double read_soc_start(const JsonReader& r, const Battery& battery) {

@@ -5,16 +5,18 @@
 
 #include "hev/components/battery.hpp"
 #include "hev/vehicle/cars.hpp"
+#include "io/component_cache.hpp"
 #include "json_reader.hpp"
 
 namespace hev::io {
 
-/// Loads the component file named by `key`, a path relative to the vehicle file.
+/// Loads the component file named by `key`, a path relative to the vehicle file (parsed once
+/// while its bytes stay the same: io/component_cache.hpp).
 template <class Component>
 Component load_component(const JsonReader& r, const std::string& key) {
     const auto p = r.path(key);
     if (!path_exists(p)) r.fail(key, "refers to a file that does not exist: " + p.string());
-    return Component::load(p);
+    return load_cached<Component>(p);
 }
 
 /// The physical ranges of the vehicle file's keys that every architecture shares
