@@ -612,6 +612,13 @@ PYBIND11_MODULE(_core, m) {
             py::gil_scoped_release release;
             return std::make_shared<OopCube>(OopCube::generate(e, g, o));
         }, py::arg("engine"), py::arg("generator"), py::arg("options") = OopOptions{})
+        .def_static("cached", [](const Engine& e, const Machine& g, const OopOptions& o) {
+            bindings::serial_if_forked();
+            py::gil_scoped_release release;
+            // Read-only from Python: no method changes a cube, so the shared one is safe to hand out.
+            return std::const_pointer_cast<OopCube>(OopCube::cached(e, g, o));
+        }, py::arg("engine"), py::arg("generator"), py::arg("options") = OopOptions{},
+           "generate(), shared: equal engine, generator and options (by content) give the same cube.")
         .def("engine_power", &OopCube::engine_power, py::arg("speed"), py::arg("acceleration"), py::arg("temperature"))
         .def("electric_power", &OopCube::electric_power, py::arg("speed"), py::arg("acceleration"), py::arg("temperature"))
         .def("torque", &OopCube::torque, py::arg("speed"), py::arg("acceleration"), py::arg("temperature"))

@@ -4,7 +4,10 @@
 
 #include <chrono>
 #include <cmath>
+#include <memory>
 #include <string>
+#include <thread>
+#include <vector>
 
 #include "hev/errors.hpp"
 #include "hev/powertrains/oop.hpp"
@@ -354,4 +357,64 @@ TEST_CASE("bad options throw InputError naming the option") {
     o.nox_heating_value = 0;
     check_throws(o, "nox_heating_value");
     CHECK_THROWS_AS((void)oop_variant(static_cast<OopVariant>(6)), InputError);
+}
+
+TEST_CASE("cached: equal content gives the one cube, whatever the objects' addresses") {
+    OopOptions coarse;
+    coarse.speed_step = rpm_to_rad_s(200);
+    const auto a = OopCube::cached(test_engine(), test_generator(), coarse);
+    const Engine engine_copy = test_engine();
+    const Machine generator_copy = test_generator();
+    CHECK(OopCube::cached(engine_copy, generator_copy, coarse) == a);
+    const auto generated = OopCube::generate(test_engine(), test_generator(), coarse);
+    REQUIRE(a->line().size() == generated.line().size());
+    for (std::size_t i = 0; i < generated.line().size(); ++i) CHECK(a->line()[i].torque == generated.line()[i].torque);
+}
+
+TEST_CASE("cached: an engine, generator or option that differs in one value gives another cube") {
+    OopOptions coarse;
+    coarse.speed_step = rpm_to_rad_s(200);
+    const auto base = OopCube::cached(test_engine(), test_generator(), coarse);
+    Engine heavier = test_engine();
+    heavier.inertia += 0.01;
+    const auto other_engine = OopCube::cached(heavier, test_generator(), coarse);
+    CHECK(other_engine != base);
+    CHECK(other_engine->inertia() == doctest::Approx(base->inertia() + 0.01));
+    Machine generator = test_generator();
+    generator.inertia += 0.01;
+    CHECK(OopCube::cached(test_engine(), generator, coarse) != base);
+    OopOptions nox = coarse;
+    nox.target = OopTarget::nox;
+    CHECK(OopCube::cached(test_engine(), test_generator(), nox) != base);
+    CHECK(OopCube::cached(test_engine(), test_generator(), coarse) == base);
+}
+
+TEST_CASE("cached: bad options throw every time, and threads asking at once share one cube") {
+    OopOptions bad;
+    bad.speed_step = 0;
+    for (int i = 0; i < 2; ++i) CHECK_THROWS_AS((void)OopCube::cached(test_engine(), test_generator(), bad), InputError);
+    OopOptions o;
+    o.speed_step = rpm_to_rad_s(250);
+    std::vector<std::shared_ptr<const OopCube>> got(4);
+    std::vector<std::thread> threads;
+    for (auto& g : got) threads.emplace_back([&g, &o] { g = OopCube::cached(test_engine(), test_generator(), o); });
+    for (auto& t : threads) t.join();
+    for (const auto& g : got) CHECK(g == got.front());
+}
+
+TEST_CASE("cached: at most cache_capacity cubes, the least recently used dropped first") {
+    auto options = [](std::size_t i) {
+        OopOptions o;
+        o.speed_step = rpm_to_rad_s(400);
+        o.torque_step = 1.0 + 0.01 * static_cast<double>(i);  // one distinct cube per i
+        return o;
+    };
+    const auto first = OopCube::cached(test_engine(), test_generator(), options(0));
+    const auto second = OopCube::cached(test_engine(), test_generator(), options(1));
+    for (std::size_t i = 2; i <= OopCube::cache_capacity; ++i) {
+        (void)OopCube::cached(test_engine(), test_generator(), options(i));
+        (void)OopCube::cached(test_engine(), test_generator(), options(0));  // keeps the first in use
+    }
+    CHECK(OopCube::cached(test_engine(), test_generator(), options(0)) == first);
+    CHECK(OopCube::cached(test_engine(), test_generator(), options(1)) != second);
 }

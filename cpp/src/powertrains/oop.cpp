@@ -1,8 +1,12 @@
 #include "hev/powertrains/oop.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstdint>
+#include <future>
 #include <limits>
+#include <mutex>
 #include <string>
 
 #include "hev/errors.hpp"
@@ -132,7 +136,102 @@ OopOptions resolve(const Engine& e, const Machine& g, OopOptions o) {
     return o;
 }
 
+/// Every value generate() reads, as exact bit patterns with the lengths between them: equal keys
+/// give equal cubes. (Names only reach error messages, which are never cached; the engine's
+/// interleaved fuel_nox maps are a copy of fuel and nox that generate does not read.)
+class CubeKey {
+public:
+    CubeKey(const Engine& e, const Machine& g, const OopOptions& o) {
+        add(static_cast<int>(e.fuel_type)), add(e.lhv_j_per_kg), add(e.density_kg_per_m3), add(e.displacement_m3);
+        add(e.idle_speed), add(e.inertia), add(e.fuel), add(e.nox), add(e.full_load), add(e.motoring);
+        const auto& w = e.warmup;
+        add(w.thermal_capacity_j_per_k), add(w.heat_fraction), add(w.heat_loss_w_per_k), add(w.warm_temperature_k);
+        add(w.cold_temperature_k), add(w.cold_friction_exponent), add(w.cold_friction_torque);
+        add(g.inertia), add(g.efficiency), add(g.max_motoring_torque), add(g.max_generating_torque);
+        add(static_cast<int>(o.target)), add(o.system), add(o.warmup), add(o.transient), add(o.linear_transition);
+        add(o.blend_speed), add(o.min_speed), add(o.max_speed), add(o.speed_step), add(o.max_acceleration);
+        add(o.acceleration_points), add(o.cold_temperature), add(o.temperature_points), add(o.min_torque);
+        add(o.torque_step), add(o.nox_heating_value);
+        for (const auto x : words_) hash_ = (hash_ ^ x) * 0x100000001b3ULL;  // FNV-1a over words
+    }
+    bool operator==(const CubeKey& other) const { return hash_ == other.hash_ && words_ == other.words_; }
+
+private:
+    void add(double x) { words_.push_back(std::bit_cast<std::uint64_t>(x)); }
+    void add(int x) { words_.push_back(static_cast<std::uint64_t>(static_cast<std::int64_t>(x))); }
+    void add(bool x) { words_.push_back(x ? 1 : 0); }
+    void add(const std::optional<double>& x) { add(x.has_value()), add(x.value_or(0.0)); }
+    void add(const std::vector<double>& v) {
+        words_.push_back(v.size());
+        for (const double x : v) add(x);
+    }
+    void add(const Table1D& t) { add(t.axis().points()), add(t.values()); }
+    void add(const Table2D& t) { add(t.x().points()), add(t.y().points()), add(t.values()); }
+
+    std::vector<std::uint64_t> words_;
+    std::uint64_t hash_ = 0xcbf29ce484222325ULL;
+};
+
+/// The cubes of OopCube::cached; an entry is in the cache from the moment its generation starts,
+/// so that a second caller waits for that cube instead of generating its own.
+class CubeCache {
+public:
+    using Cube = std::shared_ptr<const OopCube>;
+
+    Cube get(const Engine& e, const Machine& g, const OopOptions& o) {
+        CubeKey key(e, g, o);
+        std::promise<Cube> promise;
+        std::shared_future<Cube> cube;
+        std::uint64_t id = 0;
+        {
+            const std::lock_guard lock(mutex_);
+            auto it = std::find_if(entries_.begin(), entries_.end(), [&](const Entry& x) { return x.key == key; });
+            if (it != entries_.end()) {
+                it->last_use = ++clock_;
+                cube = it->cube;
+            } else {
+                if (entries_.size() >= OopCube::cache_capacity) evict_oldest();
+                id = ++clock_;
+                cube = promise.get_future().share();
+                entries_.push_back({std::move(key), cube, id, id});
+            }
+        }
+        if (id != 0) {  // this call generates
+            try {
+                promise.set_value(std::make_shared<const OopCube>(OopCube::generate(e, g, o)));
+            } catch (...) {
+                promise.set_exception(std::current_exception());
+                const std::lock_guard lock(mutex_);
+                std::erase_if(entries_, [&](const Entry& x) { return x.id == id; });
+            }
+        }
+        return cube.get();  // rethrows the generation's error
+    }
+
+private:
+    struct Entry {
+        CubeKey key;
+        std::shared_future<Cube> cube;
+        std::uint64_t id = 0, last_use = 0;
+    };
+
+    void evict_oldest() {
+        const auto oldest = std::min_element(entries_.begin(), entries_.end(),
+                                             [](const Entry& a, const Entry& b) { return a.last_use < b.last_use; });
+        entries_.erase(oldest);  // a cube still being generated reaches its callers all the same
+    }
+
+    std::mutex mutex_;
+    std::vector<Entry> entries_;  // at most cache_capacity: a linear search
+    std::uint64_t clock_ = 0;
+};
+
 }  // namespace
+
+std::shared_ptr<const OopCube> OopCube::cached(const Engine& engine, const Machine& generator, const OopOptions& options) {
+    static CubeCache cache;
+    return cache.get(engine, generator, options);
+}
 
 OopOptions oop_variant(OopVariant v, OopOptions base) {
     const int n = static_cast<int>(v);

@@ -50,6 +50,8 @@
 // odd point count (dω/dt = 0 is a node); θ from `cold_temperature` to the engine's θ_warm.
 // Generation runs in parallel over the speed axis (OpenMP); every node is a pure function of
 // its inputs, so the result does not depend on the thread count.
+#include <cstddef>
+#include <memory>
 #include <optional>
 #include <vector>
 
@@ -122,6 +124,13 @@ public:
     OopCube() = default;
     /// Builds the cube; throws InputError ("OopOptions: FIELD: RULE") on bad options.
     static OopCube generate(const Engine& engine, const Machine& generator, const OopOptions& options = {});
+    /// generate(), shared: the cube of an engine, generator and options with the same content as
+    /// an earlier call's (every value generate reads, compared exactly; not the addresses) is that
+    /// call's cube. Thread-safe; concurrent calls for one cube generate it once. Holds at most
+    /// `cache_capacity` cubes, the least recently used dropped first; errors are never cached.
+    static std::shared_ptr<const OopCube> cached(const Engine& engine, const Machine& generator,
+                                                 const OopOptions& options = {});
+    static constexpr std::size_t cache_capacity = 16;
 
     // Lookups over (ω [rad/s], dω/dt [rad/s²], θ [K]), trilinear, clamped at the edges.
     double torque(double w, double dw, double theta) const { return torque_(w, dw, theta, OutOfRange::clamp); }
