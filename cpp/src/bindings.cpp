@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <chrono>
 #include <span>
+#include <type_traits>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 #include <pybind11/stl/filesystem.h>
@@ -530,14 +531,29 @@ PYBIND11_MODULE(_core, m) {
         .def_readonly("architecture", &Run::architecture)
         .def_readonly("result", &Run::result)
         .def_readonly("history", &Run::history);
+    // A loaded car (each architecture by reference: no conversion copies it) or a vehicle file.
+    auto simulate_car = [&m](auto tag) {
+        using Car = typename decltype(tag)::type;
+        m.def("simulate_default",
+              [](const Car& car, const Cycle& cycle, const SimOptions& options, bool with_history) {
+                  bindings::serial_if_forked();  // a series car builds its OOP cube in an OpenMP loop
+                  py::gil_scoped_release release;
+                  return simulate_default(car, cycle, options, with_history);
+              },
+              py::arg("car"), py::arg("cycle"), py::arg("options"), py::arg("with_history") = true,
+              "Simulates a loaded car with its default strategy (conventional rules or the hybrid rule-based one).");
+    };
+    simulate_car(std::type_identity<ConventionalCar>{});
+    simulate_car(std::type_identity<ParallelCar>{});
+    simulate_car(std::type_identity<SeriesCar>{});
     m.def("simulate_default",
           [](const std::filesystem::path& vehicle, const Cycle& cycle, const SimOptions& options, bool with_history) {
-              bindings::serial_if_forked();  // a series car builds its OOP cube in an OpenMP loop
+              bindings::serial_if_forked();
               py::gil_scoped_release release;
               return simulate_default(vehicle, cycle, options, with_history);
           },
           py::arg("vehicle_file"), py::arg("cycle"), py::arg("options"), py::arg("with_history") = true,
-          "Simulates a vehicle file with its default strategy (conventional rules or the hybrid rule-based one).");
+          "Simulates a vehicle file (loaded once) with its default strategy.");
 
     py::class_<Objective>(m, "Objective", "J = w_1·M_fuel + w_2·M_NOx + w_3·ΔSOC + w_4·ΔE_req (Eq. 3.16), masses in g.")
         .def(py::init<>())

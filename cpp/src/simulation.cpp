@@ -1,5 +1,8 @@
 #include "hev/simulation.hpp"
 
+#include <utility>
+#include <variant>
+
 #include "hev/powertrains/conventional.hpp"
 #include "hev/powertrains/parallel.hpp"
 #include "hev/powertrains/series.hpp"
@@ -23,35 +26,64 @@ Architecture architecture_of(const std::filesystem::path& vehicle_file) {
                                                                                : Architecture::series;
 }
 
+namespace {
+
+HybridOptions hybrid_options(const SimOptions& options) {
+    HybridOptions o;
+    o.sim = options;
+    return o;
+}
+
+// The cars arrive by value: a file's car is moved into its problem, a caller's is copied once.
+Run run_default(ConventionalCar car, const Cycle& cycle, const SimOptions& options, bool with_history) {
+    Run run;
+    run.architecture = Architecture::conventional;
+    const ConventionalProblem p(std::move(car), cycle, options);
+    run.vehicle = name_of(p.car());
+    run.result = with_history ? p.simulate(run.history) : p.evaluate();
+    return run;
+}
+
+Run run_default(ParallelCar car, const Cycle& cycle, const SimOptions& options, bool with_history) {
+    Run run;
+    run.architecture = Architecture::parallel;
+    const ParallelProblem p(std::move(car), cycle, hybrid_options(options));
+    run.vehicle = name_of(p.car());
+    run.result = with_history ? p.simulate_rule(ParallelRule{}, run.history) : p.result_rule(ParallelRule{});
+    return run;
+}
+
+Run run_default(SeriesCar car, const Cycle& cycle, const SimOptions& options, bool with_history) {
+    Run run;
+    run.architecture = Architecture::series;
+    const SeriesProblem p(std::move(car), cycle, hybrid_options(options));
+    run.vehicle = name_of(p.car());
+    run.result = with_history ? p.simulate_rule(SeriesRule{}, run.history) : p.result_rule(SeriesRule{});
+    return run;
+}
+
+}  // namespace
+
+Run simulate_default(const ConventionalCar& car, const Cycle& cycle, const SimOptions& options, bool with_history) {
+    return run_default(car, cycle, options, with_history);
+}
+
+Run simulate_default(const ParallelCar& car, const Cycle& cycle, const SimOptions& options, bool with_history) {
+    return run_default(car, cycle, options, with_history);
+}
+
+Run simulate_default(const SeriesCar& car, const Cycle& cycle, const SimOptions& options, bool with_history) {
+    return run_default(car, cycle, options, with_history);
+}
+
+Run simulate_default(const AnyCar& car, const Cycle& cycle, const SimOptions& options, bool with_history) {
+    return std::visit([&](const auto& c) { return run_default(c, cycle, options, with_history); }, car);
+}
+
 Run simulate_default(const std::filesystem::path& vehicle_file, const Cycle& cycle, const SimOptions& options,
                      bool with_history) {
-    Run run;
-    run.architecture = architecture_of(vehicle_file);
-    switch (run.architecture) {
-        case Architecture::conventional: {
-            const ConventionalProblem p(io::load_conventional_car(vehicle_file), cycle, options);
-            run.vehicle = p.car().name;
-            run.result = with_history ? p.simulate(run.history) : p.evaluate();
-            break;
-        }
-        case Architecture::parallel: {
-            HybridOptions o;
-            o.sim = options;
-            const ParallelProblem p(io::load_parallel_car(vehicle_file), cycle, o);
-            run.vehicle = p.car().drivetrain.name;
-            run.result = with_history ? p.simulate_rule(ParallelRule{}, run.history) : p.result_rule(ParallelRule{});
-            break;
-        }
-        case Architecture::series: {
-            HybridOptions o;
-            o.sim = options;
-            const SeriesProblem p(io::load_series_car(vehicle_file), cycle, o);
-            run.vehicle = p.car().name;
-            run.result = with_history ? p.simulate_rule(SeriesRule{}, run.history) : p.result_rule(SeriesRule{});
-            break;
-        }
-    }
-    return run;
+    AnyCar car = io::load_vehicle(vehicle_file);
+    return std::visit([&](auto& c) { return run_default(std::move(c), cycle, options, with_history); }, car);
 }
 
 }  // namespace hev

@@ -51,15 +51,19 @@ class Run:
         }
 
 
+_CARS = (_core.ConventionalCar, _core.ParallelCar, _core.SeriesCar)
+
+
 def simulate(vehicle, cycle, *, hot_start: bool = False, ambient_k: float = 298.15, history: bool = True) -> Run:
-    """Simulates ``vehicle`` (preset or path) over ``cycle`` (preset, path, array or Cycle) with
-    its default strategy: a conventional car's driving rules, or a hybrid's rule-based strategy."""
-    path = _core.vehicle_path(str(vehicle))
+    """Simulates ``vehicle`` (preset, path, or a loaded :class:`ConventionalCar`, :class:`ParallelCar`
+    or :class:`SeriesCar`) over ``cycle`` (preset, path, array or :class:`Cycle`) with its default
+    strategy: a conventional car's driving rules, or a hybrid's rule-based strategy. A preset or
+    path is loaded once; ``Run.car`` is the car that ran."""
+    car = vehicle if isinstance(vehicle, _CARS) else load_vehicle(vehicle)
     cyc = load_cycle(cycle)
-    run = _core.simulate_default(path, cyc, _core.SimOptions(hot_start=hot_start, ambient_k=ambient_k), history)
+    run = _core.simulate_default(car, cyc, _core.SimOptions(hot_start=hot_start, ambient_k=ambient_k), history)
     result = run.result
-    return Run(run.vehicle, run.architecture, cyc, result.totals, result.audit, run.history if history else None,
-               load_vehicle(path))
+    return Run(run.vehicle, run.architecture, cyc, result.totals, result.audit, run.history if history else None, car)
 
 
 def _hybrid_options(hot_start, hold_steps, objective, soc_start, quasi_static=False) -> _core.HybridOptions:
