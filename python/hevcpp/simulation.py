@@ -104,11 +104,102 @@ def series_problem(vehicle, cycle, *, hot_start: bool = False, hold_steps: int =
     return _core.SeriesProblem(car, load_cycle(cycle), options, oop)
 
 
-def simulate_forward(vehicle, cycle, *, hot_start: bool = False, ambient_k: float = 298.15) -> _core.ForwardResult:
-    """The reference forward mode of a conventional car: the PI virtual driver (Eq. 3.11) follows
-    the trace and CVODE integrates the continuous states. Compare with :func:`simulate`."""
-    car = vehicle if isinstance(vehicle, _core.ConventionalCar) else load_vehicle(vehicle)
-    if not isinstance(car, _core.ConventionalCar):
-        raise ValueError(f"{vehicle}: architecture: the forward mode in Python takes a conventional car")
-    problem = _core.ConventionalProblem(car, load_cycle(cycle), _core.SimOptions(hot_start=hot_start, ambient_k=ambient_k))
-    return _core.simulate_forward(problem)
+@dataclass(frozen=True)
+class ForwardRun:
+    """A reference forward run (virtual driver, CVODE) beside the fast kernel's run of the same
+    car, cycle and controls. ``result`` is the forward run (totals, tracking errors, energies, the
+    history as numpy arrays; its attributes are also this object's), ``detail`` the battery and
+    machines of a hybrid (None for a conventional car), ``controls`` the genes both ran (None for
+    a conventional car), ``kernel`` the kernel's Result (totals and energy audit)."""
+
+    vehicle: str
+    architecture: _core.Architecture
+    cycle: _core.Cycle
+    result: _core.ForwardResult
+    detail: _core.HybridForwardDetail | None
+    controls: np.ndarray | None
+    kernel: _core.Result
+
+    def __getattr__(self, name):
+        # Only for names the dataclass lacks: totals, history, max_speed_error_m_s, ...
+        if name.startswith("__") or name == "result":  # copy/pickle probes; `result` not yet set
+            raise AttributeError(name)
+        return getattr(self.result, name)
+
+    def comparison(self) -> dict[str, float]:
+        """Forward against kernel: fuel and NOx (relative difference, NaN where the kernel has
+        none), final SOC (difference, NaN without a battery), distance [km] and tracking [km/h]."""
+        f, k = self.result.totals, self.kernel.totals
+
+        def rel(a, b):
+            return a / b - 1.0 if b > 0 else float("nan")
+
+        return {
+            "fuel_rel": rel(f.fuel_kg, k.fuel_kg),
+            "nox_rel": rel(f.nox_kg, k.nox_kg),
+            "final_soc_diff": f.final_soc - k.final_soc,
+            "distance_km": f.distance_km,
+            "kernel_distance_km": k.distance_km,
+            "max_speed_error_kmh": 3.6 * self.result.max_speed_error_m_s,
+            "rms_speed_error_kmh": 3.6 * self.result.rms_speed_error_m_s,
+        }
+
+
+_PROBLEMS = (_core.ConventionalProblem, _core.ParallelProblem, _core.SeriesProblem)
+
+
+def _forward_problem(vehicle, cycle, hot_start: bool, ambient_k: float):
+    """The problem of ``vehicle`` (a preset, a path, a loaded car or already a problem)."""
+    if isinstance(vehicle, _PROBLEMS):
+        if cycle is not None:
+            raise _core.InputError("simulate_forward: cycle: a problem brings its own cycle; pass cycle=None")
+        return vehicle
+    if cycle is None:
+        raise _core.InputError("simulate_forward: cycle: is needed with a vehicle")
+    car = vehicle if isinstance(vehicle, (_core.ConventionalCar, _core.ParallelCar, _core.SeriesCar)) \
+        else load_vehicle(vehicle)
+    sim = _core.SimOptions(hot_start=hot_start, ambient_k=ambient_k)
+    if isinstance(car, _core.ConventionalCar):
+        return _core.ConventionalProblem(car, load_cycle(cycle), sim)
+    options = _core.HybridOptions()
+    options.sim = sim
+    problem_class = _core.ParallelProblem if isinstance(car, _core.ParallelCar) else _core.SeriesProblem
+    return problem_class(car, load_cycle(cycle), options)
+
+
+def _forward_controls(problem, controls, strategy):
+    """The genes a hybrid's forward run takes: given, a strategy's, or its default rule's."""
+    if controls is not None and strategy is not None:
+        raise _core.InputError("simulate_forward: controls: give controls or a strategy, not both")
+    if controls is not None:
+        return controls
+    if strategy is not None:
+        from .strategies import strategy_genes
+
+        return strategy_genes(problem, strategy)
+    return problem.rule_genes()
+
+
+def simulate_forward(vehicle, cycle=None, *, hot_start: bool = False, ambient_k: float = 298.15, controls=None,
+                     strategy=None) -> ForwardRun:
+    """The reference forward mode: the PI virtual driver (Eq. 3.11) follows the trace and CVODE
+    integrates the continuous states, beside the fast kernel for the same controls.
+
+    ``vehicle``: a preset, a vehicle file, a loaded car, or a problem (then ``cycle=None``; its
+    options and genes apply). A hybrid runs the controls the fast kernel would take: by default
+    those its rule-based strategy applies, or ``controls`` (a gene vector as ``problem.evaluate``
+    takes; InputError for a wrong length or a non-finite value), or those of ``strategy`` (a
+    real-time strategy's name, parameter file or StrategyParams). A conventional car follows its
+    driving rules and takes neither."""
+    problem = _forward_problem(vehicle, cycle, hot_start, ambient_k)
+    if isinstance(problem, _core.ConventionalProblem):
+        if controls is not None or strategy is not None:
+            raise _core.InputError(f"{problem.car.name}: controls: a conventional car takes no controls or strategy")
+        c = _core.compare_forward(problem)
+        detail, genes, arch, name = None, None, _core.Architecture.conventional, problem.car.name
+    else:
+        c = _core.compare_forward(problem, _forward_controls(problem, controls, strategy))
+        detail, genes = c.detail, c.controls
+        arch = _core.Architecture.parallel if isinstance(problem, _core.ParallelProblem) else _core.Architecture.series
+        name = problem.car.name
+    return ForwardRun(name, arch, problem.cycle, c.forward, detail, genes, c.kernel)

@@ -17,6 +17,7 @@
 
 #include "hev/data.hpp"
 #include "hev/errors.hpp"
+#include "hev/forward/hybrid.hpp"
 #include "hev/optim/benchmark.hpp"
 #include "hev/optim/dp.hpp"
 #include "hev/powertrains/conventional.hpp"
@@ -83,14 +84,23 @@ hev::AnyHybridProblem hybrid_problem(const Options& o, const std::string& what) 
 
 // ---- run ------------------------------------------------------------------------------------
 
+bool wants_strategy(const Options& o) { return !o.strategy.empty() || !o.params.empty(); }
+
+/// The parameters `--strategy NAME` (its defaults) or `--params FILE` name, for the problem.
+template <class Problem>
+hev::StrategyParams strategy_params(const Options& o, const Problem& problem) {
+    const hev::StrategyParams params = o.params.empty()
+        ? hev::StrategyParams::defaults(hev::strategy_kind(o.strategy, "--strategy"), problem)
+        : hev::StrategyParams::load(o.params);
+    if (!o.strategy.empty() && hev::strategy_kind(o.strategy, "--strategy") != params.kind)
+        throw hev::InputError(o.params, "strategy", "is " + hev::to_string(params.kind) + ", not " + o.strategy);
+    return params;
+}
+
 /// `hevsim run --strategy/--params`: a real-time strategy instead of the default rule.
 hev::Run run_strategy(const Options& o) {
     return std::visit([&](const auto& problem) {
-        const hev::StrategyParams params = o.params.empty()
-            ? hev::StrategyParams::defaults(hev::strategy_kind(o.strategy, "--strategy"), problem)
-            : hev::StrategyParams::load(o.params);
-        if (!o.strategy.empty() && hev::strategy_kind(o.strategy, "--strategy") != params.kind)
-            throw hev::InputError(o.params, "strategy", "is " + hev::to_string(params.kind) + ", not " + o.strategy);
+        const hev::StrategyParams params = strategy_params(o, problem);
         hev::Run run;
         run.vehicle = hev::vehicle_name(problem);
         run.architecture = hev::architecture_of(problem);
@@ -99,11 +109,92 @@ hev::Run run_strategy(const Options& o) {
     }, hybrid_problem(o, "--strategy"));
 }
 
+// ---- run --forward ----------------------------------------------------------------------------
+
+/// The controls of a hybrid's forward run, as the problem's genes: those the strategy of
+/// --strategy/--params applies, else those of the vehicle's rule-based strategy.
+template <class Problem>
+std::vector<double> forward_controls(const Options& o, const Problem& problem) {
+    hev::History h;
+    if (wants_strategy(o)) hev::simulate_strategy(problem, strategy_params(o, problem), h);
+    else problem.simulate_rule({}, h);
+    return hev::control_genes(problem, h);
+}
+
+/// Any vehicle file in the forward mode beside the kernel: a conventional car with its driving
+/// rules, a hybrid with the controls of forward_controls.
+ForwardReport run_forward(const Options& o, const hev::Cycle& cycle) {
+    const auto path = hev::data::vehicle_path(o.vehicle);
+    auto car = hev::io::load_vehicle(path);
+    ForwardReport report{{}, hev::architecture_of(car), cycle.name, o.hot_start, {}, {}};
+    report.vehicle = std::visit([](const auto& c) { return hev::name_of(c); }, car);
+    if (auto* conventional = std::get_if<hev::ConventionalCar>(&car)) {
+        if (wants_strategy(o))
+            throw hev::InputError(path.string(), "architecture", "--strategy needs a hybrid (parallel or series)");
+        hev::SimOptions sim;
+        sim.hot_start = o.hot_start;
+        report.run = hev::compare_forward(hev::ConventionalProblem(std::move(*conventional), cycle, sim));
+        return report;
+    }
+    report.controls = wants_strategy(o) ? (o.params.empty() ? o.strategy : o.params) : "rule";
+    const auto forward = [&](const auto& problem) { return hev::compare_forward(problem, forward_controls(o, problem)); };
+    if (auto* parallel = std::get_if<hev::ParallelCar>(&car))
+        report.run = forward(hev::ParallelProblem(std::move(*parallel), cycle, hybrid_options(o)));
+    else
+        report.run = forward(hev::SeriesProblem(std::get<hev::SeriesCar>(std::move(car)), cycle, hybrid_options(o)));
+    return report;
+}
+
+void write_forward_history(const std::string& path, const hev::ForwardComparison& c) {
+    std::ofstream out(path);
+    if (!out) throw hev::InputError(path, "(file)", "cannot be written");
+    out << "time_s,target_speed_kmh,speed_kmh,accelerator,brake,gear,engine_mode,engine_speed_rpm,engine_torque_nm,"
+           "fuel_g_per_s,nox_mg_per_s,engine_temperature_k,gearbox_temperature_k,soc,battery_power_kw,"
+           "battery_temperature_k\n";
+    const auto& h = c.forward.history;
+    const auto& b = c.detail.history;
+    const bool battery = !b.soc.empty();
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    for (std::size_t i = 0; i < h.time_s.size(); ++i) {
+        out << h.time_s[i] << ',' << hev::units::m_s_to_kmh(h.target_speed_m_s[i]) << ','
+            << hev::units::m_s_to_kmh(h.speed_m_s[i]) << ',' << h.accelerator[i] << ',' << h.brake[i] << ','
+            << h.gear[i] << ',' << h.engine_mode[i] << ',' << hev::units::rad_s_to_rpm(h.engine_speed_rad_s[i]) << ','
+            << h.engine_torque_nm[i] << ',' << h.fuel_rate_kg_s[i] * 1e3 << ',' << h.nox_rate_kg_s[i] * 1e6 << ','
+            << h.engine_temperature_k[i] << ',' << h.gearbox_temperature_k[i] << ',' << (battery ? b.soc[i] : nan)
+            << ',' << (battery ? b.battery_power_w[i] / 1e3 : nan) << ','
+            << (battery ? b.battery_temperature_k[i] : nan) << '\n';
+    }
+}
+
+int cmd_run_forward(const Options& o, const hev::Cycle& cycle) {
+    const ForwardReport r = run_forward(o, cycle);
+    if (!o.history.empty()) write_forward_history(o.history, r.run);
+    if (o.json) {
+        std::cout << to_json(r).dump(2) << '\n';
+        return 0;
+    }
+    const auto& t = r.run.forward.totals;
+    const auto& k = r.run.kernel.totals;
+    std::printf("%s on %s (%s start, forward mode%s%s)\n", r.vehicle.c_str(), r.cycle.c_str(),
+                o.hot_start ? "hot" : "cold", r.controls.empty() ? "" : ", controls of ", r.controls.c_str());
+    std::printf("                            forward       kernel\n");
+    std::printf("  distance              %10.3f   %10.3f km\n", t.distance_km, k.distance_km);
+    std::printf("  fuel                  %10.1f   %10.1f g\n", t.fuel_g, k.fuel_g);
+    std::printf("  CO2 well-to-wheel     %10.1f   %10.1f g/km\n", t.co2_wtw_g_per_km, k.co2_wtw_g_per_km);
+    std::printf("  NOx                   %10.1f   %10.1f mg/km\n", t.nox_mg_per_km, k.nox_mg_per_km);
+    if (!std::isnan(t.final_soc)) std::printf("  final SOC             %10.4f   %10.4f\n", t.final_soc, k.final_soc);
+    std::printf("  driver: max |v* - v|  %10.3f km/h, rms %.3f km/h; %ld CVODE steps\n",
+                hev::units::m_s_to_kmh(r.run.forward.max_speed_error_m_s),
+                hev::units::m_s_to_kmh(r.run.forward.rms_speed_error_m_s), r.run.forward.internal_steps);
+    return 0;
+}
+
 }  // namespace
 
 int cmd_run(const Options& o) {
     const auto cycle = hev::Cycle::load(hev::data::cycle_path(o.cycles.front()));
-    const bool strategy = !o.strategy.empty() || !o.params.empty();
+    if (o.forward) return cmd_run_forward(o, cycle);
+    const bool strategy = wants_strategy(o);
     const auto run = strategy ? run_strategy(o) : simulate(o.vehicle, cycle, o.hot_start, !o.history.empty());
     if (!o.history.empty()) write_history(o.history, run.history);
     if (o.json) {

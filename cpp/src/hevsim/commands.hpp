@@ -23,6 +23,7 @@ struct Options {
     bool quasi_static = false;
     int soc_points = 1001, control_points = 101;
     std::string strategy, params, out;  ///< run --strategy/--params; calibrate NAME --out
+    bool forward = false;               ///< run --forward: the virtual driver and CVODE beside the kernel
 };
 
 /// Exit status of a run stopped by Ctrl-C (128 + SIGINT, as a shell reports a killed program).

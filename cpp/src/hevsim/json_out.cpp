@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "hev/units.hpp"
+
 namespace hevsim {
 
 namespace {
@@ -22,15 +24,9 @@ nlohmann::json audit_json(const hev::EnergyAudit& a) {
             {"residual", a.residual()},
             {"closure_rel", a.closure_rel()}};
 }
-}  // namespace
 
-nlohmann::json to_json(const hev::Run& run, const std::string& cycle, bool hot_start) {
-    const auto& t = run.result.totals;
-    nlohmann::json j;
-    j["vehicle"] = run.vehicle;
-    j["architecture"] = hev::to_string(run.architecture);
-    j["cycle"] = cycle;
-    j["hot_start"] = hot_start;
+/// The totals every run reports, forward or kernel.
+void add_totals(nlohmann::json& j, const hev::Totals& t) {
     j["fuel_g"] = t.fuel_g;
     j["fuel_l"] = t.fuel_l;
     j["fuel_l_per_100km"] = t.fuel_l_per_100km;
@@ -42,8 +38,48 @@ nlohmann::json to_json(const hev::Run& run, const std::string& cycle, bool hot_s
     j["energy_not_supplied_pct"] = t.energy_not_supplied_pct;
     j["final_soc"] = number_or_null(t.final_soc);
     j["final_engine_temperature_k"] = t.final_engine_temperature_k;
-    j["final_gearbox_temperature_k"] = t.final_gearbox_temperature_k;
+    j["final_gearbox_temperature_k"] = number_or_null(t.final_gearbox_temperature_k);
+}
+
+nlohmann::json run_header(const std::string& vehicle, hev::Architecture a, const std::string& cycle, bool hot_start) {
+    return {{"vehicle", vehicle}, {"architecture", hev::to_string(a)}, {"cycle", cycle}, {"hot_start", hot_start}};
+}
+}  // namespace
+
+nlohmann::json to_json(const hev::Run& run, const std::string& cycle, bool hot_start) {
+    nlohmann::json j = run_header(run.vehicle, run.architecture, cycle, hot_start);
+    add_totals(j, run.result.totals);
     j["energy_audit"] = audit_json(run.result.audit);
+    return j;
+}
+
+nlohmann::json to_json(const ForwardReport& r) {
+    const auto& f = r.run.forward;
+    nlohmann::json j = run_header(r.vehicle, r.architecture, r.cycle, r.hot_start);
+    j["mode"] = "forward";
+    j["controls"] = r.controls.empty() ? nlohmann::json(nullptr) : nlohmann::json(r.controls);
+    add_totals(j, f.totals);
+    j["tracking"] = {{"max_speed_error_kmh", hev::units::m_s_to_kmh(f.max_speed_error_m_s)},
+                     {"rms_speed_error_kmh", hev::units::m_s_to_kmh(f.rms_speed_error_m_s)},
+                     {"cvode_steps", f.internal_steps},
+                     {"rhs_evaluations", f.rhs_evaluations}};
+    j["energy"] = {{"unit", "J"},
+                   {"fuel_chemical", f.fuel_chemical_j},
+                   {"engine_work", f.engine_work_j},
+                   {"friction_brakes", f.brake_energy_j},
+                   {"gearbox_losses", f.gearbox_loss_j}};
+    if (r.architecture != hev::Architecture::conventional) {
+        const auto& d = r.run.detail;
+        j["energy"]["battery_chemical"] = d.battery_chemical_j;
+        j["energy"]["battery_losses"] = d.battery_loss_j;
+    }
+    nlohmann::json kernel;
+    add_totals(kernel, r.run.kernel.totals);
+    kernel["energy_audit"] = audit_json(r.run.kernel.audit);
+    j["kernel"] = kernel;
+    const double kernel_fuel = r.run.kernel.totals.fuel_kg;
+    j["fuel_vs_kernel_pct"] = kernel_fuel > 0 ? nlohmann::json(100.0 * (f.totals.fuel_kg / kernel_fuel - 1.0))
+                                              : nlohmann::json(nullptr);
     return j;
 }
 

@@ -4,6 +4,7 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "hev/forward/hybrid.hpp"
 #include "hev/optim/dp.hpp"
 #include "hev/simulation.hpp"
 #include "hev/workflows.hpp"
@@ -12,6 +13,19 @@ namespace hevsim {
 
 /// `hevsim run`: totals, final state and the energy audit of one run.
 nlohmann::json to_json(const hev::Run& run, const std::string& cycle, bool hot_start);
+
+/// `hevsim run --forward`: the forward run beside the kernel's, and what ran.
+struct ForwardReport {
+    std::string vehicle;
+    hev::Architecture architecture = hev::Architecture::conventional;
+    std::string cycle;
+    bool hot_start = false;
+    std::string controls;  ///< "rule", the strategy or its parameter file; empty for a conventional car
+    hev::ForwardComparison run;
+};
+/// The keys of `hevsim run` (the forward run's totals) without its energy audit, then the
+/// driver's tracking, the forward energies and the kernel's run ("kernel", with its audit).
+nlohmann::json to_json(const ForwardReport& r);
 
 /// `hevsim optimize bo`: the GA's outcome and the best controls' run.
 nlohmann::json to_json(const hev::BenchmarkResult& r, double soc_start);

@@ -2,7 +2,7 @@
 // flags (CLI11: `--help` per command, errors for unknown flags and bad values, exit status 2);
 // commands.cpp runs them.
 //
-//   hevsim run --vehicle NAME|FILE --cycle NAME|FILE [--hot-start] [--json] [--history FILE.csv]
+//   hevsim run --vehicle NAME|FILE --cycle NAME|FILE [--hot-start] [--json] [--history FILE.csv] [--forward]
 //   hevsim table [--cycle NAME|FILE]... [--hot-start]
 //   hevsim list
 //   hevsim optimize bo|dp …
@@ -95,6 +95,9 @@ void define_run(CLI::App& app, Options& o) {
         ->type_name("NAME");
     cmd->add_option("--params", o.params, "a strategy parameter file (from `hevsim calibrate`)")->type_name("FILE");
     add_target(*cmd, o, "the objective the strategy weighs (default fuel)");
+    cmd->add_flag("--forward", o.forward,
+                  "the reference forward mode: a virtual driver follows the trace, CVODE integrates (slower); "
+                  "a hybrid runs the controls of its rule or --strategy, compared with the fast kernel");
 }
 
 void define_table(CLI::App& app, Options& o) {
