@@ -58,6 +58,13 @@ TEST_CASE("virtual driver: Eq. 3.11 by hand, pedal split, saturation and anti-wi
     // Unsaturated: the integral integrates the error; saturated: it is pulled back.
     CHECK(d.integral_rate(1.5, 0.3, 0.3) == 1.5);
     CHECK(d.integral_rate(1.5, 1.4, 1.0) == Approx(1.5 + (1.0 - 1.4) / (0.1 * 2.0)));
+    // Brake hold: the deceleration a_free·clamp(v/v_ε, −1, 1) below v_ε, within the force left.
+    CHECK(VirtualDriver::hold_force(0.005, -2.0, 1000.0, 0.01, 1e5) == Approx(1000.0));  // half of 2 m/s²
+    CHECK(VirtualDriver::hold_force(0.0, -2.0, 1000.0, 0.01, 1e5) == Approx(2000.0));    // at rest: all of it
+    CHECK(VirtualDriver::hold_force(-0.02, -2.0, 1000.0, 0.01, 1e5) == Approx(4000.0));  // rolling back: reversed
+    CHECK(VirtualDriver::hold_force(-0.02, -2.0, 1000.0, 0.01, 3000.0) == 3000.0);        // the brakes' limit
+    CHECK(VirtualDriver::hold_force(0.02, -2.0, 1000.0, 0.01, 1e5) == 0.0);              // moving: none
+    CHECK(VirtualDriver::hold_force(0.0, 0.5, 1000.0, 0.01, 1e5) == 0.0);                // launching: none
     CHECK_THROWS_AS(VirtualDriver(DriverGains{-1.0, 0.1, 1.0, true}), std::invalid_argument);
     CHECK_THROWS_AS(VirtualDriver(DriverGains{0.5, 0.1, 0.0, true}), std::invalid_argument);
 }
@@ -153,3 +160,40 @@ TEST_CASE("standstill: the driver holds the brake, the car launches when the tra
     CHECK(r.history.speed_m_s.back() == Approx(5.0).epsilon(0.01));
     CHECK(r.totals.fuel_kg == Approx(p.evaluate().totals.fuel_kg).epsilon(0.01));
 }
+
+namespace {
+/// The trace `speeds` [m/s] at 1 s on a constant grade.
+Cycle on_grade(const std::vector<double>& speeds, double grade) {
+    return Cycle::from_speeds("grade", 1.0, speeds, std::vector<double>(speeds.size(), std::atan(grade)));
+}
+}  // namespace
+
+TEST_CASE("brake hold: on a 20 % grade the car stands still while the trace does, then launches") {
+    std::vector<double> v(21, 0.0);                    // 20 s at rest
+    for (int k = 1; k <= 5; ++k) v.push_back(k * 1.0);  // then 1 … 5 m/s at 1 m/s²
+    const ConventionalProblem p(preset("conventional-si"), on_grade(v, 0.2));
+    const auto r = simulate_forward(p);
+    for (int k = 0; k <= 20; ++k) CHECK(std::abs(r.history.speed_m_s[static_cast<std::size_t>(k)]) < 1e-9);
+    CHECK(r.history.speed_m_s.back() == Approx(5.0).epsilon(0.01));
+    CHECK(r.totals.distance_m == Approx(12.5).epsilon(0.01));
+}
+
+TEST_CASE("brake hold: on a 30 % grade a car that cannot follow stops and is held, never rolls back") {
+    // UDDS up a 30 % grade: the kernel's gears cannot climb it, the car falls behind and stops.
+    const Cycle udds = Cycle::load(test::source("cycles/udds.csv"));
+    for (std::string name : {"conventional-ci", "conventional-ci-ss"}) {
+        const ConventionalProblem p(preset(name), on_grade(udds.speed, 0.3));
+        const auto r = simulate_forward(p);
+        INFO(name);
+        double slowest = 0;
+        for (double s : r.history.speed_m_s) slowest = std::min(slowest, s);
+        MESSAGE(name << " up 30 %: " << r.totals.distance_m << " m of " << udds.distance() << " m, slowest "
+                     << slowest << " m/s, friction brakes " << r.brake_energy_j << " J");
+        CHECK(slowest > -1e-6);  // rolling back down the grade was −22 km over the cycle
+        CHECK(r.totals.distance_m > 0.5 * udds.distance());
+        CHECK(r.totals.distance_m < udds.distance());
+        // The hold's band (below 1 cm/s) is the only place brakes may push forward: a few J at most.
+        CHECK(r.brake_energy_j > -10.0);
+    }
+}
+

@@ -233,3 +233,35 @@ TEST_CASE("bad controls and options throw") {
     const SeriesProblem s(series_car("series-ci"), constant(40, 11), {}, cube(series_car("series-ci")));
     CHECK_THROWS_AS(simulate_forward(s, std::vector<double>{}), InputError);
 }
+
+TEST_CASE("brake hold: the hybrids stand still on a 20 % grade and never roll back up a 30 % one") {
+    std::vector<double> stand(21, 0.0);
+    for (int k = 1; k <= 5; ++k) stand.push_back(k * 1.0);
+    const Cycle udds = Cycle::load(test::source("cycles/udds.csv"));
+    auto on_grade = [](const std::vector<double>& v, double grade) {
+        return Cycle::from_speeds("grade", 1.0, v, std::vector<double>(v.size(), std::atan(grade)));
+    };
+    auto check = [&](const auto& problem, const auto& controls, const Cycle& c, bool standing) {
+        const auto r = simulate_forward(problem, controls);
+        double slowest = 0;
+        for (double s : r.history.speed_m_s) slowest = std::min(slowest, s);
+        CHECK(slowest > -1e-6);
+        CHECK(r.totals.distance_m > 0.0);
+        CHECK(r.totals.distance_m < c.distance() * 1.001);
+        if (standing)
+            for (int k = 0; k <= 20; ++k) CHECK(std::abs(r.history.speed_m_s[static_cast<std::size_t>(k)]) < 1e-9);
+    };
+    for (const Cycle& c : {on_grade(stand, 0.2), on_grade(udds.speed, 0.3)}) {
+        const bool standing = c.samples() == static_cast<int>(stand.size());
+        INFO((standing ? "standstill, 20 %" : "UDDS, 30 %"));
+        const ParallelProblem par(parallel_car("parallel-ci"), c, start(false));
+        History h;
+        par.simulate_rule({}, h);
+        check(par, optim::genes_from_steps(par.genome(), h.machine_power_w), c, standing);
+        const SeriesProblem ser(series_car("series-si"), c, start(false), cube(series_car("series-si")));
+        History hs;
+        ser.simulate_rule({}, hs);
+        check(ser, optim::genes_from_steps(ser.genome(), hs.engine_speed_rad_s), c, standing);
+    }
+}
+

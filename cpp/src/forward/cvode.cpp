@@ -70,6 +70,7 @@ struct TorqueRange {
 /// Vehicle acceleration with the clutch engaged and the torque at the gear mesh.
 struct Motion {
     double accel = 0, t_mesh = 0, loss = 0;
+    double mass = 0;  ///< M_eq + η·J·k²: what an extra force at the wheels accelerates [kg]
 };
 
 /// Everything the right-hand side evaluates at one instant.
@@ -105,6 +106,7 @@ private:
                            double theta_gb) const;
     double feed_forward(const StepSetup& s, double t, double theta_e, double theta_gb) const;
     void powertrain(const StepSetup& s, double v, double theta_e, double theta_gb, Point& p) const;
+    void hold(double v, double mass, Point& p) const;
     void rates(const Point& p, double v, double theta_e, double theta_gb, Vector& dy) const;
     double road_force(double v, double grade) const;
     double target(const StepSetup& s, double t) const { return std::max(0.0, s.v0 + s.accel * (t - s.t0)); }
@@ -196,6 +198,7 @@ Motion ForwardModel::solve_motion(const Shafts& sh, double t_avail, double f_ext
         Motion m;
         m.accel = (eta * sh.k * t_avail - f_ext) / (m_eq_ + eta * sh.j_total * sh.k * sh.k);
         m.t_mesh = t_avail - sh.j_total * sh.k * m.accel;
+        m.mass = m_eq_ + eta * sh.j_total * sh.k * sh.k;
         return m;
     };
     Motion m = branch(eps * eta_fd);
@@ -273,6 +276,7 @@ void ForwardModel::powertrain(const StepSetup& s, double v, double theta_e, doub
     const double f_ext = road_force(v, s.grade) + p.brake_force;
     if (!engaged(s.mode)) {
         p.accel = -f_ext / m_eq_;
+        hold(v, m_eq_, p);
         if (s.mode == EngineMode::off) return;
         p.w_e = e.idle_speed;
         p.torque = s.p_fixed / e.idle_speed;
@@ -284,10 +288,21 @@ void ForwardModel::powertrain(const StepSetup& s, double v, double theta_e, doub
         const Motion m = engaged_motion(s, sh, p.torque - s.p_fixed / sh.w_map, f_ext, theta_gb);
         p.accel = m.accel;
         p.gb_loss = m.loss;
+        hold(v, m.mass, p);
     }
     const double w = std::clamp(p.w_e, e.min_speed(), e.max_speed());
     p.fuel = e.fuel_rate(w, p.torque, theta_e);
     p.nox = e.nox_rate(w, p.torque, theta_e);
+}
+
+/// The driver's brake hold (driver.hpp): the brakes keep the car from rolling backwards, within
+/// the brake force the pedal leaves. Near rest the shafts barely turn, so the gearbox loss and
+/// mesh torque of the free motion stand.
+void ForwardModel::hold(double v, double mass, Point& p) const {
+    const double f = VirtualDriver::hold_force(v, p.accel, mass, o_.standstill_speed_m_s,
+                                               brake_max_ - std::abs(p.brake_force));
+    p.accel += f / mass;
+    p.brake_force -= f;  // forward: against rolling back
 }
 
 /// Thermal states (SPEC §2.1, §2.4) and the quadratures.

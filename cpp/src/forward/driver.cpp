@@ -29,4 +29,11 @@ double VirtualDriver::integral_rate(double speed_error, double u, double u_satur
     return speed_error + (u_saturated - u) / (gains_.integral * gains_.tracking_time_s);
 }
 
+double VirtualDriver::hold_force(double v, double free_accel, double mass, double standstill_speed,
+                                 double available) {
+    if (!(free_accel < 0) || !(v < standstill_speed)) return 0.0;
+    const double share = std::clamp(v / standstill_speed, -1.0, 1.0);
+    return std::min(mass * -free_accel * (1.0 - share), std::max(available, 0.0));
+}
+
 }  // namespace hev

@@ -173,6 +173,15 @@ public:
         }
     }
 
+    /// The driver's brake hold (driver.hpp): the brakes keep the car from rolling backwards,
+    /// within the brake force the pedal leaves; `mass` is what a force at the wheels accelerates.
+    void hold(double v, double mass, Point& p) const {
+        const double f = VirtualDriver::hold_force(v, p.accel, mass, o_.standstill_speed_m_s,
+                                                   brake_max_ - std::abs(p.brake_force));
+        p.accel += f / mass;
+        p.brake_force -= f;  // forward: against rolling back
+    }
+
     /// Battery at P_batt, engine warm-up (SPEC §2.1), vehicle speed and the quadratures.
     void rates(const StepBase& s, const Vector& y, Point& p) const {
         const auto& wu = engine_.warmup;
@@ -270,6 +279,7 @@ public:
     };
     struct Motion {
         double accel = 0, t_mesh = 0, loss = 0;
+        double mass = 0;  ///< M_eq + η·J·k²: what an extra force at the wheels accelerates [kg]
     };
 
     ParallelModel(const ParallelProblem& p, std::span<const double> controls, const ForwardOptions& o)
@@ -408,6 +418,7 @@ ParallelModel::Motion ParallelModel::solve_motion(const Shafts& sh, double t_ava
         Motion m;
         m.accel = (eta * sh.k * t_avail - f_ext) / (m_eq + eta * sh.j_total * sh.k * sh.k);
         m.t_mesh = t_avail - sh.j_total * sh.k * m.accel;
+        m.mass = m_eq + eta * sh.j_total * sh.k * sh.k;
         return m;
     };
     Motion m = branch(eps * eta_fd);
@@ -482,6 +493,7 @@ void ParallelModel::powertrain(const Step& s, const Vector& y, Point& p) const {
     if (s.standstill) {
         p.brake_force = f_pedal;
         p.accel = -(f_road + f_pedal) / c_.m_eq();
+        c_.hold(v, c_.m_eq(), p);
         return;
     }
     const Shafts sh = shafts(s, v);
@@ -518,6 +530,7 @@ void ParallelModel::powertrain(const Step& s, const Vector& y, Point& p) const {
     }
     p.accel = mo.accel;
     p.gb_loss = mo.loss;
+    c_.hold(v, mo.mass, p);
     p.p_machine = t_em * sh.w_in;
     p.p_machine_el = m_.electric_power(sh.w_in, t_em);  // Eq. 3.1/3.2
     p.p_batt += p.p_machine_el;
@@ -672,6 +685,7 @@ Point SeriesModel::evaluate(const Step& s, double t, const Vector& y) const {
     }
     const double f_wheel = k1_ * t1 * (t1 >= 0 ? eta_fd : 1.0 / eta_fd);
     p.accel = (f_wheel - f_road - p.brake_force) / c_.m_eq();
+    c_.hold(v, c_.m_eq(), p);
     p.p_machine = t1 * w1;
     p.p_machine_el = m1.electric_power(w1, t1);  // Eq. 3.1/3.2
 

@@ -16,6 +16,13 @@
 // at the rate (u_sat − u)/(c_2·T_t). Unlike a clamp or conditional integration it keeps the
 // right-hand side of the ODE continuous, which the implicit integrator prefers.
 // With the clutch open the accelerator moves nothing: the upper bound of u is then 0.
+//
+// Brake hold: the driver never lets the car roll backwards (the traces only go forward). Where
+// the car, at its pedals, would decelerate (a_free < 0) below the standstill speed v_ε, the
+// brakes add the force that makes the acceleration a_free·clamp(v/v_ε, −1, 1): a car stopping
+// comes to rest at v = 0 instead of rolling back down a grade its engine cannot climb, and one
+// pushed below 0 is brought back to rest. The rule is continuous in v (as the friction's
+// regularization), and the car launches as soon as its pedals accelerate it.
 
 namespace hev {
 
@@ -50,6 +57,11 @@ public:
 
     /// d/dt ∫Δv dt = Δv + (u_sat − u)/(c_2·T_t)   (back-calculation; plain Δv when c_2 = 0).
     double integral_rate(double speed_error, double u, double u_saturated) const;
+
+    /// The brake-hold force [N], ≥ 0, forward: m·(a_free·clamp(v/v_ε, −1, 1) − a_free) where
+    /// a_free < 0 and v < v_ε, else 0; at most `available` [N] (the brake force left over).
+    /// `mass` [kg] is the effective mass the force accelerates (a = a_free + force/mass).
+    static double hold_force(double v, double free_accel, double mass, double standstill_speed, double available);
 
 private:
     DriverGains gains_;
