@@ -197,3 +197,25 @@ TEST_CASE("brake hold: on a 30 % grade a car that cannot follow stops and is hel
     }
 }
 
+TEST_CASE("the engine's and gearbox's thermal rates are the derivatives of the kernels' exact steps") {
+    // The forward mode integrates Engine::temperature_rate and Gearbox::temperature_rate; the kernels
+    // step next_temperature, the exact solution of the same balances over dt.
+    const ConventionalCar car = preset("conventional-ci");
+    const double ambient = 290.0, dt = 1e-4;
+    const auto& e = car.engine;
+    for (double theta : {300.0, 340.0}) {
+        INFO("engine at " << theta << " K");
+        const double rate = e.temperature_rate(theta, 40e3, 12e3, ambient);
+        CHECK(rate == Approx((e.next_temperature(theta, 40e3, 12e3, ambient, dt) - theta) / dt).epsilon(1e-4));
+    }
+    const double hot = e.warmup.warm_temperature_k + 1.0;  // the thermostat is open: no further rise
+    CHECK(e.temperature_rate(hot, 80e3, 10e3, ambient) == 0.0);
+    CHECK(e.temperature_rate(hot, 0.0, 0.0, ambient) < 0.0);
+    const auto& g = car.gearbox;
+    for (double v : {0.0, 25.0}) {
+        INFO("gearbox at " << v << " m/s");
+        const double rate = g.temperature_rate(310.0, 350.0, 800.0, v, ambient);
+        CHECK(rate == Approx((g.next_temperature(310.0, 350.0, 800.0, v, ambient, dt) - 310.0) / dt).epsilon(1e-4));
+    }
+}
+

@@ -133,6 +133,13 @@ double Engine::next_temperature(double theta, double fuel_power, double brake_po
     return std::min(next, std::max(theta, wu.warm_temperature_k));
 }
 
+double Engine::temperature_rate(double theta, double fuel_power, double brake_power, double ambient) const {
+    const auto& wu = warmup;
+    const double heat = wu.heat_fraction * (fuel_power - brake_power);
+    const double rate = (heat - wu.heat_loss_w_per_k * (theta - ambient)) / wu.thermal_capacity_j_per_k;
+    return theta >= wu.warm_temperature_k ? std::min(rate, 0.0) : rate;
+}
+
 double Engine::bsfc_g_per_kwh(double w, double torque) const {
     if (torque <= 0 || w <= 0) return std::numeric_limits<double>::infinity();
     return fuel(w, torque) * 1e3 / (torque * w / 3.6e6);

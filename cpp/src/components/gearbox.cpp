@@ -89,4 +89,11 @@ double Gearbox::next_temperature(double theta, double theta_engine, double loss_
     return eq + (theta - eq) * std::exp(-g * dt / c);
 }
 
+double Gearbox::temperature_rate(double theta, double theta_engine, double loss_power, double v,
+                                 double ambient) const {
+    const double k1 = thermal.engine_conductance_w_per_k;
+    const double g = conductance(v);
+    return (k1 * (theta_engine - theta) + loss_power - (g - k1) * (theta - ambient)) / thermal.thermal_capacity_j_per_k;
+}
+
 }  // namespace hev

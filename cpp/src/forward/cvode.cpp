@@ -1,5 +1,6 @@
 #include "hev/forward/cvode.hpp"
 
+#include "driveline.hpp"
 #include "integrator.hpp"
 
 #include <cvode/cvode.h>
@@ -54,23 +55,11 @@ struct StepSetup {
     double p_fixed = 0;            ///< auxiliaries + speed-jump supply [W]
 };
 
-/// Shaft speeds for a vehicle speed in the step's gear and mode.
-struct Shafts {
-    double k = 0;                  ///< ω_in/v [1/m]
-    double w_in = 0, w_e = 0;      ///< gearbox input, engine [rad/s]
-    double w_map = 0;              ///< ω_e held within the engine map's speed range
-    double j_engine = 0;           ///< engine inertia turning with the input shaft [kg·m²]
-    double j_total = 0;            ///< J = I_in + j_engine
-};
+using Shafts = detail::ForwardShafts;  ///< J = I_in + j_engine
+using Motion = detail::ForwardMotion;
 
 struct TorqueRange {
     double lo = 0, hi = 0;         ///< brake torque at APP = 0 and APP = 1 [N·m]
-};
-
-/// Vehicle acceleration with the clutch engaged and the torque at the gear mesh.
-struct Motion {
-    double accel = 0, t_mesh = 0, loss = 0;
-    double mass = 0;  ///< M_eq + η·J·k²: what an extra force at the wheels accelerates [kg]
 };
 
 /// Everything the right-hand side evaluates at one instant.
@@ -87,7 +76,8 @@ class ForwardModel {
 public:
     ForwardModel(const ConventionalProblem& p, const ForwardOptions& o)
         : p_(p), car_(p.car()), o_(o), driver_(o.driver), m_eq_(car_.body.equivalent_mass()),
-          brake_max_(o.max_brake_deceleration * car_.body.mass_kg) {}
+          brake_max_(o.max_brake_deceleration * car_.body.mass_kg), road_(car_.body, o.standstill_speed_m_s),
+          line_(car_.gearbox, car_.final_drive_efficiency, m_eq_, car_.gearbox.input_inertia) {}
 
     StepSetup setup(int k, double v, const StepSetup* previous) const;
     Point evaluate(const StepSetup& s, double t, const Vector& y) const;
@@ -97,26 +87,19 @@ private:
     Shafts shafts(const StepSetup& s, double v) const;
     double rotational_energy(const StepSetup& s, double v) const;
     TorqueRange torque_range(const StepSetup& s, const Shafts& sh, double theta_e) const;
-    double efficiency(const StepSetup& s, const Shafts& sh, double t_clutch, double theta_gb) const;
-    Motion solve_motion(const Shafts& sh, double t_avail, double f_ext, double eps) const;
-    Motion engaged_motion(const StepSetup& s, const Shafts& sh, double t_avail, double f_ext,
-                          double theta_gb) const;
-    double wheel_force(const StepSetup& s, const Shafts& sh, double t_mesh, double accel, double theta_gb) const;
-    double mesh_torque_for(const StepSetup& s, const Shafts& sh, double force, double accel,
-                           double theta_gb) const;
     double feed_forward(const StepSetup& s, double t, double theta_e, double theta_gb) const;
     void powertrain(const StepSetup& s, double v, double theta_e, double theta_gb, Point& p) const;
     void hold(double v, double mass, Point& p) const;
     void rates(const Point& p, double v, double theta_e, double theta_gb, Vector& dy) const;
-    double road_force(double v, double grade) const;
     double target(const StepSetup& s, double t) const { return std::max(0.0, s.v0 + s.accel * (t - s.t0)); }
-    double friction_share(double v) const;
 
     const ConventionalProblem& p_;
     const ConventionalCar& car_;
     const ForwardOptions& o_;
     VirtualDriver driver_;
     double m_eq_, brake_max_;
+    detail::ForwardRoad road_;
+    detail::ForwardDriveline line_;  ///< the gearbox map's torque argument: T_mesh + I_in·k·a
 };
 
 Vector ForwardModel::initial_state() const {
@@ -185,95 +168,27 @@ TorqueRange ForwardModel::torque_range(const StepSetup& s, const Shafts& sh, dou
     return r;
 }
 
-/// ε_gb(gear, |T_clutch|, ω_in, θ_gb), Eq. 3.9 (the kernel's map argument: the input-shaft torque).
-double ForwardModel::efficiency(const StepSetup& s, const Shafts& sh, double t_clutch, double theta_gb) const {
-    return car_.gearbox.efficiency(s.gear, t_clutch, sh.w_in, theta_gb);
-}
-
-/// M_eq·a = η·k·(T_avail − J·k·a) − F_ext solved for a, with η by the sign of T_mesh (Eq. 3.7, 3.10).
-/// F_w = η·k·T_mesh is increasing in T_mesh, so exactly one branch is consistent.
-Motion ForwardModel::solve_motion(const Shafts& sh, double t_avail, double f_ext, double eps) const {
-    const double eta_fd = car_.final_drive_efficiency;
-    auto branch = [&](double eta) {
-        Motion m;
-        m.accel = (eta * sh.k * t_avail - f_ext) / (m_eq_ + eta * sh.j_total * sh.k * sh.k);
-        m.t_mesh = t_avail - sh.j_total * sh.k * m.accel;
-        m.mass = m_eq_ + eta * sh.j_total * sh.k * sh.k;
-        return m;
-    };
-    Motion m = branch(eps * eta_fd);
-    if (m.t_mesh < 0) m = branch(1.0 / (eps * eta_fd));
-    const double p_mesh = std::abs(m.t_mesh * sh.w_in);
-    m.loss = m.t_mesh >= 0 ? p_mesh * (1.0 - eps) : p_mesh * (1.0 / eps - 1.0);
-    return m;
-}
-
-/// The efficiency depends on the clutch torque T_avail − I_ICE·k·a, which depends on a: four
-/// fixed-point sweeps (a contraction: the inertia terms are small against M_eq).
-Motion ForwardModel::engaged_motion(const StepSetup& s, const Shafts& sh, double t_avail, double f_ext,
-                                    double theta_gb) const {
-    double eps = efficiency(s, sh, t_avail, theta_gb);
-    Motion m;
-    for (int it = 0; it < 4; ++it) {
-        m = solve_motion(sh, t_avail, f_ext, eps);
-        eps = efficiency(s, sh, t_avail - sh.j_engine * sh.k * m.accel, theta_gb);
-    }
-    return solve_motion(sh, t_avail, f_ext, eps);
-}
-
-/// F_w = η·k·T_mesh at acceleration a, with ε at the clutch torque T_mesh + I_in·k·a.
-double ForwardModel::wheel_force(const StepSetup& s, const Shafts& sh, double t_mesh, double accel,
-                                 double theta_gb) const {
-    const double eps = efficiency(s, sh, t_mesh + car_.gearbox.input_inertia * sh.k * accel, theta_gb);
-    const double eta = car_.final_drive_efficiency * eps;
-    return sh.k * t_mesh * (t_mesh >= 0 ? eta : 1.0 / eta);
-}
-
-/// Inverse of wheel_force: T_mesh = F_w/(k·η) with ε at the resulting clutch torque (six sweeps,
-/// as the kernel's fixed point).
-double ForwardModel::mesh_torque_for(const StepSetup& s, const Shafts& sh, double force, double accel,
-                                     double theta_gb) const {
-    const double eta_fd = car_.final_drive_efficiency;
-    double t_mesh = force / sh.k;
-    for (int it = 0; it < 6; ++it) {
-        const double eps = efficiency(s, sh, t_mesh + car_.gearbox.input_inertia * sh.k * accel, theta_gb);
-        t_mesh = force >= 0 ? force / (sh.k * eps * eta_fd) : force * eps * eta_fd / sh.k;
-    }
-    return t_mesh;
-}
-
 /// u_ff: the pedal that holds the trace. F_need = M_eq·a* + F_road(v*, α) at the target;
 /// clutch engaged: T_ICE* = T_mesh(F_need) + J·k·a* + P_fixed/ω, u_ff = (T_ICE* − T_lo)/(T_hi − T_lo)
 /// when T_ICE* ≥ T_lo, else −(F_w(T_lo) − F_need)/F_brake,max; clutch open: min(F_need, 0)/F_brake,max.
 double ForwardModel::feed_forward(const StepSetup& s, double t, double theta_e, double theta_gb) const {
     const double v = target(s, t);
-    const double need = m_eq_ * s.accel + road_force(v, s.grade);
+    const double need = m_eq_ * s.accel + road_.force(v, s.grade);
     if (!engaged(s.mode)) return std::min(need, 0.0) / brake_max_;
     const Shafts sh = shafts(s, v);
     const TorqueRange r = torque_range(s, sh, theta_e);
     const double t_fixed = s.p_fixed / sh.w_map + sh.j_total * sh.k * s.accel;
-    const double t_engine = mesh_torque_for(s, sh, need, s.accel, theta_gb) + t_fixed;
+    const double t_engine = line_.mesh_torque_for(s.gear, sh, need, s.accel, theta_gb) + t_fixed;
     if (t_engine >= r.lo) return (t_engine - r.lo) / (r.hi - r.lo);
-    const double f_lo = wheel_force(s, sh, r.lo - t_fixed, s.accel, theta_gb);
+    const double f_lo = line_.wheel_force(s.gear, sh, r.lo - t_fixed, s.accel, theta_gb);
     return -std::max(f_lo - need, 0.0) / brake_max_;
-}
-
-/// σ(v) = clamp(v/v_ε, −1, 1): rolling resistance and brakes, which oppose motion, build up
-/// linearly below the standstill speed v_ε (regularized Coulomb friction). This keeps the
-/// right-hand side Lipschitz at v = 0, where a switch would give CVODE an unbounded Jacobian.
-double ForwardModel::friction_share(double v) const { return std::clamp(v / o_.standstill_speed_m_s, -1.0, 1.0); }
-
-/// F_road(v, α) of Eq. 3.10 without the inertia term: k_R·M·g·cos α·σ(v) + ½·ρ·c_W·A·v·|v| + M·g·sin α.
-double ForwardModel::road_force(double v, double grade) const {
-    const RoadLoad f = car_.body.road_load(std::abs(v), 0.0, grade);
-    return f.rolling * friction_share(v) + std::copysign(f.aero, v) + f.grade;
 }
 
 /// Engine operating point, fuel and NOx rates, and the vehicle acceleration for the pedals.
 void ForwardModel::powertrain(const StepSetup& s, double v, double theta_e, double theta_gb, Point& p) const {
     const auto& e = car_.engine;
-    p.brake_force = p.pedals.brake * brake_max_ * friction_share(v);
-    const double f_ext = road_force(v, s.grade) + p.brake_force;
+    p.brake_force = p.pedals.brake * brake_max_ * road_.friction_share(v);
+    const double f_ext = road_.force(v, s.grade) + p.brake_force;
     if (!engaged(s.mode)) {
         p.accel = -f_ext / m_eq_;
         hold(v, m_eq_, p);
@@ -285,7 +200,7 @@ void ForwardModel::powertrain(const StepSetup& s, double v, double theta_e, doub
         const TorqueRange r = torque_range(s, sh, theta_e);
         p.w_e = sh.w_e;
         p.torque = r.lo + p.pedals.accelerator * (r.hi - r.lo);
-        const Motion m = engaged_motion(s, sh, p.torque - s.p_fixed / sh.w_map, f_ext, theta_gb);
+        const Motion m = line_.engaged(s.gear, sh, p.torque - s.p_fixed / sh.w_map, f_ext, theta_gb);
         p.accel = m.accel;
         p.gb_loss = m.loss;
         hold(v, m.mass, p);
@@ -307,19 +222,11 @@ void ForwardModel::hold(double v, double mass, Point& p) const {
 
 /// Thermal states (SPEC §2.1, §2.4) and the quadratures.
 void ForwardModel::rates(const Point& p, double v, double theta_e, double theta_gb, Vector& dy) const {
-    const auto& wu = car_.engine.warmup;
-    const auto& th = car_.gearbox.thermal;
     const double amb = p_.options().ambient_k;
     const double power = p.torque * p.w_e;
-    const double heat = wu.heat_fraction * (p.fuel * car_.engine.lhv_j_per_kg - power);
-    double de = (heat - wu.heat_loss_w_per_k * (theta_e - amb)) / wu.thermal_capacity_j_per_k;
-    if (theta_e >= wu.warm_temperature_k) de = std::min(de, 0.0);  // thermostat open
-    const double k1 = th.engine_conductance_w_per_k;
-    const double g = car_.gearbox.conductance(std::max(v, 0.0));
     dy[kSpeed] = p.accel;
-    dy[kEngineTemp] = de;
-    dy[kGearboxTemp] =
-        (k1 * (theta_e - theta_gb) + p.gb_loss - (g - k1) * (theta_gb - amb)) / th.thermal_capacity_j_per_k;
+    dy[kEngineTemp] = car_.engine.temperature_rate(theta_e, p.fuel * car_.engine.lhv_j_per_kg, power, amb);
+    dy[kGearboxTemp] = car_.gearbox.temperature_rate(theta_gb, theta_e, p.gb_loss, std::max(v, 0.0), amb);
     dy[kFuel] = p.fuel;
     dy[kNox] = p.nox;
     dy[kDistance] = v;

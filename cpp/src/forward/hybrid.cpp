@@ -1,5 +1,6 @@
 #include "hev/forward/hybrid.hpp"
 
+#include "driveline.hpp"
 #include "integrator.hpp"
 
 #include <cvode/cvode.h>
@@ -54,17 +55,10 @@ BatteryOde::Point BatteryOde::at_current(const Battery::State& s, double current
 }
 
 BatteryOde::Point BatteryOde::at_power(const Battery::State& s, double power, bool fan) const {
-    const double e = battery_.ocv(s.soc, s.temperature) - s.v_ct;
-    const double r = battery_.r_ohm(s.soc, s.temperature);
-    double disc = e * e - 4.0 * r * power;
-    const bool feasible = disc >= 0;
-    if (!feasible) {  // beyond the circuit's limit: deliver e²/(4R)
-        power = e * e / (4.0 * r);
-        disc = 0;
-    }
-    // The small root of R·i² − e·i + P = 0 in its cancellation-free form.
-    Point p = at_current(s, 2.0 * power / (e + std::sqrt(disc)), fan);
-    p.feasible = feasible;
+    // The current of the pack's own quadratic solve (beyond the circuit's limit: at e²/(4R)).
+    const Battery::Step step = battery_.solve(s, power);
+    Point p = at_current(s, step.current, fan);
+    p.feasible = step.feasible;
     return p;
 }
 
@@ -135,8 +129,9 @@ class Common {
 public:
     Common(const Body& body, const Engine& engine, const Battery& battery, double aux, const SimOptions& sim,
            const ForwardOptions& o)
-        : body_(body), engine_(engine), o_(o), driver_(o.driver), ode_(battery, sim.ambient_k), ambient_(sim.ambient_k),
-          aux_(aux), m_eq_(body.equivalent_mass()), brake_max_(o.max_brake_deceleration * body.mass_kg) {}
+        : engine_(engine), o_(o), driver_(o.driver), ode_(battery, sim.ambient_k), road_(body, o.standstill_speed_m_s),
+          ambient_(sim.ambient_k), aux_(aux), m_eq_(body.equivalent_mass()),
+          brake_max_(o.max_brake_deceleration * body.mass_kg) {}
 
     const BatteryOde& ode() const { return ode_; }
     double m_eq() const { return m_eq_; }
@@ -145,13 +140,8 @@ public:
     double ambient() const { return ambient_; }
 
     double target(const StepBase& s, double t) const { return std::max(0.0, s.v0 + s.accel * (t - s.t0)); }
-    /// σ(v) = clamp(v/v_ε, −1, 1): rolling resistance and brakes build up linearly below v_ε.
-    double friction_share(double v) const { return std::clamp(v / o_.standstill_speed_m_s, -1.0, 1.0); }
-    /// F_road(v, α) of Eq. 3.10 without the inertia term.
-    double road_force(double v, double grade) const {
-        const RoadLoad f = body_.road_load(std::abs(v), 0.0, grade);
-        return f.rolling * friction_share(v) + std::copysign(f.aero, v) + f.grade;
-    }
+    double friction_share(double v) const { return road_.friction_share(v); }
+    double road_force(double v, double grade) const { return road_.force(v, grade); }
     /// The driver's road-load need on the trace: M_eq·a* + F_road(v*, α).
     double need(const StepBase& s, double t) const { return m_eq_ * s.accel + road_force(target(s, t), s.grade); }
 
@@ -184,12 +174,8 @@ public:
 
     /// Battery at P_batt, engine warm-up (SPEC §2.1), vehicle speed and the quadratures.
     void rates(const StepBase& s, const Vector& y, Point& p) const {
-        const auto& wu = engine_.warmup;
-        const double theta_e = y[kEngineTemp];
         const double power = p.torque * p.w_e;
-        const double heat = wu.heat_fraction * (p.fuel * engine_.lhv_j_per_kg - power);
-        double de = (heat - wu.heat_loss_w_per_k * (theta_e - ambient_)) / wu.thermal_capacity_j_per_k;
-        if (theta_e >= wu.warm_temperature_k) de = std::min(de, 0.0);  // thermostat open
+        const double de = engine_.temperature_rate(y[kEngineTemp], p.fuel * engine_.lhv_j_per_kg, power, ambient_);
         p.battery = ode_.at_power(battery_state(y), p.p_batt, s.fan);
         const auto& b = p.battery;
         auto& dy = p.rate;
@@ -229,11 +215,11 @@ public:
     }
 
 private:
-    const Body& body_;
     const Engine& engine_;
     const ForwardOptions& o_;
     VirtualDriver driver_;
     BatteryOde ode_;
+    detail::ForwardRoad road_;
     double ambient_, aux_, m_eq_, brake_max_;
 };
 
@@ -274,18 +260,14 @@ public:
         double p_start = 0;         ///< engine spin-up supply [W]
         double t_jump = 0;          ///< torque supplying a rise of the shaft's rotational energy [N·m]
     };
-    struct Shafts {
-        double k = 0, w_in = 0, w_e = 0, w_map = 0, j_engine = 0, j_total = 0;
-    };
-    struct Motion {
-        double accel = 0, t_mesh = 0, loss = 0;
-        double mass = 0;  ///< M_eq + η·J·k²: what an extra force at the wheels accelerates [kg]
-    };
+    using Shafts = detail::ForwardShafts;  ///< J = I_in + I_EM + j_engine
+    using Motion = detail::ForwardMotion;
 
     ParallelModel(const ParallelProblem& p, std::span<const double> controls, const ForwardOptions& o)
         : p_(p), car_(p.car()), d_(p.car().drivetrain), m_(p.car().machine),
           c_(d_.body, d_.engine, p.car().battery, d_.auxiliary_power, p.options().sim, o),
-          j_map_(d_.gearbox.input_inertia + p.car().machine.inertia) {
+          j_map_(d_.gearbox.input_inertia + p.car().machine.inertia),
+          line_(d_.gearbox, d_.final_drive_efficiency, c_.m_eq(), j_map_) {
         detail::check_controls(controls, p.dimension());
         u_ = p.genome().expand(controls);
         // The engine's on/off decisions: the kernel's, for the same controls.
@@ -313,12 +295,8 @@ public:
 private:
     Shafts shafts(const Step& s, double v) const;
     double efficiency(const Step& s, const Shafts& sh, double t_in, double theta_gb) const {
-        return d_.gearbox.efficiency(s.gear, t_in, sh.w_in, theta_gb);
+        return line_.efficiency(s.gear, sh, t_in, theta_gb);
     }
-    Motion solve_motion(const Shafts& sh, double t_avail, double f_ext, double eps) const;
-    Motion engaged_motion(const Step& s, const Shafts& sh, double t_avail, double f_ext, double theta_gb) const;
-    double wheel_force(const Step& s, const Shafts& sh, double t_mesh, double accel, double theta_gb) const;
-    double mesh_torque_for(const Step& s, const Shafts& sh, double force, double accel, double theta_gb) const;
     double feed_forward(const Step& s, double t, const Vector& y) const;
     void powertrain(const Step& s, const Vector& y, Point& p) const;
     double shaft_energy(const Step& s, double v) const {
@@ -337,6 +315,7 @@ private:
     const Machine& m_;
     Common c_;
     double j_map_;  ///< I_in + I_EM: the shaft inertia in the gearbox map's argument (as the kernel)
+    detail::ForwardDriveline line_;
     std::vector<double> u_;
     std::vector<bool> on_;
 };
@@ -410,53 +389,6 @@ ParallelModel::Shafts ParallelModel::shafts(const Step& s, double v) const {
     return sh;
 }
 
-/// M_eq·a = η·k·(T_avail − J·k·a) − F_ext solved for a, η by the sign of T_mesh (Eq. 3.7, 3.10).
-ParallelModel::Motion ParallelModel::solve_motion(const Shafts& sh, double t_avail, double f_ext, double eps) const {
-    const double eta_fd = d_.final_drive_efficiency;
-    const double m_eq = c_.m_eq();
-    auto branch = [&](double eta) {
-        Motion m;
-        m.accel = (eta * sh.k * t_avail - f_ext) / (m_eq + eta * sh.j_total * sh.k * sh.k);
-        m.t_mesh = t_avail - sh.j_total * sh.k * m.accel;
-        m.mass = m_eq + eta * sh.j_total * sh.k * sh.k;
-        return m;
-    };
-    Motion m = branch(eps * eta_fd);
-    if (m.t_mesh < 0) m = branch(1.0 / (eps * eta_fd));
-    const double p_mesh = std::abs(m.t_mesh * sh.w_in);
-    m.loss = m.t_mesh >= 0 ? p_mesh * (1.0 - eps) : p_mesh * (1.0 / eps - 1.0);
-    return m;
-}
-
-/// ε at the map torque T_mesh + (I_in + I_EM)·k·a = T_avail − I_ICE·k·a: four fixed-point sweeps.
-ParallelModel::Motion ParallelModel::engaged_motion(const Step& s, const Shafts& sh, double t_avail, double f_ext,
-                                                    double theta_gb) const {
-    double eps = efficiency(s, sh, t_avail, theta_gb);
-    for (int it = 0; it < 4; ++it) {
-        const Motion m = solve_motion(sh, t_avail, f_ext, eps);
-        eps = efficiency(s, sh, t_avail - sh.j_engine * sh.k * m.accel, theta_gb);
-    }
-    return solve_motion(sh, t_avail, f_ext, eps);
-}
-
-/// F_w = η^±1·k·T_mesh at acceleration a.
-double ParallelModel::wheel_force(const Step& s, const Shafts& sh, double t_mesh, double accel, double theta_gb) const {
-    const double eta = d_.final_drive_efficiency * efficiency(s, sh, t_mesh + j_map_ * sh.k * accel, theta_gb);
-    return sh.k * t_mesh * (t_mesh >= 0 ? eta : 1.0 / eta);
-}
-
-/// Inverse of wheel_force (six sweeps).
-double ParallelModel::mesh_torque_for(const Step& s, const Shafts& sh, double force, double accel,
-                                      double theta_gb) const {
-    const double eta_fd = d_.final_drive_efficiency;
-    double t_mesh = force / sh.k;
-    for (int it = 0; it < 6; ++it) {
-        const double eps = efficiency(s, sh, t_mesh + j_map_ * sh.k * accel, theta_gb);
-        t_mesh = force >= 0 ? force / (sh.k * eps * eta_fd) : force * eps * eta_fd / sh.k;
-    }
-    return t_mesh;
-}
-
 /// u_ff: the pedal that holds the trace, from F_need = M_eq·a* + F_road(v*, α).
 /// Engine on:  T_ICE* = T_mesh(F_need) + J·k·a* + P_start/ω_ICE + T_jump − T_EM, u_ff = T_ICE*/T_max,
 ///             or the friction brake for what T_ICE = 0 leaves over.
@@ -466,12 +398,12 @@ double ParallelModel::feed_forward(const Step& s, double t, const Vector& y) con
     const double need = c_.need(s, t);
     const double theta_gb = y[kGearboxTemp];
     const Shafts sh = shafts(s, c_.target(s, t));
-    const double t_mesh = mesh_torque_for(s, sh, need, s.accel, theta_gb);
+    const double t_mesh = line_.mesh_torque_for(s.gear, sh, need, s.accel, theta_gb);
     if (s.on) {
         const double t_fixed = s.p_start / sh.w_map + s.t_jump - s.t_em_on + sh.j_total * sh.k * s.accel;
         const double t_engine = t_mesh + t_fixed;
         if (t_engine >= 0) return t_engine / d_.engine.max_torque(sh.w_map);
-        const double f_lo = wheel_force(s, sh, -t_fixed, s.accel, theta_gb);
+        const double f_lo = line_.wheel_force(s.gear, sh, -t_fixed, s.accel, theta_gb);
         return -std::max(f_lo - need, 0.0) / c_.brake_max();
     }
     const double t_em = t_mesh + sh.j_total * sh.k * s.accel + s.t_jump;
@@ -508,11 +440,11 @@ void ParallelModel::powertrain(const Step& s, const Vector& y, Point& p) const {
         p.brake_force = f_pedal;
         t_em = s.t_em_on;
         const double t_avail = p.torque - s.p_start / sh.w_map + t_em - s.t_jump;
-        mo = engaged_motion(s, sh, t_avail, f_road + f_pedal, theta_gb);
+        mo = line_.engaged(s.gear, sh, t_avail, f_road + f_pedal, theta_gb);
     } else if (p.pedals.brake <= 0) {
         // Electric: the machine alone answers the accelerator.
         t_em = p.pedals.accelerator * torque_cap(m_, m_.max_motoring_torque, sh.w_in, s.p_dis);
-        mo = engaged_motion(s, sh, t_em - s.t_jump, f_road, theta_gb);
+        mo = line_.engaged(s.gear, sh, t_em - s.t_jump, f_road, theta_gb);
     } else {
         // Braking: the machine regenerates the share ρ of the demand within its and the battery's
         // limits; the friction brakes take the rest.
@@ -526,7 +458,7 @@ void ParallelModel::powertrain(const Step& s, const Vector& y, Point& p) const {
         const double eta = eps * d_.final_drive_efficiency;
         t_em = std::max(-rho * f_pedal * eta / sh.k, t_lim);
         p.brake_force = f_pedal + t_em * sh.k / eta;
-        mo = solve_motion(sh, t_em - s.t_jump, f_road + p.brake_force, eps);
+        mo = line_.solve(sh, t_em - s.t_jump, f_road + p.brake_force, eps);
     }
     p.accel = mo.accel;
     p.gb_loss = mo.loss;
@@ -542,12 +474,8 @@ Point ParallelModel::evaluate(const Step& s, double t, const Vector& y) const {
     powertrain(s, y, p);
     c_.rates(s, y, p);
     // Gearbox 0-D thermal model (Fig. 3.6).
-    const auto& th = d_.gearbox.thermal;
-    const double amb = c_.ambient(), theta_gb = y[kGearboxTemp];
-    const double k1 = th.engine_conductance_w_per_k;
-    const double g = d_.gearbox.conductance(std::max(y[kSpeed], 0.0));
-    p.rate[kGearboxTemp] =
-        (k1 * (y[kEngineTemp] - theta_gb) + p.gb_loss - (g - k1) * (theta_gb - amb)) / th.thermal_capacity_j_per_k;
+    p.rate[kGearboxTemp] = d_.gearbox.temperature_rate(y[kGearboxTemp], y[kEngineTemp], p.gb_loss,
+                                                       std::max(y[kSpeed], 0.0), c_.ambient());
     return p;
 }
 

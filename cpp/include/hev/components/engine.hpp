@@ -61,6 +61,9 @@ public:
     /// Exact one-step solution of the warm-up balance with constant heat input, capped at θ_warm.
     double next_temperature(double theta, double fuel_power, double brake_power, double ambient,
                             double dt) const;
+    /// dθ/dt of the same balance (the forward mode integrates it): C·dθ/dt = x_heat·(P_fuel − P_brake)
+    /// − h·(θ − θ_air), never rising once θ ≥ θ_warm (the thermostat opens).
+    double temperature_rate(double theta, double fuel_power, double brake_power, double ambient) const;
     /// exp(−h·dt/C): the warm-up decay over one step (precomputed by the kernels).
     double temperature_decay(double dt) const;
     /// ṁ·Q_HV/(T·ω) minimum over the map at speed w: best brake efficiency at that speed.

@@ -49,6 +49,9 @@ public:
     /// Exact one-step update of the 0-D thermal model with constant inputs.
     double next_temperature(double theta, double theta_engine, double loss_power, double v, double ambient,
                             double dt) const;
+    /// dθ/dt of the same model (the forward mode integrates it):
+    /// C_gb·dθ/dt = k_1·(θ_ICE − θ) + loss − (k_3 + k_4(v))·(θ − θ_air).
+    double temperature_rate(double theta, double theta_engine, double loss_power, double v, double ambient) const;
 };
 
 }  // namespace hev
