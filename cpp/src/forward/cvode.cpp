@@ -306,13 +306,7 @@ void finish(ForwardResult& r, const ConventionalProblem& problem, const Vector& 
     r.engine_work_j = y[kWork];
     r.brake_energy_j = y[kBrake];
     r.gearbox_loss_j = y[kGearboxLoss];
-    double sum = 0;
-    for (std::size_t i = 0; i < r.history.time_s.size(); ++i) {
-        const double err = r.history.target_speed_m_s[i] - r.history.speed_m_s[i];
-        r.max_speed_error_m_s = std::max(r.max_speed_error_m_s, std::abs(err));
-        sum += err * err;
-    }
-    r.rms_speed_error_m_s = std::sqrt(sum / static_cast<double>(r.history.time_s.size()));
+    detail::set_tracking_errors(r);
 }
 
 }  // namespace
@@ -322,36 +316,17 @@ ForwardResult simulate_forward(const ConventionalProblem& problem, const Forward
     const ForwardModel model(problem, options);
     const int n = problem.steps();
     const double dt = problem.cycle().dt;
-    StepSetup step;
-    detail::CvodeSession session;
-    session.rhs = [&](double t, const double* state, double* dy) {
-        Vector v;
-        std::copy_n(state, kStates, v.begin());
-        const Point p = model.evaluate(step, t, v);
-        std::copy(p.rate.begin(), p.rate.end(), dy);
-    };
-    const Vector y0 = model.initial_state(), scale = tolerance_scale();
-    detail::CvodeIntegrator cv(session, options, y0, scale);
-
     ForwardResult r;
     r.history.resize(static_cast<std::size_t>(n) + 1);
-    Vector y = y0;
-    auto sample = [&](int k) {
-        const double t = k * dt;
-        record(r.history, static_cast<std::size_t>(k), step, t, y, model.evaluate(step, t, y));
-    };
-    for (int k = 0; k < n; ++k) {
-        const StepSetup previous = step;
-        step = model.setup(k, y[kSpeed], k > 0 ? &previous : nullptr);
-        session.step = k;
-        sample(k);
-        if (k > 0) cv.restart(k * dt);
-        cv.advance((k + 1) * dt);
-        std::copy_n(cv.state(), kStates, y.begin());
-    }
-    sample(n);  // the end of the last step
-    r.internal_steps = cv.steps;
-    r.rhs_evaluations = cv.rhs_evaluations;
+    const Vector y = detail::integrate_cycle<StepSetup>(
+        options, model.initial_state(), tolerance_scale(), n, dt,
+        [&](const StepSetup& s, double t, const Vector& v) { return model.evaluate(s, t, v).rate; },
+        [&](int k, const Vector& v, const StepSetup* previous) { return model.setup(k, v[kSpeed], previous); },
+        [&](int k, const StepSetup& s, const Vector& v) {
+            const double t = k * dt;
+            record(r.history, static_cast<std::size_t>(k), s, t, v, model.evaluate(s, t, v));
+        },
+        r);
     finish(r, problem, y);
     return r;
 }

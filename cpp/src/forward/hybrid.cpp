@@ -678,41 +678,21 @@ ForwardResult drive(const Model& model, const Problem& problem, const Engine& e,
     using Step = typename Model::Step;
     const int n = problem.steps();
     const double dt = problem.cycle().dt;
-    detail::CvodeSession session;
-    Step step;
-    Vector y = model.initial_state();
-    session.rhs = [&](double t, const double* state, double* dy) {
-        Vector v;
-        std::copy_n(state, kStates, v.begin());
-        const Point p = model.evaluate(step, t, v);
-        std::copy(p.rate.begin(), p.rate.end(), dy);
-    };
-    const Vector scale = tolerance_scale();
-    detail::CvodeIntegrator cv(session, options, y, scale);
-
     ForwardResult r;
     const auto samples = static_cast<std::size_t>(n) + 1;
     r.history.resize(samples);
     HybridForwardHistory* hh = detail ? &detail->history : nullptr;
     if (hh) hh->resize(samples);
-    auto sample = [&](int k) {
-        const double t = k * dt;
-        const double theta_gb = model.final_gearbox_temperature(y);
-        record(r.history, hh, static_cast<std::size_t>(k), model.gear(step), model.mode(step), t, y,
-               model.evaluate(step, t, y), theta_gb);
-    };
-    for (int k = 0; k < n; ++k) {
-        const Step previous = step;
-        step = model.setup(k, y, k > 0 ? &previous : nullptr);
-        session.step = k;
-        sample(k);
-        if (k > 0) cv.restart(k * dt);
-        cv.advance((k + 1) * dt);
-        std::copy_n(cv.state(), kStates, y.begin());
-    }
-    sample(n);  // the end of the last step
-    r.internal_steps = cv.steps;
-    r.rhs_evaluations = cv.rhs_evaluations;
+    const Vector y = detail::integrate_cycle<Step>(
+        options, model.initial_state(), tolerance_scale(), n, dt,
+        [&](const Step& s, double t, const Vector& v) { return model.evaluate(s, t, v).rate; },
+        [&](int k, const Vector& v, const Step* previous) { return model.setup(k, v, previous); },
+        [&](int k, const Step& s, const Vector& v) {
+            const double t = k * dt;
+            record(r.history, hh, static_cast<std::size_t>(k), model.gear(s), model.mode(s), t, v,
+                   model.evaluate(s, t, v), model.final_gearbox_temperature(v));
+        },
+        r);
 
     auto& t = r.totals;
     t.fuel_kg = y[kFuel];
@@ -729,13 +709,7 @@ ForwardResult drive(const Model& model, const Problem& problem, const Engine& e,
     r.engine_work_j = y[kWork];
     r.brake_energy_j = y[kBrake];
     r.gearbox_loss_j = y[kGearboxLoss];
-    double sum = 0;
-    for (std::size_t i = 0; i < samples; ++i) {
-        const double err = r.history.target_speed_m_s[i] - r.history.speed_m_s[i];
-        r.max_speed_error_m_s = std::max(r.max_speed_error_m_s, std::abs(err));
-        sum += err * err;
-    }
-    r.rms_speed_error_m_s = std::sqrt(sum / static_cast<double>(samples));
+    detail::set_tracking_errors(r);
     if (detail) {
         detail->final_v_ct_v = y[kVct];
         detail->final_battery_temperature_k = y[kBatteryTemp];
@@ -755,26 +729,18 @@ std::vector<Battery::State> integrate_battery(const BatteryOde& ode, Battery::St
     if (!(std::isfinite(dt) && dt > 0) || steps < 0)
         throw std::invalid_argument("integrate_battery: dt must be > 0 and steps >= 0");
     if (!std::isfinite(current_a)) throw std::invalid_argument("integrate_battery: the current must be finite");
-    detail::CvodeSession session;
-    bool fan = ode.fan(start);
-    session.rhs = [&](double, const double* y, double* dy) {
-        const BatteryOde::Point p = ode.at_current(Battery::State{y[0], y[1], y[2]}, current_a, fan);
-        dy[0] = p.d_soc;
-        dy[1] = p.d_v_ct;
-        dy[2] = p.d_temperature;
-    };
-    const std::array<double, 3> y0{start.soc, start.v_ct, start.temperature}, scale{1.0, 1.0, 1.0};
-    detail::CvodeIntegrator cv(session, options, y0, scale);
-    std::vector<Battery::State> out{start};
-    for (int k = 0; k < steps; ++k) {
-        session.step = k;
-        const double* y = cv.state();
-        fan = ode.fan(Battery::State{y[0], y[1], y[2]});
-        if (k > 0) cv.restart(k * dt);
-        cv.advance((k + 1) * dt);
-        y = cv.state();
-        out.push_back(Battery::State{y[0], y[1], y[2]});
-    }
+    using Vector3 = std::array<double, 3>;
+    const auto state = [](const Vector3& y) { return Battery::State{y[0], y[1], y[2]}; };
+    std::vector<Battery::State> out;
+    ForwardResult counts;
+    detail::integrate_cycle<bool>(
+        options, Vector3{start.soc, start.v_ct, start.temperature}, Vector3{1.0, 1.0, 1.0}, steps, dt,
+        [&](bool fan, double, const Vector3& y) {
+            const BatteryOde::Point p = ode.at_current(state(y), current_a, fan);
+            return Vector3{p.d_soc, p.d_v_ct, p.d_temperature};
+        },
+        [&](int, const Vector3& y, const bool*) { return ode.fan(state(y)); },  // latched as in the hybrids
+        [&](int, bool, const Vector3& y) { out.push_back(state(y)); }, counts);
     return out;
 }
 

@@ -95,6 +95,18 @@ void CvodeIntegrator::advance(double t1) {
 
 void CvodeIntegrator::restart(double t0) { check(CVodeReInit(mem_.get(), t0, y_.get()), "CVodeReInit", s_); }
 
+void set_tracking_errors(ForwardResult& r) {
+    const auto& h = r.history;
+    double sum = 0;
+    r.max_speed_error_m_s = 0;
+    for (std::size_t i = 0; i < h.time_s.size(); ++i) {
+        const double err = h.target_speed_m_s[i] - h.speed_m_s[i];
+        r.max_speed_error_m_s = std::max(r.max_speed_error_m_s, std::abs(err));
+        sum += err * err;
+    }
+    r.rms_speed_error_m_s = std::sqrt(sum / static_cast<double>(h.time_s.size()));
+}
+
 void validate_forward_options(const ForwardOptions& o) {
     auto positive = [](double x) { return std::isfinite(x) && x > 0; };
     if (!positive(o.max_step_s)) throw std::invalid_argument("ForwardOptions: max_step_s must be > 0");

@@ -1,6 +1,8 @@
 #pragma once
 // CVODE plumbing shared by the forward modes: every SUNDIALS call checked (an error names the
 // call, its flag, the cycle step and CVODE's own message), every object owned. Internal.
+#include <algorithm>
+#include <array>
 #include <exception>
 #include <functional>
 #include <memory>
@@ -70,5 +72,41 @@ private:
 
 /// The checks every forward mode shares (std::invalid_argument naming the option).
 void validate_forward_options(const ForwardOptions& o);
+
+/// max and root mean square over the history's samples of v_target − v, into `r`.
+void set_tracking_errors(ForwardResult& r);
+
+/// The cycle loop of every forward mode: step k (of `steps`, each `dt` long) is prepared from the
+/// state at t_k by `setup(k, y, previous)` (nullptr for the first), the instant recorded by
+/// `sample(k, step, y)`, and CVODE restarted there (the trace's acceleration, gear or mode may
+/// jump) and advanced to t_k+1 on `rates(step, t, y)`; the end of the last step is sampled too.
+/// Returns the final state; the solver's counts go to `r`.
+template <class Step, std::size_t N, class Rates, class Setup, class Sample>
+std::array<double, N> integrate_cycle(const ForwardOptions& options, std::array<double, N> y,
+                                      const std::array<double, N>& scale, int steps, double dt, Rates rates,
+                                      Setup setup, Sample sample, ForwardResult& r) {
+    Step step{};
+    CvodeSession session;
+    session.rhs = [&](double t, const double* state, double* dy) {
+        std::array<double, N> v;
+        std::copy_n(state, N, v.begin());
+        const std::array<double, N> rate = rates(step, t, v);
+        std::copy(rate.begin(), rate.end(), dy);
+    };
+    CvodeIntegrator cv(session, options, y, scale);
+    for (int k = 0; k < steps; ++k) {
+        const Step previous = step;
+        step = setup(k, y, k > 0 ? &previous : nullptr);
+        session.step = k;
+        sample(k, step, y);
+        if (k > 0) cv.restart(k * dt);
+        cv.advance((k + 1) * dt);
+        std::copy_n(cv.state(), N, y.begin());
+    }
+    sample(steps, step, y);
+    r.internal_steps = cv.steps;
+    r.rhs_evaluations = cv.rhs_evaluations;
+    return y;
+}
 
 }  // namespace hev::detail
