@@ -11,6 +11,7 @@
 #include "hev/powertrains/conventional.hpp"
 #include "hev/simulation.hpp"
 #include "hev/units.hpp"
+#include "../src/powertrains/driveline.hpp"
 #include "test_util.hpp"
 
 using namespace hev;
@@ -205,4 +206,23 @@ TEST_CASE("accessories beyond the engine's power: the traction shortfall stays w
     CHECK(r.totals.energy_not_supplied_pct <= 100.0);
     CHECK(r.audit.not_supplied > r.totals.not_supplied_j);  // the accessories' shortfall is in the balance
     CHECK(r.audit.closure_rel() < 1e-9);
+}
+
+TEST_CASE("the thermal tables are shared by equal constants, equal to a fresh tabulation, and follow a change") {
+    const Engine& e = test_car().engine;
+    const Gearbox& gb = test_car().gearbox;
+    const auto fresh = detail::tabulate(150.0, e.warmup.warm_temperature_k, [&](double th) { return e.cold_friction_factor(th); });
+    for (int i = 0; i < 2; ++i) {  // the first call fills the cache, the second reads it
+        CHECK(detail::cold_friction_table(e, 150.0).values() == fresh.values());
+        CHECK(detail::cold_friction_table(e, 150.0).axis().points() == fresh.axis().points());
+    }
+    Engine steeper = e;
+    steeper.warmup.cold_friction_exponent += 1;
+    CHECK(detail::cold_friction_table(steeper, 150.0).values() != fresh.values());
+    CHECK(detail::cold_friction_table(e, 223.15).axis().front() == 223.15);
+    const auto weight = detail::tabulate(150.0, 500.0, [&](double th) { return gb.temperature_weight(th); });
+    CHECK(detail::gearbox_weight_table(gb).values() == weight.values());
+    Gearbox warmer = gb;
+    warmer.theta_2 += 10;
+    CHECK(detail::gearbox_weight_table(warmer).values() != weight.values());
 }

@@ -1,6 +1,7 @@
 #include "hev/powertrains/conventional.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 
 #include "driveline.hpp"
@@ -39,13 +40,23 @@ void ConventionalProblem::build() {
     steps_.assign(static_cast<std::size_t>(n), Step{});
 
     const auto& wu = e.warmup;
-    friction_factor_ = detail::tabulate(std::min(150.0, options_.ambient_k), wu.warm_temperature_k,
-                                [&](double th) { return e.cold_friction_factor(th); });
-    gearbox_weight_ = detail::tabulate(150.0, 500.0, [&](double th) { return gb.temperature_weight(th); });
+    friction_factor_ = detail::cold_friction_table(e, std::min(150.0, options_.ambient_k));
+    gearbox_weight_ = detail::gearbox_weight_table(gb);
     engine_thermal_ = ThermalStep::exact(wu.heat_loss_w_per_k, wu.thermal_capacity_j_per_k, options_.ambient_k, dt);
 
     auto w_in_at = [&](int g, double v) { return v / radius * car_.overall_ratio(g); };
     auto schedule = [&](double v, double p_wheel, double v_top) { return detail::schedule_gear(car_, v, p_wheel, v_top); };
+
+    // A gearbox efficiency to find: the step, the reference map, the mean input-shaft speed.
+    struct GearChain {
+        const Step* step;
+        const Table2D* map;
+        double w_in;
+        AxisPos speed_pos;  ///< w_in on the map's speed axis
+        double* eps;
+    };
+    std::vector<GearChain> chains;
+    chains.reserve(2 * static_cast<std::size_t>(n));
 
     fixed_audit_ = {};
     required_energy_ = auxiliary_energy_ = 0;
@@ -120,22 +131,33 @@ void ConventionalProblem::build() {
         s.slip = s.w_e / w_in;
         s.p_in_inertia = 0.5 * gb.input_inertia * (wi1 * wi1 - wi0 * wi0) / dt;
         s.p_gear = s.p_wheel >= 0 ? s.p_wheel / eps_fd : s.p_wheel * eps_fd;
-        // The map is over input torque, which itself depends on the efficiency: a few fixed-point
-        // sweeps at each reference temperature. In overrun the input torque is the engine's drag.
-        auto input_torque = [&](double eps) {
-            const double p_mesh = s.p_gear >= 0 ? s.p_gear / eps : s.p_gear * eps;
-            double t_in = (p_mesh + s.p_in_inertia) / w_in;
-            const double t_engine = (t_in * w_in * s.slip + s.p_engine_fixed) / s.w_e;
-            if (s.cutoff && t_engine < s.t_mot) t_in = (s.t_mot * s.w_e - s.p_engine_fixed) / (s.slip * w_in);
-            return std::abs(t_in);
-        };
         const auto gi = static_cast<std::size_t>(g);
-        for (int t = 0; t < 2; ++t) {
-            const Table2D& map = t == 0 ? gb.efficiency_1[gi] : gb.efficiency_2[gi];
-            double eps = 0.95;
-            for (int it = 0; it < 6; ++it) eps = map(w_in, input_torque(eps));
-            (t == 0 ? s.eps_1 : s.eps_2) = eps;
-        }
+        for (const auto& [map, eps] : {std::pair{&gb.efficiency_1[gi], &s.eps_1}, std::pair{&gb.efficiency_2[gi], &s.eps_2}})
+            chains.push_back({&s, map, w_in, map->x().locate(w_in, OutOfRange::clamp), eps});
+    }
+    // The map is over input torque, which itself depends on the efficiency: six fixed-point sweeps
+    // from 0.95 at each reference temperature. In overrun the input torque is the engine's drag.
+    // One chain of sweeps is a string of dependent divisions and lookups; running `lanes` chains
+    // side by side lets the processor overlap them (the same operations, so the same results).
+    auto input_torque = [](const Step& s, double w_in, double eps) {
+        const double p_mesh = s.p_gear >= 0 ? s.p_gear / eps : s.p_gear * eps;
+        double t_in = (p_mesh + s.p_in_inertia) / w_in;
+        const double t_engine = (t_in * w_in * s.slip + s.p_engine_fixed) / s.w_e;
+        if (s.cutoff && t_engine < s.t_mot) t_in = (s.t_mot * s.w_e - s.p_engine_fixed) / (s.slip * w_in);
+        return std::abs(t_in);
+    };
+    constexpr std::size_t lanes = 8;
+    for (std::size_t c0 = 0; c0 < chains.size(); c0 += lanes) {
+        const std::size_t m = std::min(lanes, chains.size() - c0);
+        const GearChain* c = chains.data() + c0;
+        std::array<double, lanes> eps;
+        eps.fill(0.95);
+        for (int it = 0; it < 6; ++it)
+            for (std::size_t j = 0; j < m; ++j) {
+                const Table2D& map = *c[j].map;  // map(w_in, T) with w_in located once
+                eps[j] = map.at(c[j].speed_pos, map.y().locate(input_torque(*c[j].step, c[j].w_in, eps[j]), OutOfRange::clamp));
+            }
+        for (std::size_t j = 0; j < m; ++j) *c[j].eps = eps[j];
     }
     for (auto& s : steps_)
         s.gearbox_thermal = ThermalStep::exact(gb.conductance(s.v), gb.thermal.thermal_capacity_j_per_k, options_.ambient_k, dt);

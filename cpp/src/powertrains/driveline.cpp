@@ -1,7 +1,12 @@
 #include "driveline.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstdint>
+#include <list>
+#include <memory>
+#include <mutex>
 
 #include "hev/errors.hpp"
 
@@ -51,6 +56,53 @@ double gear_efficiency(const Table2D& map, double w_in, double p_gear, double ex
         eps = map(w_in, std::abs(p_mesh + extra_power) / w_in);
     }
     return eps;
+}
+
+namespace {
+
+/// Tables by the exact bits of the values they are made of, the most recently used first.
+class TableCache {
+public:
+    template <class Make>
+    Table1D get(const std::vector<double>& inputs, Make make) {
+        std::vector<std::uint64_t> key(inputs.size());
+        std::transform(inputs.begin(), inputs.end(), key.begin(), [](double x) { return std::bit_cast<std::uint64_t>(x); });
+        {
+            const std::lock_guard lock(mutex_);
+            for (auto it = entries_.begin(); it != entries_.end(); ++it)
+                if (it->first == key) {
+                    entries_.splice(entries_.begin(), entries_, it);
+                    return *it->second;
+                }
+        }
+        auto table = std::make_shared<const Table1D>(make());
+        const std::lock_guard lock(mutex_);
+        entries_.emplace_front(std::move(key), table);
+        if (entries_.size() > capacity) entries_.pop_back();
+        return *table;
+    }
+
+private:
+    static constexpr std::size_t capacity = 32;
+    std::mutex mutex_;
+    std::list<std::pair<std::vector<std::uint64_t>, std::shared_ptr<const Table1D>>> entries_;
+};
+
+}  // namespace
+
+Table1D cold_friction_table(const Engine& engine, double from) {
+    static TableCache cache;
+    const auto& wu = engine.warmup;
+    return cache.get({from, wu.warm_temperature_k, wu.cold_temperature_k, wu.cold_friction_exponent}, [&] {
+        return tabulate(from, wu.warm_temperature_k, [&](double th) { return engine.cold_friction_factor(th); });
+    });
+}
+
+Table1D gearbox_weight_table(const Gearbox& gearbox) {
+    static TableCache cache;
+    return cache.get({gearbox.theta_1, gearbox.theta_2}, [&] {
+        return tabulate(150.0, 500.0, [&](double th) { return gearbox.temperature_weight(th); });
+    });
 }
 
 }  // namespace hev::detail

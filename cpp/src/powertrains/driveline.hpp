@@ -39,4 +39,11 @@ Table1D tabulate(double from, double to, F f) {
     return Table1D(Axis(std::move(x)), std::move(y));
 }
 
+/// Engine::cold_friction_factor tabulated (as `tabulate`) from `from` to the engine's θ_warm. The
+/// table is a pure function of `from` and the warm-up constants the factor reads, so problems of
+/// engines with equal constants share one computation (thread-safe; a few dozen kept).
+Table1D cold_friction_table(const Engine& engine, double from);
+/// Gearbox::temperature_weight tabulated over 150..500 K, shared likewise by θ_1 and θ_2.
+Table1D gearbox_weight_table(const Gearbox& gearbox);
+
 }  // namespace hev::detail
