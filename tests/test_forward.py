@@ -157,3 +157,17 @@ def test_hevsim_run_forward_text_for_every_architecture(vehicle, tmp_path):
     lines = history.read_text().splitlines()
     assert lines[0].startswith("time_s,target_speed_kmh,speed_kmh,")
     assert len(lines) == 1 + hevcpp.load_cycle("nedc").samples
+
+
+@pytest.mark.skipif(HEVSIM is None, reason="hevsim is not on PATH (pip install . puts it there)")
+def test_hevsim_run_forward_with_a_strategy_and_its_errors():
+    out = subprocess.run([HEVSIM, "run", "--vehicle", "parallel-ci", "--cycle", "nedc", "--forward", "--strategy",
+                          "ecms", "--json"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    j = json.loads(out.stdout)
+    assert j["controls"] == "ecms"
+    assert abs(j["fuel_vs_kernel_pct"]) <= 100 * FUEL_REL
+    bad = subprocess.run([HEVSIM, "run", "--vehicle", "conventional-ci", "--cycle", "nedc", "--forward", "--strategy",
+                          "ecms"], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 1
+    assert "architecture: --strategy needs a hybrid" in bad.stderr
