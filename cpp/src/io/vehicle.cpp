@@ -11,9 +11,6 @@ namespace hev {
 Architecture architecture_of(const AnyCar& car) {
     return std::visit([](const auto& c) { return architecture_of(c); }, car);
 }
-const std::string& name_of(const ConventionalCar& car) { return car.name; }
-const std::string& name_of(const ParallelCar& car) { return car.drivetrain.name; }
-const std::string& name_of(const SeriesCar& car) { return car.name; }
 
 namespace io {
 namespace {

@@ -7,6 +7,7 @@
 #include "driveline.hpp"
 #include "hev/errors.hpp"
 #include "hev/units.hpp"
+#include "hybrid_problem.ipp"
 
 namespace hev {
 
@@ -85,15 +86,6 @@ OopOptions oop_options(const SeriesCar& car, OopTarget target) {
 
 namespace {
 
-double co2_per_litre(FuelType f) { return f == FuelType::diesel ? 2640.0 : 2340.0; }  // SPEC §7 [g/l]
-
-/// Reads the control of a step from a control vector through the genome map.
-struct VectorControl {
-    const double* genes;
-    const GenomeMap* genome;
-    double operator()(const SeriesNow& now, const SeriesProblem::Step& /*s*/) const { return genes[genome->gene(now.k)]; }
-};
-
 inline double lo(double a, double b) { return a < b ? a : b; }
 inline double hi(double a, double b) { return a > b ? a : b; }
 inline double lerp(double a, double b, double w) { return a + w * (b - a); }
@@ -107,8 +99,10 @@ double line_speed_at(const double* p, const double* w, int n, double x) {
     return w[i] + f * (w[i + 1] - w[i]);
 }
 
+}  // namespace
+
 /// SeriesRule with its hysteresis state; one copy per run.
-struct RuleControl {
+struct SeriesTopology::RuleControl {
     SeriesRule rule;
     double sustain = 0;          ///< SOC to sustain
     double inv_energy = 0;       ///< 1/E_batt [1/J]
@@ -118,7 +112,7 @@ struct RuleControl {
     int line_n = 0;
     bool on = false;
 
-    double operator()(const SeriesNow& now, const SeriesProblem::Step& s) {
+    double operator()(const SeriesNow& now, const Step& s) {
         const double soc = now.soc;
         const double ref = sustain - rule.regen_credit * s.kinetic_credit * inv_energy;  // Eq. 3.28
         const double demand = s.p_el + p_aux;
@@ -133,23 +127,8 @@ struct RuleControl {
     }
 };
 
-/// A law behind the kernel's control interface: one virtual call per step, which is small
-/// beside what a strategy weighs there.
-struct LawControl {
-    SeriesLaw* law;
-    const SeriesProblem* problem;
-    double operator()(const SeriesNow& now, const SeriesProblem::Step& /*s*/) const { return law->control(*problem, now); }
-};
-
-}  // namespace
-
-struct SeriesProblem::Output {
-    Evaluation evaluation;
-    Result result;
-};
-
 /// The kernel's locators and constants, built once per problem.
-struct SeriesProblem::Lookups {
+struct SeriesTopology::Lookups {
     // Copies of the axes the kernel locates on (clamped): no pointer into the problem, which may be moved.
     Axis speed, engine_torque, m1_torque, m2_torque, oop_acc, oop_temp, friction;
     double inv_dt = 1, half_inertia = 0, rot_half_inertia = 0, idle = 0, w_max = 0, th_warm = 0, p_aux = 0;
@@ -157,7 +136,7 @@ struct SeriesProblem::Lookups {
 };
 
 /// One step's engine–generator pair and bus, as apply() leaves them.
-struct SeriesProblem::Applied {
+struct SeriesTopology::Applied {
     double w = 0;                ///< the speed clamped into [0, ω_max]
     double torque = 0, fuel = 0, nox = 0;
     double p2m = 0, p2e = 0;     ///< EM2 mechanical and electric power, motoring positive [W]
@@ -167,16 +146,8 @@ struct SeriesProblem::Applied {
     bool on = false;
 };
 
-SeriesProblem::SeriesProblem(SeriesCar car, Cycle cycle, HybridOptions options, std::shared_ptr<const OopCube> oop)
-    : car_(std::move(car)), cycle_(std::move(cycle)), options_((options.validate(), options)), oop_(std::move(oop)),
-      pack_(car_.battery, cycle_.dt, options.sim.ambient_k) {
-    detail::check_cycle(cycle_);
-    const auto& l = car_.battery.layout();
-    soc_start_ = std::isnan(options_.soc_start) ? car_.soc_start : options_.soc_start;
-    if (soc_start_ < l.soc_min || soc_start_ > l.soc_max)
-        throw InputError("options", "soc_start", "must lie within the battery's SOC window");
-    const double default_target = car_.plug_in ? l.soc_min : soc_start_;
-    soc_target_ = std::isnan(options_.objective.soc_target) ? default_target : options_.objective.soc_target;
+SeriesTopology::SeriesTopology(SeriesCar car, Cycle cycle, HybridOptions options, Extra oop)
+    : HybridCore(std::move(car), std::move(cycle), options), oop_(std::move(oop)) {
     const auto& e = car_.engine;
     if (!oop_) {
         const auto& obj = options_.objective;
@@ -193,7 +164,7 @@ SeriesProblem::SeriesProblem(SeriesCar car, Cycle cycle, HybridOptions options, 
     build();
 }
 
-void SeriesProblem::build() {
+void SeriesTopology::build() {
     const auto& e = car_.engine;
     const auto& m = car_.traction;
     const auto& body = car_.body;
@@ -204,28 +175,19 @@ void SeriesProblem::build() {
     const double regen = car_.regen_share;
     const int n = cycle_.steps();
     steps_.assign(static_cast<std::size_t>(n), Step{});
-    friction_factor_ = detail::tabulate(std::min(150.0, options_.sim.ambient_k), e.warmup.warm_temperature_k,
-                                        [&](double th) { return e.cold_friction_factor(th); });
-    engine_thermal_ = ThermalStep::exact(e.warmup.heat_loss_w_per_k, e.warmup.thermal_capacity_j_per_k, options_.sim.ambient_k, dt);
-    fixed_audit_ = {};
-    required_energy_ = 0;
+    const auto road = road_demand();
     fixed_not_supplied_ = 0;
     fixed_traction_short_ = 0;
 
     const Axis& machine_torque_axis = m.efficiency.y();
     for (int k = 0; k < n; ++k) {
         Step& s = steps_[static_cast<std::size_t>(k)];
-        const double v0 = cycle_.speed[static_cast<std::size_t>(k)];
-        const double v1 = cycle_.speed[static_cast<std::size_t>(k) + 1];
-        s.v = cycle_.step_speed(k);
-        const RoadLoad f = body.road_load(s.v, cycle_.step_acceleration(k), cycle_.step_grade(k));
-        s.p_wheel = f.total() * s.v;
-        fixed_audit_.rolling += f.rolling * s.v * dt;
-        fixed_audit_.aero += f.aero * s.v * dt;
-        fixed_audit_.potential += f.grade * s.v * dt;
-        required_energy_ += std::max(s.p_wheel, 0.0) * dt;
+        const auto& r = road[static_cast<std::size_t>(k)];
+        s.v = r.v;
+        s.p_wheel = r.p_wheel;
+        s.hi = w_max_;  // from 0 (engine off) to the cube's top speed
         s.kinetic_credit = 0.5 * body.equivalent_mass() * s.v * s.v;
-        if (v0 == 0.0 && v1 == 0.0) continue;  // standstill
+        if (r.standstill) continue;
 
         s.w_m = s.v / radius * ratio;
         s.inv_w_m = s.w_m > 0 ? 1.0 / s.w_m : 0.0;
@@ -257,13 +219,6 @@ void SeriesProblem::build() {
         s.p_el = electric(s.p_mech);
         fixed_audit_.machine_losses += std::abs(s.p_el - s.p_mech) * dt;
     }
-    const double vb = cycle_.speed.back(), va = cycle_.speed.front();
-    fixed_audit_.kinetic = 0.5 * body.equivalent_mass() * (vb * vb - va * va);
-
-    // Every step carries a gene: the engine may charge the battery at standstill too.
-    genome_ = GenomeMap::from_active(std::vector<bool>(static_cast<std::size_t>(n), true), options_.hold_steps);
-    lower_.assign(static_cast<std::size_t>(genome_.genes()), 0.0);
-    upper_.assign(static_cast<std::size_t>(genome_.genes()), w_max_);
 
     // The kernel's speed grid: the cube's speed axis, refined by the least factor (up to 16)
     // that puts every speed node of the engine's and the generator's maps on it; the maps
@@ -387,11 +342,11 @@ void SeriesProblem::build() {
     lookups_ = std::move(l);
 }
 
-double SeriesProblem::line_speed(double p_el) const {
+double SeriesTopology::line_speed(double p_el) const {
     return line_speed_at(line_power_.data(), line_speed_.data(), static_cast<int>(line_power_.size()), p_el);
 }
 
-SeriesProblem::State SeriesProblem::initial_state() const {
+SeriesTopology::State SeriesTopology::initial_state() const {
     const double amb = options_.sim.ambient_k;
     State st{options_.sim.hot_start || options_.quasi_static ? car_.engine.warmup.warm_temperature_k : amb, {}, false, 0.0, 0.0};
     st.battery.soc = soc_start_;
@@ -399,104 +354,24 @@ SeriesProblem::State SeriesProblem::initial_state() const {
     return st;
 }
 
-Evaluation SeriesProblem::evaluate_law(SeriesLaw& law) const {
-    return run<LawControl, false, false>(LawControl{&law, this}, nullptr).evaluation;
-}
-
-Evaluation SeriesProblem::evaluate_law(SeriesLaw& law, State& state, int k0, int k1) const {
-    if (k0 < 0 || k1 < k0 || k1 > steps()) throw InputError("evaluate_law", "k0, k1", "must satisfy 0 <= k0 <= k1 <= steps");
-    return run<LawControl, false, false>(LawControl{&law, this}, nullptr, &state, k0, k1).evaluation;
-}
-
-Result SeriesProblem::simulate_law(SeriesLaw& law, History& h, Evaluation* ev) const {
-    h.resize(steps_.size());
-    auto o = run<LawControl, true, true>(LawControl{&law, this}, &h);
-    if (ev) *ev = o.evaluation;
-    return o.result;
-}
-
-void SeriesProblem::check(std::span<const double> u) const { detail::check_controls(u, dimension()); }
-
-Evaluation SeriesProblem::evaluate(std::span<const double> u) const {
-    check(u);
-    return run<VectorControl, false, false>(VectorControl{u.data(), &genome_}, nullptr).evaluation;
-}
-
-void SeriesProblem::evaluate_batch(std::span<const double> population, std::span<Evaluation> out, int threads) const {
-    detail::evaluate_rows(population, out, dimension(), threads, [&](const double* genes) {
-        return run<VectorControl, false, false>(VectorControl{genes, &genome_}, nullptr).evaluation;
-    });
-}
-
-Result SeriesProblem::simulate(std::span<const double> u, History& h, Evaluation* ev) const {
-    check(u);
-    h.resize(steps_.size());
-    auto o = run<VectorControl, true, true>(VectorControl{u.data(), &genome_}, &h);
-    if (ev) *ev = o.evaluation;
-    return o.result;
-}
-
-namespace {
-RuleControl make_rule(const SeriesRule& rule, const SeriesCar& car, double soc_target, const std::vector<double>& p,
-                      const std::vector<double>& w) {
+auto SeriesTopology::make_rule(const SeriesRule& rule) const -> RuleControl {
     RuleControl c;
     c.rule = rule;
-    const auto& l = car.battery.layout();
+    const auto& l = car_.battery.layout();
     // Never sustain inside the lower derating band, where the battery gives no power (a car
     // started at its SOC floor would otherwise never charge).
-    c.sustain = !std::isnan(rule.sustain_soc) ? rule.sustain_soc : std::max(soc_target, l.soc_min + l.soc_derating_band);
-    c.inv_energy = 1.0 / car.battery.nominal_energy_j();
-    c.p_aux = car.auxiliary_power;
-    c.line_p = p.data();
-    c.line_w = w.data();
-    c.line_n = static_cast<int>(p.size());
+    c.sustain = !std::isnan(rule.sustain_soc) ? rule.sustain_soc : std::max(soc_target_, l.soc_min + l.soc_derating_band);
+    c.inv_energy = 1.0 / car_.battery.nominal_energy_j();
+    c.p_aux = car_.auxiliary_power;
+    c.line_p = line_power_.data();
+    c.line_w = line_speed_.data();
+    c.line_n = static_cast<int>(line_power_.size());
     return c;
-}
-}  // namespace
-
-Evaluation SeriesProblem::evaluate_rule(const SeriesRule& rule) const {
-    return run<RuleControl, false, false>(make_rule(rule, car_, soc_target_, line_power_, line_speed_), nullptr).evaluation;
-}
-
-Result SeriesProblem::result_rule(const SeriesRule& rule, Evaluation* ev) const {
-    auto o = run<RuleControl, true, false>(make_rule(rule, car_, soc_target_, line_power_, line_speed_), nullptr);
-    if (ev) *ev = o.evaluation;
-    return o.result;
-}
-
-Result SeriesProblem::simulate_rule(const SeriesRule& rule, History& h, Evaluation* ev) const {
-    h.resize(steps_.size());
-    auto o = run<RuleControl, true, true>(make_rule(rule, car_, soc_target_, line_power_, line_speed_), &h);
-    if (ev) *ev = o.evaluation;
-    return o.result;
-}
-
-double SeriesProblem::stage(int k, double soc, double control, double& soc_next) const {
-    if (!options_.quasi_static) throw InputError("options", "quasi_static", "stages need the quasi-static model");
-    if (k < 0 || k >= steps())
-        throw InputError("stage", "k", "must lie within 0.." + std::to_string(steps() - 1) + " (got " + std::to_string(k) + ")");
-    // The quasi-static state: hot engine, battery at ambient with its RC pair at rest, and no
-    // shaft energy (the kernel ignores the previous speed in this model).
-    RunState st{car_.engine.warmup.warm_temperature_k, {}, false, 0.0, 0.0};
-    st.battery.soc = soc;
-    st.battery.v_ct = 0.0;
-    st.battery.temperature = options_.sim.ambient_k;
-    struct Constant {
-        double u;
-        double operator()(const SeriesNow&, const Step&) const { return u; }
-    };
-    const auto o = run<Constant, false, false>(Constant{control}, nullptr, &st, k, k + 1);
-    soc_next = st.battery.soc;
-    return options_.objective.value(o.evaluation.fuel_kg, o.evaluation.nox_kg, o.evaluation.not_supplied_share);
-}
-
-double SeriesProblem::terminal_cost(double soc) const {
-    return options_.objective.soc_term(soc, soc_target_, car_.plug_in);
 }
 
 // The engine–generator pair at the asked speed, then the bus: the arithmetic every step of the
 // kernel runs and candidate() repeats, so that a strategy weighs exactly what will happen.
-[[gnu::always_inline]] inline SeriesProblem::Applied SeriesProblem::apply(const Lookups& l, double w_req, double th_e,
+[[gnu::always_inline]] inline SeriesTopology::Applied SeriesTopology::apply(const Lookups& l, double w_req, double th_e,
                                                                           double w_prev, double e_prev,
                                                                           const PackKernel::Point& lim, double p_el1,
                                                                           double& saturated, double& released) const {
@@ -587,7 +462,7 @@ double SeriesProblem::terminal_cost(double soc) const {
     return a;
 }
 
-SeriesCandidate SeriesProblem::candidate(const SeriesNow& now, double w) const {
+SeriesCandidate SeriesTopology::candidate(const SeriesNow& now, double w) const {
     if (now.k < 0 || now.k >= steps()) throw InputError("candidate", "k", "must be a step of the cycle");
     const Lookups& l = *lookups_;
     double saturated = 0, released = 0;
@@ -612,181 +487,82 @@ SeriesCandidate SeriesProblem::candidate(const SeriesNow& now, double w) const {
     return c;
 }
 
-template <class Control, bool Full, bool Record>
-SeriesProblem::Output SeriesProblem::run(Control control, History* h, RunState* from, int k0, int k1) const {
-    const auto& e = car_.engine;
-    const auto& m1 = car_.traction;
-    const double dt = cycle_.dt;
-    const double inv_eps_fd = 1.0 / car_.final_drive_efficiency;
-    const double lhv = e.lhv_j_per_kg;
-    const double amb = options_.sim.ambient_k;
-    const double x_heat = e.warmup.heat_fraction;
-    const double th_warm = e.warmup.warm_temperature_k;
-    const double p_aux = car_.auxiliary_power;
+template <bool Full, class Control>
+[[gnu::always_inline]] inline SeriesTopology::Flows SeriesTopology::step(int k, const Step& s, State& st, const Battery::State& batt,
+                                                                         const PackKernel::Point& lim, Control& control,
+                                                                         Scratch& sc, double& saturated) const {
+    const double dt = sc.dt, p_aux = sc.p_aux;
     const Lookups& l = *lookups_;
+    Flows f;
 
-    // Quasi-static: hot engine held, battery at ambient with the RC pair at rest, no shaft
-    // inertia (OOP at dω/dt = 0, no rotational energy): SOC is the only state.
-    const bool qs = options_.quasi_static;
-    const State st = from ? *from : initial_state();
-    double th_e = st.engine_temperature;
-    Battery::State batt = st.battery;
-    bool was_on = st.engine_on;
-    double w_prev = st.shaft_speed, e_prev = st.shaft_energy;  // at the end of the last step (0 when off)
-    double fuel_kg = 0, nox_kg = 0, not_supplied = 0, saturated = 0;
-    double traction_short_j = 0;  // Totals::not_supplied_j: each step's shortfall up to its demand
-    // audit only
-    double fuel_j = 0, work_j = 0, speed_j = 0, gen_loss_j = 0, batt_chem_j = 0, batt_loss_j = 0;
-    double em1_loss_delta = 0, brake_delta = 0, fd_delta = 0;  // regeneration cut by the charge limit
-    Battery::Step bs;
-    PackKernel::Point lim;  // the circuit and its limits, once per step (near a step ago's cells)
-
-    const int n = k1 < 0 ? steps() : k1;
-    for (int k = k0; k < n; ++k) {
-        const Step& s = steps_[static_cast<std::size_t>(k)];
-        lim = pack_.at(batt, lim);
-
-        // EM1: the precomputed demand; regeneration within the battery's charge limit.
-        double p_m1 = s.p_mech, p_el1 = s.p_el, p_brake = s.p_brake;
-        if (s.kind == Kind::braking && p_el1 + p_aux < -lim.charge) [[unlikely]] {
-            // The battery takes exactly its limit; EM1's shaft power follows from its efficiency
-            // there (a fixed point on ε_EM1, off the SOC's dependency chain).
-            const double el_new = lo(-lim.charge - p_aux, 0.0);
-            double eta = p_el1 / p_m1;
-            for (int it = 0; it < 2; ++it)
-                eta = m1.efficiency.at(s.machine_speed_pos, l.m1_torque.locate(el_new / eta * s.inv_w_m, OutOfRange::clamp));
-            const double p_new = el_new / eta;
-            const double dp = p_new - p_m1;
-            if constexpr (Full) {
-                em1_loss_delta += (std::abs(el_new - p_new) - std::abs(p_el1 - p_m1)) * dt;
-                brake_delta += dp * inv_eps_fd * dt;
-                fd_delta += dp * (1.0 - inv_eps_fd) * dt;
-            }
-            p_brake += dp * inv_eps_fd;
-            p_m1 = p_new;
-            p_el1 = el_new;
-        }
-
-        // The engine–generator pair at the requested speed, and the bus.
-        const double w_req = control(SeriesNow{k, batt.soc, th_e, batt.v_ct, w_prev, lim, p_el1, p_el1 + p_aux}, s);
-        const Applied a = apply(l, w_req, th_e, w_prev, e_prev, lim, p_el1, saturated, speed_j);
-        const bool on = a.on;
-        const double w = a.w, torque = a.torque, fuel = a.fuel, nox = a.nox, p2m = a.p2m, p2e = a.p2e;
-        if constexpr (Full)
-            if (!on && was_on) speed_j += e_prev;  // the stopping engine's rotational energy is dissipated
-        e_prev = on ? a.e_now : 0.0;
-        w_prev = on ? w : 0.0;
-        was_on = on;
-        const double p_ice = torque * w;
-
-        double short_w = a.short_w;
-        const double p_batt = a.p_batt;
-        pack_.advance(batt, lim, p_batt, bs);
-        if (qs) {
-            batt.v_ct = 0;
-            batt.temperature = amb;
-        }
-        if (!bs.feasible) [[unlikely]]
-            short_w += p_batt - bs.voltage * bs.current;
-        // The bus shortfall (accessories included) and EM1's own, up to the step's demand; EM1's
-        // alone is at most its demand (fixed_traction_short_ holds its sum).
-        if (short_w != 0.0) [[unlikely]] {
-            not_supplied += short_w * dt;
-            traction_short_j += (std::min(short_w + s.p_short, std::max(s.p_wheel, 0.0)) - std::min(s.p_short, std::max(s.p_wheel, 0.0))) * dt;
-        }
-        fuel_kg += fuel * dt;
-        nox_kg += nox * dt;
+    // EM1: the precomputed demand; regeneration within the battery's charge limit.
+    double p_m1 = s.p_mech, p_el1 = s.p_el, p_brake = s.p_brake;
+    if (s.kind == Kind::braking && p_el1 + p_aux < -lim.charge) [[unlikely]] {
+        // The battery takes exactly its limit; EM1's shaft power follows from its efficiency
+        // there (a fixed point on ε_EM1, off the SOC's dependency chain).
+        const double inv_eps_fd = 1.0 / car_.final_drive_efficiency;
+        const double el_new = lo(-lim.charge - p_aux, 0.0);
+        double eta = p_el1 / p_m1;
+        for (int it = 0; it < 2; ++it)
+            eta = car_.traction.efficiency.at(s.machine_speed_pos, l.m1_torque.locate(el_new / eta * s.inv_w_m, OutOfRange::clamp));
+        const double p_new = el_new / eta;
+        const double dp = p_new - p_m1;
         if constexpr (Full) {
-            batt_chem_j += bs.chemical_power * dt;
-            batt_loss_j += (bs.ocv - bs.voltage) * bs.current * dt;
-            gen_loss_j += (p2e - p2m) * dt;
-            fuel_j += fuel * lhv * dt;
-            work_j += p_ice * dt;
+            sc.em1_loss_delta += (std::abs(el_new - p_new) - std::abs(p_el1 - p_m1)) * dt;
+            sc.brake_delta += dp * inv_eps_fd * dt;
+            sc.final_drive_delta += dp * (1.0 - inv_eps_fd) * dt;
         }
-
-        if constexpr (Record) {
-            const auto i = static_cast<std::size_t>(k);
-            constexpr double nan = std::numeric_limits<double>::quiet_NaN();
-            h->time_s[i] = k * dt;
-            h->speed_m_s[i] = s.v;
-            h->wheel_power_w[i] = s.p_wheel;
-            h->brake_power_w[i] = p_brake;
-            h->engine_speed_rad_s[i] = on ? w : 0.0;
-            h->engine_torque_nm[i] = torque;
-            h->fuel_rate_kg_s[i] = fuel;
-            h->nox_rate_kg_s[i] = nox;
-            h->engine_temperature_k[i] = th_e;
-            h->gearbox_temperature_k[i] = nan;
-            h->gearbox_efficiency[i] = nan;
-            h->gear[i] = 0;
-            h->engine_mode[i] = static_cast<int>(on ? EngineMode::drive : EngineMode::off);
-            h->machine_power_w[i] = p_m1;
-            h->machine_electric_power_w[i] = p_el1;
-            h->battery_power_w[i] = p_batt;
-            h->soc[i] = batt.soc;
-            h->battery_temperature_k[i] = batt.temperature;
-        }
-
-        // Warm-up balance, exact over the step, held at θ_warm by the thermostat (SPEC §2.1).
-        const double th_e_next = engine_thermal_.next(th_e, x_heat * (fuel * lhv - p_ice));
-        if (!qs) th_e = lo(th_e_next, hi(th_e, th_warm));
+        p_brake += dp * inv_eps_fd;
+        p_m1 = p_new;
+        p_el1 = el_new;
     }
 
-    if (from) *from = RunState{th_e, batt, was_on, w_prev, e_prev};
-    // EM1's shortfall is control-independent: the whole cycle's precomputed sum, or the range's.
-    double fixed_ns = fixed_not_supplied_;
-    if (k0 != 0 || n != steps()) {
-        fixed_ns = 0;
-        for (int k = k0; k < n; ++k) fixed_ns += steps_[static_cast<std::size_t>(k)].p_short * dt;
-    }
-    Output o;
-    auto& ev = o.evaluation;
-    const double ns_total = fixed_ns + not_supplied;
-    double fixed_traction = fixed_traction_short_;
-    if (k0 != 0 || n != steps()) {
-        fixed_traction = 0;
-        for (int k = k0; k < n; ++k) {
-            const Step& s = steps_[static_cast<std::size_t>(k)];
-            fixed_traction += std::min(s.p_short, std::max(s.p_wheel, 0.0)) * dt;
-        }
-    }
-    traction_short_j += fixed_traction;
-    if constexpr (Full) {
-        auto& a = o.result.audit;
-        a = fixed_audit_;
-        a.fuel_chemical = fuel_j;
-        a.battery_chemical = batt_chem_j;
-        a.not_supplied = ns_total;
-        a.engine_losses = fuel_j - work_j;
-        a.auxiliaries = p_aux * dt * (n - k0);
-        a.speed_changes = speed_j;
-        a.rotational = e_prev;  // the shaft at the end, against a stopped engine at the start
-        a.machine_losses += em1_loss_delta + gen_loss_j;
-        a.battery_losses = batt_loss_j;
-        a.friction_brakes += brake_delta;
-        a.final_drive_losses += fd_delta;
-        auto& t = o.result.totals;
-        t.fuel_kg = fuel_kg;
-        t.nox_kg = nox_kg;
-        t.distance_m = cycle_.distance();
-        t.duration_s = cycle_.duration();
-        t.required_energy_j = required_energy_;
-        t.not_supplied_j = traction_short_j;
-        t.final_soc = batt.soc;
-        t.final_engine_temperature_k = th_e;
-        t.final_gearbox_temperature_k = std::numeric_limits<double>::quiet_NaN();  // no gearbox
-        finish_totals(t, e.density_kg_per_m3, co2_per_litre(e.fuel_type));
-        if (car_.plug_in && t.distance_km > 0)  // Eq. 4.4: net battery energy from the grid
-            t.co2_wtw_g_per_km += std::max(batt_chem_j, 0.0) / 3.6e6 * 400.0 / (0.93 * t.distance_km);
-    }
-    const auto& obj = options_.objective;
-    ev.fuel_kg = fuel_kg;
-    ev.nox_kg = nox_kg;
-    ev.final_soc = batt.soc;
-    ev.not_supplied_share = required_energy_ > 0 ? traction_short_j / required_energy_ : 0.0;
-    ev.saturated_j = saturated;
-    ev.objective = obj.value(fuel_kg, nox_kg, ev.not_supplied_share, terminal_cost(batt.soc));
-    return o;
+    // The engine–generator pair at the requested speed, and the bus.
+    const double w_req =
+        control(SeriesNow{k, batt.soc, st.engine_temperature, batt.v_ct, st.shaft_speed, lim, p_el1, p_el1 + p_aux}, s);
+    const Applied a = apply(l, w_req, st.engine_temperature, st.shaft_speed, st.shaft_energy, lim, p_el1, saturated, sc.speed_j);
+    if constexpr (Full)
+        if (!a.on && st.engine_on) sc.speed_j += st.shaft_energy;  // the stopping engine's rotational energy is dissipated
+    st.shaft_energy = a.on ? a.e_now : 0.0;
+    st.shaft_speed = a.on ? a.w : 0.0;
+    st.engine_on = a.on;
+    if constexpr (Full) sc.generator_loss_j += (a.p2e - a.p2m) * dt;
+    f.fuel = a.fuel;
+    f.nox = a.nox;
+    f.p_ice = a.torque * a.w;
+    f.p_batt = a.p_batt;
+    f.short_w = a.short_w;
+    f.w = a.w;
+    f.torque = a.torque;
+    f.p_m1 = p_m1;
+    f.p_el1 = p_el1;
+    f.p_brake = p_brake;
+    f.on = a.on;
+    return f;
 }
+
+void SeriesTopology::record(History& h, std::size_t i, const Step& /*s*/, const Flows& f, const State& /*st*/) const {
+    constexpr double nan = std::numeric_limits<double>::quiet_NaN();
+    h.brake_power_w[i] = f.p_brake;
+    h.engine_speed_rad_s[i] = f.on ? f.w : 0.0;
+    h.engine_torque_nm[i] = f.torque;
+    h.gearbox_temperature_k[i] = nan;
+    h.gearbox_efficiency[i] = nan;
+    h.gear[i] = 0;
+    h.engine_mode[i] = static_cast<int>(f.on ? EngineMode::drive : EngineMode::off);
+    h.machine_power_w[i] = f.p_m1;
+    h.machine_electric_power_w[i] = f.p_el1;
+}
+
+void SeriesTopology::finish(EnergyAudit& a, Totals& t, const Scratch& sc, const State& st) const {
+    a.speed_changes = sc.speed_j;
+    a.rotational = st.shaft_energy;  // the shaft at the end, against a stopped engine at the start
+    a.machine_losses += sc.em1_loss_delta + sc.generator_loss_j;
+    a.friction_brakes += sc.brake_delta;
+    a.final_drive_losses += sc.final_drive_delta;
+    t.final_gearbox_temperature_k = std::numeric_limits<double>::quiet_NaN();  // no gearbox
+}
+
+template class HybridProblem<SeriesTopology>;
 
 }  // namespace hev

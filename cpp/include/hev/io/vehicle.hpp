@@ -18,9 +18,6 @@ constexpr Architecture architecture_of(const ConventionalCar&) { return Architec
 constexpr Architecture architecture_of(const ParallelCar&) { return Architecture::parallel; }
 constexpr Architecture architecture_of(const SeriesCar&) { return Architecture::series; }
 Architecture architecture_of(const AnyCar& car);
-const std::string& name_of(const ConventionalCar& car);
-const std::string& name_of(const ParallelCar& car);
-const std::string& name_of(const SeriesCar& car);
 
 namespace io {
 

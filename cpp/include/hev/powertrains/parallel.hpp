@@ -24,6 +24,7 @@
 #include "hev/components/thermal.hpp"
 #include "hev/powertrains/conventional.hpp"
 #include "hev/powertrains/hybrid.hpp"
+#include "hev/powertrains/hybrid_problem.hpp"
 
 namespace hev {
 
@@ -34,8 +35,6 @@ struct ParallelRule {
     double soc_gain_w = 2.0e5;          ///< load shift per unit SOC error [W]
     double max_shift_w = 10000;         ///< load-shift magnitude limit [W]
 };
-
-class ParallelProblem;
 
 /// What a real-time strategy knows at a traction step before it decides (SPEC §6.2–6.4).
 struct ParallelNow {
@@ -62,80 +61,23 @@ struct ParallelCandidate {
     bool engine_on = false;
 };
 
-/// A real-time control law for the parallel hybrid (hev/strategies/): the machine power of each
-/// traction step from what a controller knows then. One object per run, as it may carry state
-/// (an integrator, a charge-depleting latch).
-class ParallelLaw {
+/// The P2 topology: its demand, states and step physics (HybridProblem<P2Topology> is the problem).
+class P2Topology : public HybridCore<ParallelCar> {
 public:
-    virtual ~ParallelLaw() = default;
-    virtual double control(const ParallelProblem& problem, const ParallelNow& now) = 0;
-};
+    using Car = ParallelCar;
+    using Now = ParallelNow;
+    using Candidate = ParallelCandidate;
+    using Rule = ParallelRule;
+    using Kind = StepKind;
+    struct Extra {};
 
-class ParallelProblem {
-public:
-    ParallelProblem(ParallelCar car, Cycle cycle, HybridOptions options = {});
-
-    int steps() const { return static_cast<int>(steps_.size()); }
-    /// Genes of a control vector (one per `hold_steps` traction steps).
-    int dimension() const { return genome_.genes(); }
-    const GenomeMap& genome() const { return genome_; }
-    /// Per-gene bounds [W]: the machine's generating and motoring limits and the demand.
-    const std::vector<double>& lower_bounds() const { return lower_; }
-    const std::vector<double>& upper_bounds() const { return upper_; }
-    double soc_start() const { return soc_start_; }
-    double soc_target() const { return soc_target_; }
-
-    /// J and its parts for one control vector; no allocation, thread-safe. Throws InputError
-    /// for a vector of the wrong length or with NaN or infinite values.
-    Evaluation evaluate(std::span<const double> controls) const;
-    /// `population` holds n × dimension() controls row-major; OpenMP over individuals, results
-    /// bit-identical for any thread count (threads ≤ 0: OpenMP's default).
-    void evaluate_batch(std::span<const double> population, std::span<Evaluation> out, int threads = 0) const;
-    /// Full result (totals, audit) and time history of one control vector.
-    Result simulate(std::span<const double> controls, History& history, Evaluation* evaluation = nullptr) const;
-
-    /// One step of the quasi-static model (options.quasi_static): the stage cost of Eq. 3.16
-    /// (fuel, NOx, energy not supplied) of `control` at step k from `soc`, and the SOC after it.
-    /// Dynamic programming's model: the same kernel code, one step at a time.
-    double stage(int k, double soc, double control, double& soc_next) const;
-    /// The SOC term of Eq. 3.16 at the end of the cycle.
-    double terminal_cost(double soc) const;
-
-    /// The states carried from step to step.
-    struct State {
-        double engine_temperature, gearbox_temperature;
-        Battery::State battery;
-        bool engine_on;
-        double engine_energy;
-    };
-    /// The state at the start of the cycle (hot or cold as the options say).
-    State initial_state() const;
-
-    /// A real-time strategy over the cycle: J and its parts, or the full result and history.
-    Evaluation evaluate_law(ParallelLaw& law) const;
-    Result simulate_law(ParallelLaw& law, History& history, Evaluation* evaluation = nullptr) const;
-    /// Steps [k0, k1) from `state`, which is left at the state after them (on-road
-    /// recalibration runs the rest of a cycle from where the car is).
-    Evaluation evaluate_law(ParallelLaw& law, State& state, int k0, int k1) const;
-    /// Applying machine power `p_em` (clamped to the step's bounds) at traction step now.k.
-    ParallelCandidate candidate(const ParallelNow& now, double p_em) const;
-
-    Evaluation evaluate_rule(const ParallelRule& rule = {}) const;
-    Result simulate_rule(const ParallelRule& rule, History& history, Evaluation* evaluation = nullptr) const;
-    /// simulate_rule's totals and audit without the history: no per-step storage.
-    Result result_rule(const ParallelRule& rule = {}, Evaluation* evaluation = nullptr) const;
-
-    const ParallelCar& car() const { return car_; }
-    const Cycle& cycle() const { return cycle_; }
-    const HybridOptions& options() const { return options_; }
-
-    enum class Kind : std::uint8_t { standstill, traction, braking };
     /// One step of precomputed demand.
     struct Step {
         Kind kind = Kind::standstill;
         int gear = 0;                    ///< from 1, 0 at standstill
         bool engine_allowed = false;     ///< false where the engine would overspeed
         bool slip = false;               ///< a running engine couples through a slipping clutch 1
+        bool active = false;             ///< the step carries a control (traction, engine allowed)
         double v = 0, p_wheel = 0, p_gear = 0;
         double p_in_inertia = 0;         ///< input shaft + EM rotational power, jumps included [W]
         double eps_1 = 1, eps_2 = 1;
@@ -158,37 +100,71 @@ public:
         double best_power_per_nox = 0;   ///< the highest P_ICE/ṁ_NOx [J/kg]
         double best_nox_power = 0;       ///< P_ICE there (minimum BSNOx) [W]
     };
-    const std::vector<Step>& demand() const { return steps_; }
+
+    /// The states carried from step to step.
+    struct State {
+        double engine_temperature, gearbox_temperature;
+        Battery::State battery;
+        bool engine_on;
+        double engine_energy;
+    };
+    /// The state at the start of the cycle (hot or cold as the options say).
+    State initial_state() const;
+
+    /// Applying machine power `p_em` (clamped to the step's bounds) at traction step now.k.
+    ParallelCandidate candidate(const ParallelNow& now, double p_em) const;
+
+protected:
+    P2Topology(ParallelCar car, Cycle cycle, HybridOptions options, Extra);
+
+    /// A step's outcome, as the problem's run accumulates and records it.
+    struct Flows {
+        double fuel = 0, nox = 0;        ///< [kg/s]
+        double p_ice = 0, p_batt = 0;    ///< engine brake power, battery terminal power [W]
+        double short_w = 0;              ///< power not supplied [W]
+        double p_em = 0, p_el = 0, p_brake = 0, eps = 1, p_gb_loss = 0, torque = 0;
+        bool on = false;
+    };
+    /// Per run: the constants the steps read (held apart from the problem so that they stay in
+    /// registers), the audit terms of this layout and where the gearbox temperature lay a step ago.
+    struct Scratch {
+        double dt, eps_fd, regen, k_engine_gb, ambient;
+        bool qs;
+        double gearbox_j = 0, final_drive_j = 0, slip_j = 0, brake_j = 0, machine_j = 0, engine_speed_j = 0;
+        AxisPos gearbox_pos;
+    };
+    Scratch scratch() const;
+    struct RuleControl;
+    RuleControl make_rule(const ParallelRule& rule) const;
+
+    template <bool Full, class Control>
+    Flows step(int k, const Step& s, State& st, const Battery::State& batt, const PackKernel::Point& lim, Control& control, Scratch& sc,
+               double& saturated) const;
+    void record(History& h, std::size_t i, const Step& s, const Flows& f, const State& st) const;
+    /// The gearbox oil over the step (Eq. 3.10), from the engine's temperature at its start.
+    void heat(const Step& s, State& st, const Flows& f, const Scratch& sc) const;
+    void finish(EnergyAudit& a, Totals& t, const Scratch& sc, const State& st) const;
+
+    std::vector<Step> steps_;
 
 private:
-    struct Output;
     struct EngineOut;
-    using RunState = State;
-    /// Full: the energy audit too; Record: the time history too. With `from`, steps [k0, k1)
-    /// start from that state and leave the final state in it.
-    template <class Control, bool Full, bool Record>
-    Output run(const Control& control, History* history, RunState* from = nullptr, int k0 = 0, int k1 = -1) const;
     void build();
-    void check(std::span<const double> controls) const;
     // One traction step's physics, shared by the kernel and candidate().
     double machine_electric(const Step& s, double p_em) const;
     double fit_battery(const Step& s, const PackKernel::Point& lim, double& p_em, double& p_el) const;
     double battery_power(const PackKernel::Point& lim, double p_el, double& short_w) const;
     EngineOut engine_step(const Step& s, double p_clutch, double th_e, bool was_on, double e_prev_end) const;
 
-    ParallelCar car_;
-    Cycle cycle_;
-    HybridOptions options_;
-    std::vector<Step> steps_;
-    GenomeMap genome_;
-    std::vector<double> lower_, upper_;
-    PackKernel pack_;
-    Table1D friction_factor_, gearbox_weight_;
-    ThermalStep engine_thermal_;    ///< Eq. 3.1, capped at θ_warm by the thermostat
-    double soc_start_ = 0.6, soc_target_ = 0.6;
-    EnergyAudit fixed_audit_;
-    double required_energy_ = 0;
-    double distance_ = 0;
+    Table1D gearbox_weight_;
 };
+
+/// The parallel hybrid's problem. Control: the machine's power P_EM [W] of each traction step
+/// where the engine may run (see the top of this file).
+using ParallelProblem = HybridProblem<P2Topology>;
+/// A real-time control law for the parallel hybrid (hev/strategies/): the machine power of each
+/// traction step from what a controller knows then.
+using ParallelLaw = HybridLaw<P2Topology>;
+extern template class HybridProblem<P2Topology>;
 
 }  // namespace hev

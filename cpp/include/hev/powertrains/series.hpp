@@ -87,6 +87,7 @@
 #include "hev/components/vehicle.hpp"
 #include "hev/cycle.hpp"
 #include "hev/powertrains/hybrid.hpp"
+#include "hev/powertrains/hybrid_problem.hpp"
 #include "hev/powertrains/oop.hpp"
 #include "hev/vehicle/cars.hpp"
 
@@ -137,8 +138,6 @@ struct SeriesRule {
     double sustain_soc = std::numeric_limits<double>::quiet_NaN();
 };
 
-class SeriesProblem;
-
 /// What a real-time strategy knows at a step before it decides (SPEC §6.2–6.4). Every step is
 /// a control step (the engine may charge at standstill too).
 struct SeriesNow {
@@ -168,53 +167,32 @@ struct SeriesCandidate {
     bool engine_on = false;
 };
 
-/// A real-time control law for the series hybrid (hev/strategies/): the engine speed of each
-/// step from what a controller knows then. One object per run, as it may carry state.
-class SeriesLaw {
+/// The series topology: its demand, states and step physics (HybridProblem<SeriesTopology> is
+/// the problem). The OOP cube comes as the constructor's fourth argument (Extra): generated for
+/// the objective's target (NOx when nox_weight > 0 and fuel_weight == 0, else fuel) when null.
+class SeriesTopology : public HybridCore<SeriesCar> {
 public:
-    virtual ~SeriesLaw() = default;
-    virtual double control(const SeriesProblem& problem, const SeriesNow& now) = 0;
-};
+    using Car = SeriesCar;
+    using Now = SeriesNow;
+    using Candidate = SeriesCandidate;
+    using Rule = SeriesRule;
+    using Kind = StepKind;
+    using Extra = std::shared_ptr<const OopCube>;
 
-class SeriesProblem {
-public:
-    /// Builds the per-step demand; generates the OOP cube for the objective's target (NOx when
-    /// nox_weight > 0 and fuel_weight == 0, else fuel) unless `oop` is given.
-    SeriesProblem(SeriesCar car, Cycle cycle, HybridOptions options = {}, std::shared_ptr<const OopCube> oop = nullptr);
-
-    int steps() const { return static_cast<int>(steps_.size()); }
-    /// Genes of a control vector: every step carries one (one per `hold_steps` steps).
-    int dimension() const { return genome_.genes(); }
-    const GenomeMap& genome() const { return genome_; }
-    /// Per-gene bounds [rad/s]: 0 (engine off) to ω_max.
-    const std::vector<double>& lower_bounds() const { return lower_; }
-    const std::vector<double>& upper_bounds() const { return upper_; }
-    double soc_start() const { return soc_start_; }
-    double soc_target() const { return soc_target_; }
-    double max_engine_speed() const { return w_max_; }
-    /// True when the engine and generator maps' speed nodes lie on the kernel's speed grid
-    /// (the OOP cube's, refined up to 16×), so that resampling them onto it is exact (the
-    /// shipped maps); otherwise the kernel reads their linear interpolation at the grid's nodes.
-    bool resampling_exact() const { return resampling_exact_; }
-    double idle_speed() const { return car_.engine.idle_speed; }
-
-    /// J and its parts for one control vector; no allocation, thread-safe. Throws InputError
-    /// for a vector of the wrong length or with NaN or infinite values.
-    Evaluation evaluate(std::span<const double> controls) const;
-    /// `population` holds n × dimension() controls row-major; OpenMP over individuals, results
-    /// bit-identical for any thread count (threads ≤ 0: OpenMP's default).
-    void evaluate_batch(std::span<const double> population, std::span<Evaluation> out, int threads = 0) const;
-    /// Full result (totals, audit) and time history of one control vector.
-    Result simulate(std::span<const double> controls, History& history, Evaluation* evaluation = nullptr) const;
-
-    /// One step of the quasi-static model (options.quasi_static; InputError otherwise): the stage
-    /// cost of Eq. 3.16 (fuel, NOx, energy not supplied) of the engine speed `control` [rad/s] at
-    /// step k from `soc`, and the SOC after it. Dynamic programming's model: the kernel's own
-    /// code over steps [k, k + 1), so summed along a path it gives evaluate()'s J less the
-    /// terminal cost.
-    double stage(int k, double soc, double control, double& soc_next) const;
-    /// The SOC term of Eq. 3.16 at the end of the cycle (zero for a plug-in car ending above its target).
-    double terminal_cost(double soc) const;
+    /// One step of precomputed, control-independent demand.
+    struct Step {
+        Kind kind = Kind::standstill;
+        bool active = true;              ///< every step carries a control: the engine may charge at standstill too
+        double v = 0, p_wheel = 0;       ///< mean speed [m/s], P_req at the wheels [W]
+        double p_mech = 0;               ///< EM1 shaft power as delivered (traction capped, braking the regen share) [W]
+        double p_el = 0;                 ///< EM1 electric power P_req,el [W]
+        double p_brake = 0;              ///< friction-brake power with the full regen share [W]
+        double p_short = 0;              ///< EM1's shortfall beyond its motoring limit (not supplied) [W]
+        double w_m = 0, inv_w_m = 0;     ///< EM1 speed [rad/s] and its inverse
+        AxisPos machine_speed_pos;       ///< ω_1 on EM1's efficiency map
+        double kinetic_credit = 0;       ///< ½·M_eq·v² [J] (rule, Eq. 3.28)
+        double lo = 0, hi = 0;           ///< control bounds: 0 (off) to ω_max [rad/s]
+    };
 
     /// The states carried from step to step.
     struct State {
@@ -226,13 +204,15 @@ public:
     /// The state at the start of the cycle (hot or cold as the options say).
     State initial_state() const;
 
-    /// A real-time strategy over the cycle: J and its parts, or the full result and history.
-    Evaluation evaluate_law(SeriesLaw& law) const;
-    Result simulate_law(SeriesLaw& law, History& history, Evaluation* evaluation = nullptr) const;
-    /// Steps [k0, k1) from `state`, which is left at the state after them.
-    Evaluation evaluate_law(SeriesLaw& law, State& state, int k0, int k1) const;
     /// Applying engine speed `w` (clamped to [0, ω_max]; below idle: off) at step now.k.
     SeriesCandidate candidate(const SeriesNow& now, double w) const;
+
+    double max_engine_speed() const { return w_max_; }
+    /// True when the engine and generator maps' speed nodes lie on the kernel's speed grid
+    /// (the OOP cube's, refined up to 16×), so that resampling them onto it is exact (the
+    /// shipped maps); otherwise the kernel reads their linear interpolation at the grid's nodes.
+    bool resampling_exact() const { return resampling_exact_; }
+    double idle_speed() const { return car_.engine.idle_speed; }
 
     /// The speed of the optimal operating line (dω/dt = 0, hot) whose electric power is `p_el`,
     /// held within the line's ends [rad/s].
@@ -247,58 +227,56 @@ public:
     };
     const LineBest& line_best() const { return line_best_; }
 
-    Evaluation evaluate_rule(const SeriesRule& rule = {}) const;
-    Result simulate_rule(const SeriesRule& rule, History& history, Evaluation* evaluation = nullptr) const;
-    /// simulate_rule's totals and audit without the history: no per-step storage.
-    Result result_rule(const SeriesRule& rule = {}, Evaluation* evaluation = nullptr) const;
-
-    const SeriesCar& car() const { return car_; }
-    const Cycle& cycle() const { return cycle_; }
-    const HybridOptions& options() const { return options_; }
     const OopCube& oop() const { return *oop_; }
     std::shared_ptr<const OopCube> oop_ptr() const { return oop_; }
 
-    enum class Kind : std::uint8_t { standstill, traction, braking };
-    /// One step of precomputed, control-independent demand.
-    struct Step {
-        Kind kind = Kind::standstill;
-        double v = 0, p_wheel = 0;       ///< mean speed [m/s], P_req at the wheels [W]
-        double p_mech = 0;               ///< EM1 shaft power as delivered (traction capped, braking the regen share) [W]
-        double p_el = 0;                 ///< EM1 electric power P_req,el [W]
-        double p_brake = 0;              ///< friction-brake power with the full regen share [W]
-        double p_short = 0;              ///< EM1's shortfall beyond its motoring limit (not supplied) [W]
-        double w_m = 0, inv_w_m = 0;     ///< EM1 speed [rad/s] and its inverse
-        AxisPos machine_speed_pos;       ///< ω_1 on EM1's efficiency map
-        double kinetic_credit = 0;       ///< ½·M_eq·v² [J] (rule, Eq. 3.28)
+protected:
+    SeriesTopology(SeriesCar car, Cycle cycle, HybridOptions options, Extra oop);
+
+    /// A step's outcome, as the problem's run accumulates and records it.
+    struct Flows {
+        double fuel = 0, nox = 0;        ///< [kg/s]
+        double p_ice = 0, p_batt = 0;    ///< engine brake power, battery terminal power [W]
+        double short_w = 0;              ///< bus power not supplied [W]
+        double w = 0, torque = 0;        ///< engine speed and torque
+        double p_m1 = 0, p_el1 = 0, p_brake = 0;  ///< EM1 after the charge limit, friction brakes [W]
+        bool on = false;
     };
-    const std::vector<Step>& demand() const { return steps_; }
+    /// Per run: the constants the steps read (held apart from the problem so that they stay in
+    /// registers) and this layout's audit terms.
+    struct Scratch {
+        double dt, p_aux;
+        double speed_j = 0, generator_loss_j = 0;
+        double em1_loss_delta = 0, brake_delta = 0, final_drive_delta = 0;  ///< regeneration cut by the charge limit
+    };
+    Scratch scratch() const {
+        Scratch sc;
+        sc.dt = cycle_.dt;
+        sc.p_aux = car_.auxiliary_power;
+        return sc;
+    }
+    struct RuleControl;
+    RuleControl make_rule(const SeriesRule& rule) const;
+
+    template <bool Full, class Control>
+    Flows step(int k, const Step& s, State& st, const Battery::State& batt, const PackKernel::Point& lim, Control& control, Scratch& sc,
+               double& saturated) const;
+    void record(History& h, std::size_t i, const Step& s, const Flows& f, const State& st) const;
+    void heat(const Step& /*s*/, State& /*st*/, const Flows& /*f*/, const Scratch& /*sc*/) const {}  // no gearbox
+    void finish(EnergyAudit& a, Totals& t, const Scratch& sc, const State& st) const;
+
+    std::vector<Step> steps_;
 
 private:
-    struct Output;
     struct Lookups;
     struct Applied;
-    using RunState = State;
-    /// Full: the energy audit and totals too; Record: the time history too. With `from`, steps
-    /// [k0, k1) start from that state and leave the final state in it (k1 < 0: to the end); the
-    /// audit and totals (Full) are meant for the whole cycle from the start.
-    template <class Control, bool Full, bool Record>
-    Output run(Control control, History* history, RunState* from = nullptr, int k0 = 0, int k1 = -1) const;
     void build();
-    void check(std::span<const double> controls) const;
     /// "Apply engine speed w_req at a step from this state": the OOP point, the generator within
-    /// the battery's charge limit, fuel and NOx, the bus. Shared by run() and candidate().
+    /// the battery's charge limit, fuel and NOx, the bus. Shared by step() and candidate().
     Applied apply(const Lookups& l, double w_req, double th_e, double w_prev, double e_prev,
                   const PackKernel::Point& lim, double p_el1, double& saturated, double& released) const;
 
-    SeriesCar car_;
-    Cycle cycle_;
-    HybridOptions options_;
     std::shared_ptr<const OopCube> oop_;
-    std::vector<Step> steps_;
-    GenomeMap genome_;
-    std::vector<double> lower_, upper_;
-    PackKernel pack_;
-    Table1D friction_factor_;
     // The kernel's copies of the maps it reads at the control's speed, all on one speed grid so
     // that one location serves them (resampled at build; exact where the maps' speed nodes lie
     // on that grid, see resampling_exact()).
@@ -314,13 +292,15 @@ private:
     std::vector<double> line_power_, line_speed_;  ///< optimal operating line, power rising (rule)
     LineBest line_best_;
     std::shared_ptr<const Lookups> lookups_;  ///< the kernel's axis locators (shared: immutable)
-    ThermalStep engine_thermal_;    ///< Eq. 3.1, capped at θ_warm by the thermostat
     double w_max_ = 0;
-    double soc_start_ = 0.6, soc_target_ = 0.6;
-    EnergyAudit fixed_audit_;        ///< road load, stored energy, and the control-independent EM1 and final-drive terms
-    double required_energy_ = 0;
-    double fixed_not_supplied_ = 0;  ///< EM1 beyond its motoring limit, whole cycle [J]
-    double fixed_traction_short_ = 0;///< its part within each step's demand, Σ min(p_short, P_req)·dt [J]
 };
+
+/// The series hybrid's problem. Control: the engine speed ω_k [rad/s] of each step (see the top
+/// of this file).
+using SeriesProblem = HybridProblem<SeriesTopology>;
+/// A real-time control law for the series hybrid (hev/strategies/): the engine speed of each
+/// step from what a controller knows then.
+using SeriesLaw = HybridLaw<SeriesTopology>;
+extern template class HybridProblem<SeriesTopology>;
 
 }  // namespace hev

@@ -69,4 +69,19 @@ struct SeriesCar {
     std::optional<double> oop_nox_blend_speed;  ///< ω_b for the NOx target [rad/s]; default by fuel type
 };
 
+/// The parts every car has, whatever its layout.
+inline const std::string& name_of(const ConventionalCar& c) { return c.name; }
+inline const std::string& name_of(const ParallelCar& c) { return c.drivetrain.name; }
+inline const std::string& name_of(const SeriesCar& c) { return c.name; }
+inline const Engine& engine_of(const ConventionalCar& c) { return c.engine; }
+inline const Engine& engine_of(const ParallelCar& c) { return c.drivetrain.engine; }
+inline const Engine& engine_of(const SeriesCar& c) { return c.engine; }
+inline const Body& body_of(const ConventionalCar& c) { return c.body; }
+inline const Body& body_of(const ParallelCar& c) { return c.drivetrain.body; }
+inline const Body& body_of(const SeriesCar& c) { return c.body; }
+/// [W]: a conventional car's on the running engine, a hybrid's electric, on the battery.
+inline double auxiliary_power_of(const ConventionalCar& c) { return c.auxiliary_power; }
+inline double auxiliary_power_of(const ParallelCar& c) { return c.drivetrain.auxiliary_power; }
+inline double auxiliary_power_of(const SeriesCar& c) { return c.auxiliary_power; }
+
 }  // namespace hev
