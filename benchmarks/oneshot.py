@@ -2,8 +2,9 @@
 
     python benchmarks/oneshot.py [--repeats N] [--cycle udds] [--vehicles conventional-si,parallel-si,series-si]
 
-Prints one JSON object keyed `vehicle/cycle`, every figure the fastest of `--repeats` runs
-(a shared machine slows whole stretches of time; the minimum is the figure least disturbed):
+Prints one JSON object keyed `vehicle/cycle`, every figure the fastest of `--repeats` runs in
+five blocks spread in time (a shared machine slows whole stretches of time; the minimum is the
+figure least disturbed):
 
 - `load_ms`: `hevcpp.load_vehicle(preset)` (path resolution, file and component files read);
 - `cycle_load_ms`: `hevcpp.load_cycle(preset)`;
@@ -15,7 +16,8 @@ Prints one JSON object keyed `vehicle/cycle`, every figure the fastest of `--rep
 - `simulate_ms`: `hevcpp.simulate(car, cycle)` from a loaded car and cycle, history on;
   `simulate_no_history_ms` the same without history;
 - `simulate_preset_ms`: `hevcpp.simulate(preset, cycle_preset)`, history on;
-- series: `series_second_build_ms`, a second problem over the same car in one process.
+- series: `series_second_build_ms`, a second problem over the same car in one process (as the
+  constructor gets its cube); `build_with_cached_cube_ms`, one over `OopCube.cached`'s cube.
 
 `ratios` relates them to the floors of the one-shot path: simulate_ms / kernel evaluation ≤ 3,
 simulate_preset_ms ≤ 1.5 ms (conventional, parallel), load_ms ≤ 1 ms, series second build ≤ 2 ms.
@@ -32,13 +34,19 @@ import hevcpp
 from hevcpp import _core
 
 
+ROUNDS = 5  # blocks per figure, spread in time: other work on a shared machine slows whole stretches
+
+
 def best_ms(f, repeats: int) -> float:
-    """The fastest of `repeats` calls of f [ms]."""
+    """The fastest of `repeats` calls of f [ms], in ROUNDS blocks a short pause apart."""
     best = float("inf")
-    for _ in range(repeats):
-        t = time.perf_counter()
-        f()
-        best = min(best, time.perf_counter() - t)
+    for r in range(ROUNDS):
+        if r:
+            time.sleep(0.05)
+        for _ in range(max(1, repeats // ROUNDS)):
+            t = time.perf_counter()
+            f()
+            best = min(best, time.perf_counter() - t)
     return best * 1e3
 
 
@@ -80,10 +88,17 @@ def case(vehicle: str, cycle_name: str, repeats: int) -> dict:
     out["first_build_ms"] = (time.perf_counter() - t) * 1e3
     out["steps"] = problem.steps
     slow = isinstance(car, _core.SeriesCar) and out["first_build_ms"] > 20  # the cube is not reused
-    build_repeats = 3 if slow else repeats
+    build_repeats = ROUNDS if slow else repeats
     out["build_ms"] = best_ms(lambda: make_problem(car, cycle), build_repeats)
     if isinstance(car, _core.SeriesCar):
         out["series_second_build_ms"] = out["build_ms"]
+    if isinstance(car, _core.SeriesCar) and hasattr(_core.OopCube, "cached"):
+        # The cube from OopCube.cached (the lookup included), handed to the constructor.
+        options = _core.HybridOptions()
+        shared = lambda: _core.SeriesProblem(car, cycle, options, _core.OopCube.cached(
+            car.engine, car.generator, car.oop_options(_core.OopTarget.fuel)))
+        shared()
+        out["build_with_cached_cube_ms"] = best_ms(shared, repeats)
     out.update(kernel_figures(problem, repeats))
     for key, history in (("simulate_ms", True), ("simulate_no_history_ms", False)):
         f = simulate_loaded(car, cycle, history)

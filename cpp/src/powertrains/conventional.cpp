@@ -47,7 +47,11 @@ void ConventionalProblem::build() {
     auto w_in_at = [&](int g, double v) { return v / radius * car_.overall_ratio(g); };
     auto schedule = [&](double v, double p_wheel, double v_top) { return detail::schedule_gear(car_, v, p_wheel, v_top); };
 
-    // A gearbox efficiency to find: the step, the reference map, the mean input-shaft speed.
+    // The gearbox efficiencies: the map is over input torque, which itself depends on the
+    // efficiency, so six fixed-point sweeps from 0.95 at each reference temperature. In overrun
+    // the input torque is the engine's drag. One chain of sweeps is a string of dependent
+    // divisions and lookups; `lanes` chains run side by side so that the processor overlaps them
+    // (the same operations, so the same results), collected as the steps come (no allocation).
     struct GearChain {
         const Step* step;
         const Table2D* map;
@@ -55,8 +59,28 @@ void ConventionalProblem::build() {
         AxisPos speed_pos;  ///< w_in on the map's speed axis
         double* eps;
     };
-    std::vector<GearChain> chains;
-    chains.reserve(2 * static_cast<std::size_t>(n));
+    auto input_torque = [](const Step& s, double w_in, double eps) {
+        const double p_mesh = s.p_gear >= 0 ? s.p_gear / eps : s.p_gear * eps;
+        double t_in = (p_mesh + s.p_in_inertia) / w_in;
+        const double t_engine = (t_in * w_in * s.slip + s.p_engine_fixed) / s.w_e;
+        if (s.cutoff && t_engine < s.t_mot) t_in = (s.t_mot * s.w_e - s.p_engine_fixed) / (s.slip * w_in);
+        return std::abs(t_in);
+    };
+    constexpr std::size_t lanes = 8;
+    std::array<GearChain, lanes> chains;
+    std::size_t pending = 0;
+    auto solve_chains = [&] {
+        std::array<double, lanes> eps;
+        eps.fill(0.95);
+        for (int it = 0; it < 6; ++it)
+            for (std::size_t j = 0; j < pending; ++j) {
+                const GearChain& c = chains[j];
+                const Table2D& map = *c.map;  // map(w_in, T) with w_in located once
+                eps[j] = map.at(c.speed_pos, map.y().locate(input_torque(*c.step, c.w_in, eps[j]), OutOfRange::clamp));
+            }
+        for (std::size_t j = 0; j < pending; ++j) *chains[j].eps = eps[j];
+        pending = 0;
+    };
 
     fixed_audit_ = {};
     required_energy_ = auxiliary_energy_ = 0;
@@ -133,32 +157,10 @@ void ConventionalProblem::build() {
         s.p_gear = s.p_wheel >= 0 ? s.p_wheel / eps_fd : s.p_wheel * eps_fd;
         const auto gi = static_cast<std::size_t>(g);
         for (const auto& [map, eps] : {std::pair{&gb.efficiency_1[gi], &s.eps_1}, std::pair{&gb.efficiency_2[gi], &s.eps_2}})
-            chains.push_back({&s, map, w_in, map->x().locate(w_in, OutOfRange::clamp), eps});
+            chains[pending++] = {&s, map, w_in, map->x().locate(w_in, OutOfRange::clamp), eps};
+        if (pending == lanes) solve_chains();  // lanes is even: a step's two chains never split
     }
-    // The map is over input torque, which itself depends on the efficiency: six fixed-point sweeps
-    // from 0.95 at each reference temperature. In overrun the input torque is the engine's drag.
-    // One chain of sweeps is a string of dependent divisions and lookups; running `lanes` chains
-    // side by side lets the processor overlap them (the same operations, so the same results).
-    auto input_torque = [](const Step& s, double w_in, double eps) {
-        const double p_mesh = s.p_gear >= 0 ? s.p_gear / eps : s.p_gear * eps;
-        double t_in = (p_mesh + s.p_in_inertia) / w_in;
-        const double t_engine = (t_in * w_in * s.slip + s.p_engine_fixed) / s.w_e;
-        if (s.cutoff && t_engine < s.t_mot) t_in = (s.t_mot * s.w_e - s.p_engine_fixed) / (s.slip * w_in);
-        return std::abs(t_in);
-    };
-    constexpr std::size_t lanes = 8;
-    for (std::size_t c0 = 0; c0 < chains.size(); c0 += lanes) {
-        const std::size_t m = std::min(lanes, chains.size() - c0);
-        const GearChain* c = chains.data() + c0;
-        std::array<double, lanes> eps;
-        eps.fill(0.95);
-        for (int it = 0; it < 6; ++it)
-            for (std::size_t j = 0; j < m; ++j) {
-                const Table2D& map = *c[j].map;  // map(w_in, T) with w_in located once
-                eps[j] = map.at(c[j].speed_pos, map.y().locate(input_torque(*c[j].step, c[j].w_in, eps[j]), OutOfRange::clamp));
-            }
-        for (std::size_t j = 0; j < m; ++j) *c[j].eps = eps[j];
-    }
+    solve_chains();
     for (auto& s : steps_)
         s.gearbox_thermal = ThermalStep::exact(gb.conductance(s.v), gb.thermal.thermal_capacity_j_per_k, options_.ambient_k, dt);
     const double m_eq = car_.body.equivalent_mass();
