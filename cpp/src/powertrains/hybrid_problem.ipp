@@ -30,6 +30,16 @@ double fixed_shortfall(const Step& s) {
     else return 0.0;
 }
 
+/// A candidate's battery: the chemical power V_oc·i at terminal power `p_batt` from the pack's
+/// state now; what the circuit cannot deliver is added to `not_supplied` [W].
+inline double candidate_chemical_power(const PackKernel::Point& battery, double v_ct, double p_batt, double& not_supplied) {
+    bool feasible = true;
+    double p = p_batt;
+    const double i = PackKernel::current(battery, v_ct, p, feasible);
+    if (!feasible) not_supplied += p_batt - p;
+    return battery.ocv * i;
+}
+
 /// One control for every step (a dynamic-programming stage).
 struct ConstantControl {
     double u;

@@ -280,11 +280,7 @@ ParallelCandidate P2Topology::candidate(const ParallelNow& now, double p_em) con
         c.not_supplied = eo.short_w;
     }
     c.p_batt = battery_power(now.battery, c.p_el, c.not_supplied);
-    bool feasible = true;
-    double p = c.p_batt;
-    const double i = PackKernel::current(now.battery, now.v_ct, p, feasible);
-    if (!feasible) c.not_supplied += c.p_batt - p;
-    c.p_chem = now.battery.ocv * i;
+    c.p_chem = detail::candidate_chemical_power(now.battery, now.v_ct, c.p_batt, c.not_supplied);
     return c;
 }
 

@@ -152,7 +152,7 @@ SeriesTopology::SeriesTopology(SeriesCar car, Cycle cycle, HybridOptions options
     if (!oop_) {
         const auto& obj = options_.objective;
         const OopTarget target = obj.nox_weight > 0 && obj.fuel_weight == 0 ? OopTarget::nox : OopTarget::fuel;
-        oop_ = std::make_shared<const OopCube>(OopCube::generate(e, car_.generator, oop_options(car_, target)));
+        oop_ = OopCube::cached(e, car_.generator, oop_options(car_, target));  // a second problem over the car reuses it
     } else {
         const double inertia = e.inertia + car_.generator.inertia;
         if (std::abs(oop_->inertia() - inertia) > 1e-12 * std::max(1.0, inertia) ||
@@ -479,11 +479,7 @@ SeriesCandidate SeriesTopology::candidate(const SeriesNow& now, double w) const 
     c.p_inertia = a.on ? a.p_rot : 0.0;
     c.p_batt = a.p_batt;
     c.not_supplied = a.short_w;
-    bool feasible = true;
-    double p = a.p_batt;
-    const double i = PackKernel::current(now.battery, now.v_ct, p, feasible);
-    if (!feasible) c.not_supplied += a.p_batt - p;
-    c.p_chem = now.battery.ocv * i;
+    c.p_chem = detail::candidate_chemical_power(now.battery, now.v_ct, a.p_batt, c.not_supplied);
     return c;
 }
 
