@@ -7,6 +7,8 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
+#include <thread>
+#include <vector>
 
 #include "../src/io/component_cache.hpp"
 #include "hev/components/engine.hpp"
@@ -107,4 +109,27 @@ TEST_CASE("the cache holds a bounded number of components per kind") {
     // The newest entries survived: loading the last file again is a hit.
     (void)io::load_cached<Wheel>(test::temp_dir() / ("cache_wheel_" + std::to_string(files - 1) + ".json"));
     CHECK(io::component_cache_stats().hits == 1);
+}
+
+TEST_CASE("threads loading one vehicle at once all get the same car") {
+    io::clear_component_cache();
+    const auto path = data::vehicle_path("parallel-si");
+    const auto reference = std::get<ParallelCar>(io::load_vehicle(path));
+    constexpr int threads = 4, loads = 10;
+    std::vector<std::thread> pool;
+    std::vector<int> same(threads, 0);
+    for (int t = 0; t < threads; ++t)
+        pool.emplace_back([&, t] {
+            for (int i = 0; i < loads; ++i) {
+                const auto car = std::get<ParallelCar>(io::load_vehicle(path));
+                same[static_cast<std::size_t>(t)] += car.drivetrain.gearbox.ratios == reference.drivetrain.gearbox.ratios &&
+                                                     car.machine.efficiency.values() == reference.machine.efficiency.values() &&
+                                                     car.battery.cell().name == reference.battery.cell().name;
+            }
+        });
+    for (auto& t : pool) t.join();
+    for (const int n : same) CHECK(n == loads);
+    const auto stats = io::component_cache_stats();
+    CHECK(stats.hits + stats.misses == static_cast<std::size_t>(5 * (threads * loads + 1)));  // engine, gearbox, wheel, machine, cell
+    CHECK(stats.entries == 5);
 }
