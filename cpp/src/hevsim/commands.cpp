@@ -30,10 +30,14 @@ namespace hevsim {
 
 namespace {
 
-hev::Run simulate(const std::string& vehicle, const hev::Cycle& cycle, bool hot, bool history) {
+template <class Vehicle>
+hev::Run simulate(const Vehicle& vehicle, const hev::Cycle& cycle, bool hot, bool history) {
     hev::SimOptions opt;
     opt.hot_start = hot;
-    return hev::simulate_default(hev::data::vehicle_path(vehicle), cycle, opt, history);
+    return hev::simulate_default(vehicle, cycle, opt, history);
+}
+hev::Run simulate(const std::string& vehicle, const hev::Cycle& cycle, bool hot, bool history) {
+    return simulate(hev::data::vehicle_path(vehicle), cycle, hot, history);
 }
 
 void write_history(const std::string& path, const hev::History& h) {
@@ -218,12 +222,9 @@ int cmd_run(const Options& o) {
 
 namespace {
 
-/// The engine of any vehicle file.
-hev::Engine engine_of(const std::filesystem::path& vehicle) {
-    const auto car = hev::io::load_vehicle(vehicle);
-    if (const auto* p = std::get_if<hev::ParallelCar>(&car)) return p->drivetrain.engine;
-    if (const auto* s = std::get_if<hev::SeriesCar>(&car)) return s->engine;
-    return std::get<hev::ConventionalCar>(car).engine;
+/// The engine of any car.
+const hev::Engine& engine_of(const hev::AnyCar& car) {
+    return std::visit([](const auto& c) -> const hev::Engine& { return hev::engine_of(c); }, car);
 }
 
 /// False when the engine file has no NOx table (the loader keeps zeros there): the car's NOx is
@@ -256,9 +257,9 @@ int cmd_table(const Options& o) {
         std::vector<TableRow> rows;
         double conventional_fuel = std::numeric_limits<double>::infinity();  // the least on this cycle
         for (const auto& v : hev::data::vehicle_presets()) {
-            const auto path = hev::data::vehicle_path(v);
-            TableRow row{v, hev::architecture_of(path), has_nox_map(engine_of(path)),
-                         simulate(v, cycle, false, false).result.totals, simulate(v, cycle, true, false).result.totals};
+            const auto car = hev::io::load_vehicle(hev::data::vehicle_path(v));  // once per vehicle and cycle
+            TableRow row{v, hev::architecture_of(car), has_nox_map(engine_of(car)),
+                         simulate(car, cycle, false, false).result.totals, simulate(car, cycle, true, false).result.totals};
             if (row.architecture == hev::Architecture::conventional)
                 conventional_fuel = std::min(conventional_fuel, row.cold.fuel_kg);
             rows.push_back(std::move(row));
