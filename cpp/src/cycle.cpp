@@ -29,9 +29,12 @@ std::string trim(const std::string& cell) {
 
 std::vector<std::string> split(const std::string& line, char separator) {
     std::vector<std::string> out;
-    std::stringstream s(line);
-    std::string cell;
-    while (std::getline(s, cell, separator)) out.push_back(trim(cell));
+    std::size_t from = 0;
+    for (std::size_t at = line.find(separator); at != std::string::npos; at = line.find(separator, from)) {
+        out.push_back(trim(line.substr(from, at - from)));
+        from = at + 1;
+    }
+    if (from < line.size()) out.push_back(trim(line.substr(from)));
     if (!line.empty() && line.back() == separator) out.emplace_back();  // a trailing empty field
     return out;
 }
@@ -51,19 +54,26 @@ struct CsvDialect {
     bool decimal_comma = false;
 };
 
-double parse_number(std::string text, const CsvDialect& dialect, const std::string& where, const std::string& field) {
+/// Where a message points: "line N, COLUMN", built only when a message needs it.
+struct CellRef {
+    int line_no;
+    const char* column;
+    std::string field() const { return "line " + std::to_string(line_no) + ", " + column; }
+};
+
+double parse_number(std::string text, const CsvDialect& dialect, const std::string& where, const CellRef& cell) {
     if (dialect.decimal_comma && text.find(',') != std::string::npos) {
         // "12,5" is unambiguous; "1.234,5" or "1,2,3" could be a thousands separator or a typo.
         if (text.find('.') != std::string::npos || text.find(',') != text.rfind(','))
-            throw InputError(where, field,
+            throw InputError(where, cell.field(),
                              "is ambiguous (\"" + clip(text) + "\" mixes decimal and thousands separators); write it as 1234.5");
         text[text.find(',')] = '.';
     }
     double v = 0;
     const auto* end = text.data() + text.size();
     auto [p, ec] = std::from_chars(text.data(), end, v);
-    if (ec != std::errc() || p != end) throw InputError(where, field, "is not a number (\"" + clip(text) + "\")");
-    if (!std::isfinite(v)) throw InputError(where, field, "must be finite (got \"" + clip(text) + "\")");
+    if (ec != std::errc() || p != end) throw InputError(where, cell.field(), "is not a number (\"" + clip(text) + "\")");
+    if (!std::isfinite(v)) throw InputError(where, cell.field(), "must be finite (got \"" + clip(text) + "\")");
     return v;
 }
 
@@ -120,15 +130,16 @@ Cycle Cycle::load(const std::filesystem::path& path) {
         const int line_no = static_cast<int>(n) + 1;
         if (line.find_first_not_of(" \t") == std::string::npos) continue;
         const auto cells = split(line, dialect.separator);
-        const std::string at = "line " + std::to_string(line_no);
         if (cells.size() != header.size())
-            throw InputError(file, at, "has " + std::to_string(cells.size()) + " fields, the header has " +
+            throw InputError(file, "line " + std::to_string(line_no), "has " + std::to_string(cells.size()) + " fields, the header has " +
                                            std::to_string(header.size()));
-        auto cell = [&](int col) { return cells[static_cast<std::size_t>(col)]; };
-        const double t = parse_number(cell(col_t), dialect, file, at + ", time_s");
+        auto cell = [&](int col) -> const std::string& { return cells[static_cast<std::size_t>(col)]; };
+        const std::string at_line = "line " + std::to_string(line_no);  // for the messages below only
+        const std::string& at = at_line;
+        const double t = parse_number(cell(col_t), dialect, file, {line_no, "time_s"});
         if (t < 0 || t > max_cycle_time_s)
             throw InputError(file, at + ", time_s", "must be in [0, " + show(max_cycle_time_s) + "] s (got " + clip(cell(col_t)) + ")");
-        const double v = parse_number(cell(col_v), dialect, file, at + ", speed_kmh");
+        const double v = parse_number(cell(col_v), dialect, file, {line_no, "speed_kmh"});
         if (v < 0) throw InputError(file, at + ", speed_kmh", "must be >= 0 (got " + clip(cell(col_v)) + ")");
         if (v > max_cycle_speed_kmh)
             throw InputError(file, at + ", speed_kmh",
@@ -151,12 +162,12 @@ Cycle Cycle::load(const std::filesystem::path& path) {
         speed.push_back(units::kmh_to_m_s(v));
         sample_line.push_back(line_no);
         if (col_grade >= 0) {
-            const double gp = parse_number(cell(col_grade), dialect, file, at + ", grade_pct");
+            const double gp = parse_number(cell(col_grade), dialect, file, {line_no, "grade_pct"});
             if (std::abs(gp) > 30) throw InputError(file, at + ", grade_pct", "must be within ±30 %");
             grade.push_back(std::atan(gp / 100.0));
         }
         if (col_gear >= 0) {
-            const double g = parse_number(cell(col_gear), dialect, file, at + ", gear");
+            const double g = parse_number(cell(col_gear), dialect, file, {line_no, "gear"});
             if (g < 0 || g > max_cycle_gear || g != std::floor(g))
                 throw InputError(file, at + ", gear",
                                  "must be a whole number in [0, " + std::to_string(max_cycle_gear) + "] (got " +
