@@ -522,7 +522,8 @@ PYBIND11_MODULE(_core, m) {
         .value("conventional", Architecture::conventional)
         .value("parallel", Architecture::parallel)
         .value("series", Architecture::series);
-    m.def("architecture_of", py::overload_cast<const std::filesystem::path&>(&architecture_of), py::arg("vehicle_file"));
+    m.def("architecture_of", [](const std::filesystem::path& path) { return architecture_of(path); },
+          py::arg("vehicle_file"));
     m.def("load_vehicle", &io::load_vehicle, py::arg("path"),
           "The car a vehicle file describes (ConventionalCar, ParallelCar or SeriesCar), parsed once.");
 

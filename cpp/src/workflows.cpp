@@ -12,24 +12,17 @@ namespace hev {
 
 AnyHybridProblem load_hybrid_problem(const std::filesystem::path& vehicle, const Cycle& cycle,
                                      const HybridOptions& options, const std::string& what) {
-    switch (architecture_of(vehicle)) {
-        case Architecture::parallel:
-            return AnyHybridProblem(std::in_place_type<ParallelProblem>, io::load_parallel_car(vehicle), cycle, options);
-        case Architecture::series:
-            return AnyHybridProblem(std::in_place_type<SeriesProblem>, io::load_series_car(vehicle), cycle, options);
-        case Architecture::conventional: break;
-    }
+    auto car = io::load_vehicle(vehicle);  // the file parsed once, whatever its architecture
+    if (auto* parallel = std::get_if<ParallelCar>(&car))
+        return AnyHybridProblem(std::in_place_type<ParallelProblem>, std::move(*parallel), cycle, options);
+    if (auto* series = std::get_if<SeriesCar>(&car))
+        return AnyHybridProblem(std::in_place_type<SeriesProblem>, std::move(*series), cycle, options);
     throw InputError(vehicle.string(), "architecture", what + " needs a hybrid (parallel or series)");
 }
 
-const std::string& vehicle_name(const ParallelProblem& problem) { return problem.car().drivetrain.name; }
-const std::string& vehicle_name(const SeriesProblem& problem) { return problem.car().name; }
-
-std::vector<double> control_genes(const ParallelProblem& problem, const History& history) {
-    return optim::genes_from_steps(problem.genome(), history.machine_power_w);
-}
-std::vector<double> control_genes(const SeriesProblem& problem, const History& history) {
-    return optim::genes_from_steps(problem.genome(), history.engine_speed_rad_s);
+template <class Topology>
+std::vector<double> control_genes(const HybridProblem<Topology>& problem, const History& history) {
+    return optim::genes_from_steps(problem.genome(), history.*Topology::control_history);
 }
 
 optim::GaSettings benchmark_settings(int dimension) {
@@ -63,27 +56,6 @@ std::vector<double> rule_genes(const Problem& problem) {
     return control_genes(problem, h);
 }
 
-template <class Problem>
-BenchmarkResult benchmark(const Problem& problem, const BenchmarkSettings& settings, const WorkflowHooks& hooks) {
-    optim::GaSettings s = settings.ga;
-    // A checkpoint remembers the problem: the caller's own fields, then the problem's.
-    if (!s.checkpoint_path.empty() || !settings.resume.empty())
-        for (auto& field : optim::fingerprint_of(problem, settings.extras).fields)
-            s.fingerprint.fields.push_back(std::move(field));
-    const optim::GeneticAlgorithm ga(s, problem.lower_bounds(), problem.upper_bounds());
-    std::vector<double> seeds = settings.seed_with_rule ? rule_genes(problem) : std::vector<double>{};
-    seeds.insert(seeds.end(), settings.seeds.begin(), settings.seeds.end());
-    const auto fitness = optim::objective_of(problem, s.threads);
-    BenchmarkResult r;
-    if (stopped(hooks)) return r;  // a checkpoint being resumed stays as it was
-    r.started = true;
-    r.ga = settings.resume.empty() ? ga.run(fitness, seeds, ga_hooks(hooks))
-                                   : ga.resume(settings.resume, fitness, ga_hooks(hooks));
-    finish_search(hooks);
-    r.result = problem.simulate(r.ga.best, r.history, &r.evaluation);
-    return r;
-}
-
 /// NLopt on the calibration's vector from x0, polling the caller every 2000 runs.
 optim::NloptResult nlopt_search(const Calibration& cal, const CalibrationSettings& settings, std::vector<double> x0,
                                 const WorkflowHooks& hooks) {
@@ -114,9 +86,33 @@ optim::GaResult ga_search(const Calibration& cal, const CalibrationSettings& set
     return ga.run(optim::objective_of(cal, s.threads), x0, ga_hooks(hooks));
 }
 
-template <class Problem>
-CalibrationResult calibrate_on(const Problem& problem, StrategyKind kind, const CalibrationSettings& settings,
-                               const WorkflowHooks& hooks) {
+}  // namespace
+
+template <class Topology>
+BenchmarkResult benchmark_optimize(const HybridProblem<Topology>& problem, const BenchmarkSettings& settings,
+                                   const WorkflowHooks& hooks) {
+    optim::GaSettings s = settings.ga;
+    // A checkpoint remembers the problem: the caller's own fields, then the problem's.
+    if (!s.checkpoint_path.empty() || !settings.resume.empty())
+        for (auto& field : optim::fingerprint_of(problem, settings.extras).fields)
+            s.fingerprint.fields.push_back(std::move(field));
+    const optim::GeneticAlgorithm ga(s, problem.lower_bounds(), problem.upper_bounds());
+    std::vector<double> seeds = settings.seed_with_rule ? rule_genes(problem) : std::vector<double>{};
+    seeds.insert(seeds.end(), settings.seeds.begin(), settings.seeds.end());
+    const auto fitness = optim::objective_of(problem, s.threads);
+    BenchmarkResult r;
+    if (stopped(hooks)) return r;  // a checkpoint being resumed stays as it was
+    r.started = true;
+    r.ga = settings.resume.empty() ? ga.run(fitness, seeds, ga_hooks(hooks))
+                                   : ga.resume(settings.resume, fitness, ga_hooks(hooks));
+    finish_search(hooks);
+    r.result = problem.simulate(r.ga.best, r.history, &r.evaluation);
+    return r;
+}
+
+template <class Topology>
+CalibrationResult calibrate(const HybridProblem<Topology>& problem, StrategyKind kind,
+                            const CalibrationSettings& settings, const WorkflowHooks& hooks) {
     const auto t0 = std::chrono::steady_clock::now();
     const StrategyParams base = StrategyParams::defaults(kind, problem);
     const auto free = settings.free ? *settings.free : Calibration::default_parameters(kind, problem);
@@ -156,24 +152,15 @@ CalibrationResult calibrate_on(const Problem& problem, StrategyKind kind, const 
     return r;
 }
 
-}  // namespace
-
-BenchmarkResult benchmark_optimize(const ParallelProblem& problem, const BenchmarkSettings& settings,
-                                   const WorkflowHooks& hooks) {
-    return benchmark(problem, settings, hooks);
-}
-BenchmarkResult benchmark_optimize(const SeriesProblem& problem, const BenchmarkSettings& settings,
-                                   const WorkflowHooks& hooks) {
-    return benchmark(problem, settings, hooks);
-}
-
-CalibrationResult calibrate(const ParallelProblem& problem, StrategyKind kind, const CalibrationSettings& settings,
-                            const WorkflowHooks& hooks) {
-    return calibrate_on(problem, kind, settings, hooks);
-}
-CalibrationResult calibrate(const SeriesProblem& problem, StrategyKind kind, const CalibrationSettings& settings,
-                            const WorkflowHooks& hooks) {
-    return calibrate_on(problem, kind, settings, hooks);
-}
+// The workflows of each topology.
+#define HEV_WORKFLOWS_FOR(T)                                                                                      \
+    template std::vector<double> control_genes(const HybridProblem<T>&, const History&);                          \
+    template BenchmarkResult benchmark_optimize(const HybridProblem<T>&, const BenchmarkSettings&,                \
+                                                const WorkflowHooks&);                                             \
+    template CalibrationResult calibrate(const HybridProblem<T>&, StrategyKind, const CalibrationSettings&,       \
+                                         const WorkflowHooks&);
+HEV_WORKFLOWS_FOR(P2Topology)
+HEV_WORKFLOWS_FOR(SeriesTopology)
+#undef HEV_WORKFLOWS_FOR
 
 }  // namespace hev

@@ -1,12 +1,14 @@
 // Real-time strategies of the series hybrid: candidate() against the kernel, the TLM loss terms
 // by hand and its argmin, engine-off at a high SOC, TLST's rules, ECMS's monotone SOC response,
-// energy closure, the architecture check, plug-in charge depleting and a small calibration.
+// energy closure, the architecture check, plug-in charge depleting and a small calibration; the
+// workflows' hybrid problem of a vehicle file and control_genes on both topologies.
 #include <doctest/doctest.h>
 
 #include <algorithm>
 #include <cmath>
 #include <map>
 #include <memory>
+#include <variant>
 
 #include "hev/io/vehicle.hpp"
 #include "hev/data.hpp"
@@ -16,6 +18,7 @@
 #include "hev/strategies/calibration.hpp"
 #include "hev/strategies/strategy.hpp"
 #include "hev/units.hpp"
+#include "hev/workflows.hpp"
 #include "hybrid_util.hpp"
 
 using namespace hev;
@@ -314,4 +317,40 @@ TEST_CASE("calibration: the GA over a series strategy's parameters, then the SOC
         const auto shot = shoot_soc(p, cal.params(r.best), it->lower, it->upper);
         CHECK(std::abs(shot.evaluation.final_soc - p.soc_target()) <= 5e-3);
     }
+}
+
+TEST_CASE("workflows: a vehicle file's hybrid problem of its architecture; control_genes reads each topology's control") {
+    data::set_root(test::source(""));
+    const Cycle cycle = nedc();
+    const HybridOptions o = options(true);
+    const auto parallel = load_hybrid_problem(data::vehicle_path("parallel-ci"), cycle, o, "the test");
+    const auto series = load_hybrid_problem(data::vehicle_path("series-ci"), cycle, o, "the test");
+    REQUIRE(std::holds_alternative<ParallelProblem>(parallel));
+    REQUIRE(std::holds_alternative<SeriesProblem>(series));
+    const auto& pp = std::get<ParallelProblem>(parallel);
+    const auto& sp = std::get<SeriesProblem>(series);
+    CHECK(architecture_of(pp) == Architecture::parallel);
+    CHECK(architecture_of(sp) == Architecture::series);
+    CHECK(vehicle_name(pp) == "parallel-ci");
+    CHECK(vehicle_name(sp) == "series-ci");
+    CHECK_THROWS_WITH_AS(load_hybrid_problem(data::vehicle_path("conventional-ci"), cycle, o, "the test"),
+                         doctest::Contains("architecture: the test needs a hybrid"), InputError);
+
+    // One step per gene: each gene is its step's applied control, P_EM or the engine speed.
+    const auto steps_checked = [](const auto& problem, std::vector<double> History::*column) {
+        History h;
+        problem.simulate_rule({}, h);
+        const auto genes = control_genes(problem, h);
+        REQUIRE(static_cast<int>(genes.size()) == problem.dimension());
+        int checked = 0;
+        for (int k = 0; k < problem.steps(); ++k) {
+            const int g = problem.genome().gene(k);
+            if (g < 0) continue;
+            CHECK(genes[static_cast<std::size_t>(g)] == (h.*column)[static_cast<std::size_t>(k)]);
+            ++checked;
+        }
+        return checked;
+    };
+    CHECK(steps_checked(pp, &History::machine_power_w) > 100);
+    CHECK(steps_checked(sp, &History::engine_speed_rad_s) == sp.steps());
 }

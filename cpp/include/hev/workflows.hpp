@@ -33,15 +33,20 @@ using AnyHybridProblem = std::variant<ParallelProblem, SeriesProblem>;
 AnyHybridProblem load_hybrid_problem(const std::filesystem::path& vehicle, const Cycle& cycle,
                                      const HybridOptions& options, const std::string& what);
 
-const std::string& vehicle_name(const ParallelProblem& problem);
-const std::string& vehicle_name(const SeriesProblem& problem);
-constexpr Architecture architecture_of(const ParallelProblem&) { return Architecture::parallel; }
-constexpr Architecture architecture_of(const SeriesProblem&) { return Architecture::series; }
+template <class Topology>
+const std::string& vehicle_name(const HybridProblem<Topology>& problem) {
+    return name_of(problem.car());
+}
+template <class Topology>
+constexpr Architecture architecture_of(const HybridProblem<Topology>& problem) {
+    return architecture_of(problem.car());
+}
 
-/// The controls a run applied, as the problem's genes (each gene the mean of its steps): P_EM
-/// (parallel) or the engine speed (series) per step. A seed for the benchmark optimizer.
-std::vector<double> control_genes(const ParallelProblem& problem, const History& history);
-std::vector<double> control_genes(const SeriesProblem& problem, const History& history);
+/// The controls a run applied, as the problem's genes (each gene the mean of its steps): the
+/// topology's control column (Topology::control_history: P_EM for the parallel hybrid, the
+/// engine speed for the series) per step. A seed for the benchmark optimizer.
+template <class Topology>
+std::vector<double> control_genes(const HybridProblem<Topology>& problem, const History& history);
 
 /// How a caller watches and stops a workflow. Every member may be empty.
 struct WorkflowHooks {
@@ -80,9 +85,8 @@ struct BenchmarkResult {
     History history;
 };
 
-BenchmarkResult benchmark_optimize(const ParallelProblem& problem, const BenchmarkSettings& settings,
-                                   const WorkflowHooks& hooks = {});
-BenchmarkResult benchmark_optimize(const SeriesProblem& problem, const BenchmarkSettings& settings,
+template <class Topology>
+BenchmarkResult benchmark_optimize(const HybridProblem<Topology>& problem, const BenchmarkSettings& settings,
                                    const WorkflowHooks& hooks = {});
 
 // ---- calibration of a real-time strategy ----------------------------------------------------
@@ -117,9 +121,8 @@ struct CalibrationResult {
 /// Calibrates `kind` on the problem (its vehicle, cycle and objective) from the defaults:
 /// ECMS, whose only parameter steers the SOC, by the shot alone; the others by the search, then
 /// steer_soc within the free parameters' bounds.
-CalibrationResult calibrate(const ParallelProblem& problem, StrategyKind kind, const CalibrationSettings& settings,
-                            const WorkflowHooks& hooks = {});
-CalibrationResult calibrate(const SeriesProblem& problem, StrategyKind kind, const CalibrationSettings& settings,
-                            const WorkflowHooks& hooks = {});
+template <class Topology>
+CalibrationResult calibrate(const HybridProblem<Topology>& problem, StrategyKind kind,
+                            const CalibrationSettings& settings, const WorkflowHooks& hooks = {});
 
 }  // namespace hev

@@ -70,6 +70,8 @@ public:
     using Rule = ParallelRule;
     using Kind = StepKind;
     struct Extra {};
+    /// The History column of the control (P_EM), which control_genes averages back into genes.
+    static constexpr auto control_history = &History::machine_power_w;
 
     /// One step of precomputed demand.
     struct Step {

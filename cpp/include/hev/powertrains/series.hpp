@@ -178,6 +178,8 @@ public:
     using Rule = SeriesRule;
     using Kind = StepKind;
     using Extra = std::shared_ptr<const OopCube>;
+    /// The History column of the control (ω_ICE), which control_genes averages back into genes.
+    static constexpr auto control_history = &History::engine_speed_rad_s;
 
     /// One step of precomputed, control-independent demand.
     struct Step {
