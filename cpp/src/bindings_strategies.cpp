@@ -20,11 +20,12 @@ using bindings::real_vector;
 using bindings::span_of;
 py::array_t<double> array(const std::vector<double>& v) { return py::array_t<double>(v.size(), v.data()); }
 
-/// The functions that take a problem, for one architecture (pybind picks the overload by type).
-template <class Problem>
+/// The functions that take a problem, for one topology (pybind picks the overload by type).
+template <class Topology>
 void bind_problem_functions(py::module_& m) {
-    m.def("evaluate_strategy", py::overload_cast<const Problem&, const StrategyParams&>(&evaluate_strategy),
-          py::arg("problem"), py::arg("params"), py::call_guard<py::gil_scoped_release>(),
+    using Problem = HybridProblem<Topology>;
+    m.def("evaluate_strategy", &evaluate_strategy<Topology>, py::arg("problem"), py::arg("params"),
+          py::call_guard<py::gil_scoped_release>(),
           "J and its parts of one strategy run over the cycle.");
     m.def("simulate_strategy", [](const Problem& problem, const StrategyParams& params) {
         History h;
@@ -46,10 +47,8 @@ void bind_problem_functions(py::module_& m) {
         }
         return ns;
     }, py::arg("problem"), py::arg("params"), py::arg("repeats"), "Wall time of `repeats` runs [ns each].");
-    m.def("shoot_soc",
-          py::overload_cast<const Problem&, StrategyParams, double, double, double, int>(&shoot_soc),
-          py::arg("problem"), py::arg("params"), py::arg("lower"), py::arg("upper"), py::arg("tolerance") = 1e-3,
-          py::arg("max_runs") = 40, py::call_guard<py::gil_scoped_release>(),
+    m.def("shoot_soc", &shoot_soc<Topology>, py::arg("problem"), py::arg("params"), py::arg("lower"), py::arg("upper"),
+          py::arg("tolerance") = 1e-3, py::arg("max_runs") = 40, py::call_guard<py::gil_scoped_release>(),
           "Adjusts the SOC-steering parameter until the final SOC meets the target.");
     m.def("steer_soc",
           [](const Problem& problem, const StrategyParams& params, const Calibration& calibration, double tolerance) {
@@ -85,9 +84,8 @@ void bind_strategies(py::module_& m) {
           "StrategyKind from its name: tlm-tot, tlm-rec, tlst, ecms, aecms.");
 
     py::class_<StrategyParams>(m, "StrategyParams", "A strategy and its named parameters (a parameter file's content).")
-        .def_static("defaults", py::overload_cast<StrategyKind, const ParallelProblem&>(&StrategyParams::defaults),
-                    py::arg("kind"), py::arg("problem"))
-        .def_static("defaults", py::overload_cast<StrategyKind, const SeriesProblem&>(&StrategyParams::defaults),
+        .def_static("defaults", &StrategyParams::defaults<P2Topology>, py::arg("kind"), py::arg("problem"))
+        .def_static("defaults", &StrategyParams::defaults<SeriesTopology>,
                     py::arg("kind"), py::arg("problem"))
         .def_static("load", &StrategyParams::load, py::arg("path"))
         .def("save", &StrategyParams::save, py::arg("path"))
@@ -114,8 +112,8 @@ void bind_strategies(py::module_& m) {
             return s + ")";
         });
 
-    bind_problem_functions<ParallelProblem>(m);
-    bind_problem_functions<SeriesProblem>(m);
+    bind_problem_functions<P2Topology>(m);
+    bind_problem_functions<SeriesTopology>(m);
 
     py::class_<Calibration>(m, "Calibration",
                             "A strategy's free parameters as an optimizer's vector (hev/strategies/calibration.hpp).")

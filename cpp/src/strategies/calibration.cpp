@@ -20,22 +20,22 @@ std::string soc_parameter(StrategyKind kind, Architecture architecture) {
     return "c1";  // TLM: weight of the engine's losses; TLST: the electric-only threshold
 }
 
-Calibration::Calibration(const ParallelProblem& problem, StrategyParams base, std::vector<Parameter> free,
+template <class Topology>
+Calibration::Calibration(const HybridProblem<Topology>& problem, StrategyParams base, std::vector<Parameter> free,
                          double soc_window)
-    : problem_(&problem), base_(std::move(base)), free_(std::move(free)), window_(soc_window) {
-    init(base_);
-}
-
-Calibration::Calibration(const SeriesProblem& problem, StrategyParams base, std::vector<Parameter> free,
-                         double soc_window)
-    : problem_(&problem), base_(std::move(base)), free_(std::move(free)), window_(soc_window) {
-    init(base_);
-}
-
-void Calibration::init(const StrategyParams& base) {
-    base.check();
+    : run_([&problem](const StrategyParams& p) { return evaluate_strategy(problem, p); }),
+      soc_target_(problem.soc_target()),
+      plug_in_(problem.car().plug_in),
+      base_(std::move(base)),
+      free_(std::move(free)),
+      window_(soc_window) {
+    base_.check();
     // A law of the other architecture would throw inside the optimizers' parallel loops: refuse here.
-    std::visit([&](auto* pr) { (void)make_law(base, *pr); }, problem_);
+    (void)make_law(base_, problem);
+    init();
+}
+
+void Calibration::init() {
     if (free_.empty()) throw InputError("calibration", "parameters", "needs at least one free parameter");
     for (const auto& f : free_) {
         (void)base_.get(f.name);  // names a parameter of this strategy
@@ -47,10 +47,10 @@ void Calibration::init(const StrategyParams& base) {
     if (!(window_ >= 0)) throw InputError("calibration", "soc_window", "must be >= 0");
 }
 
-namespace {
-template <class Problem>
-std::vector<Calibration::Parameter> defaults_of(StrategyKind kind, const Problem& problem, bool series) {
-    using Parameter = Calibration::Parameter;
+template <class Topology>
+std::vector<Calibration::Parameter> Calibration::default_parameters(StrategyKind kind,
+                                                                    const HybridProblem<Topology>& problem) {
+    const bool series = architecture_of(problem.car()) == Architecture::series;
     const auto d = StrategyParams::defaults(kind, problem);
     const auto& obj = problem.options().objective;
     const bool nox = obj.nox_weight > 0 && obj.fuel_weight == 0;
@@ -91,15 +91,6 @@ std::vector<Calibration::Parameter> defaults_of(StrategyKind kind, const Problem
     }
     return f;
 }
-}  // namespace
-
-std::vector<Calibration::Parameter> Calibration::default_parameters(StrategyKind kind, const ParallelProblem& problem) {
-    return defaults_of(kind, problem, false);
-}
-
-std::vector<Calibration::Parameter> Calibration::default_parameters(StrategyKind kind, const SeriesProblem& problem) {
-    return defaults_of(kind, problem, true);
-}
 
 StrategyParams Calibration::params(std::span<const double> x) const {
     detail::check_controls(x, dimension());
@@ -123,16 +114,9 @@ Evaluation Calibration::evaluate(std::span<const double> x) const {
         ev.objective = std::numeric_limits<double>::infinity();
         return ev;
     }
-    double target = 0;
-    bool plug_in = false;
-    ev = std::visit(
-        [&](auto* pr) {
-            target = pr->soc_target();
-            plug_in = pr->car().plug_in;
-            return evaluate_strategy(*pr, p);
-        },
-        problem_);
-    const double miss = plug_in && ev.final_soc >= target ? 0.0 : std::abs(ev.final_soc - target) - window_;
+    ev = run_(p);
+    const double miss =
+        plug_in_ && ev.final_soc >= soc_target_ ? 0.0 : std::abs(ev.final_soc - soc_target_) - window_;
     if (miss > 0) ev.objective += window_penalty * miss;
     return ev;
 }
@@ -194,10 +178,18 @@ ShootResult shoot(const Problem& problem, StrategyParams params, const std::stri
     }
     return r;
 }
+}  // namespace
 
-template <class Problem>
-ShootResult steer(const Problem& problem, StrategyParams params, const std::vector<Calibration::Parameter>& bounds,
-                  double tolerance) {
+template <class Topology>
+ShootResult shoot_soc(const HybridProblem<Topology>& problem, StrategyParams params, double lower, double upper,
+                      double tolerance, int max_runs) {
+    const auto name = soc_parameter(params.kind, params.architecture);
+    return shoot(problem, std::move(params), name, lower, upper, tolerance, max_runs);
+}
+
+template <class Topology>
+ShootResult steer_soc(const HybridProblem<Topology>& problem, StrategyParams params,
+                      const std::vector<Calibration::Parameter>& bounds, double tolerance) {
     std::vector<std::string> names{soc_parameter(params.kind, params.architecture)};
     if (is_tlm(params.kind))  // the SOC cost's free band moves the final SOC where c1 cannot
         for (const char* n : {"soc_high", "soc_low"})
@@ -229,28 +221,17 @@ ShootResult steer(const Problem& problem, StrategyParams params, const std::vect
     best.runs = runs;
     return best;
 }
-}  // namespace
 
-ShootResult shoot_soc(const ParallelProblem& problem, StrategyParams params, double lower, double upper,
-                      double tolerance, int max_runs) {
-    const auto name = soc_parameter(params.kind, params.architecture);
-    return shoot(problem, std::move(params), name, lower, upper, tolerance, max_runs);
-}
-
-ShootResult shoot_soc(const SeriesProblem& problem, StrategyParams params, double lower, double upper,
-                      double tolerance, int max_runs) {
-    const auto name = soc_parameter(params.kind, params.architecture);
-    return shoot(problem, std::move(params), name, lower, upper, tolerance, max_runs);
-}
-
-ShootResult steer_soc(const ParallelProblem& problem, StrategyParams params,
-                      const std::vector<Calibration::Parameter>& bounds, double tolerance) {
-    return steer(problem, std::move(params), bounds, tolerance);
-}
-
-ShootResult steer_soc(const SeriesProblem& problem, StrategyParams params,
-                      const std::vector<Calibration::Parameter>& bounds, double tolerance) {
-    return steer(problem, std::move(params), bounds, tolerance);
-}
+// The calibration on each topology.
+#define HEV_CALIBRATION_FOR(T)                                                                                    \
+    template Calibration::Calibration(const HybridProblem<T>&, StrategyParams, std::vector<Parameter>, double);   \
+    template std::vector<Calibration::Parameter> Calibration::default_parameters(StrategyKind,                    \
+                                                                                 const HybridProblem<T>&);        \
+    template ShootResult shoot_soc(const HybridProblem<T>&, StrategyParams, double, double, double, int);         \
+    template ShootResult steer_soc(const HybridProblem<T>&, StrategyParams, const std::vector<Calibration::Parameter>&, \
+                                   double);
+HEV_CALIBRATION_FOR(P2Topology)
+HEV_CALIBRATION_FOR(SeriesTopology)
+#undef HEV_CALIBRATION_FOR
 
 }  // namespace hev

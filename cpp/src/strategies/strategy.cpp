@@ -75,27 +75,8 @@ StrategyKind strategy_kind(const std::string& name, const std::string& field) {
 }
 
 namespace {
-template <class Problem>
-StrategyParams common_defaults(StrategyKind kind, const Problem& problem) {
-    StrategyParams p;
-    p.kind = kind;
-    const auto& layout = problem.car().battery.layout();
-    if (problem.car().plug_in) p.cs_start_soc = layout.soc_min + layout.soc_derating_band;
-    const double sustain = p.cs_start_soc.value_or(problem.soc_target());
-    p.tlm.basis = kind == StrategyKind::tlm_rec ? LossBasis::recoverable : LossBasis::total;
-    p.tlm.soc = SocCost::around(sustain);
-    if (kind == StrategyKind::aecms) p.ecms = adaptive_ecms_defaults();
-    const auto& obj = problem.options().objective;
-    if (obj.nox_weight > 0 && obj.fuel_weight == 0) {  // NOx target: the NOx terms on
-        p.tlm.c5 = 1.0;
-        p.tlst.c3 = 0.5;
-    }
-    return p;
-}
-}  // namespace
-
-StrategyParams StrategyParams::defaults(StrategyKind kind, const ParallelProblem& problem) {
-    StrategyParams p = common_defaults(kind, problem);
+/// The parallel hybrid's own tuning of the defaults.
+void tune_defaults(StrategyParams& p, const ParallelProblem& problem) {
     const auto& obj = problem.options().objective;
     if (obj.nox_weight > 0 && obj.fuel_weight == 0) {
         // NOx target: in the units of s·P_chem·w_2/Q_NOx the battery's worth is about 1/40 of the
@@ -105,12 +86,11 @@ StrategyParams StrategyParams::defaults(StrategyKind kind, const ParallelProblem
         p.ecms.kp *= 0.24;
         p.ecms.ki *= 0.2;
     }
-    return p;
 }
 
-StrategyParams StrategyParams::defaults(StrategyKind kind, const SeriesProblem& problem) {
-    StrategyParams p = common_defaults(kind, problem);
-    p.architecture = Architecture::series;
+/// The series hybrid's: the thresholds of the bus's power, ECMS from the pair's exchange rate.
+void tune_defaults(StrategyParams& p, const SeriesProblem& problem) {
+    const StrategyKind kind = p.kind;
     // Eq. 3.30 on the bus's demand: the generator starts above 10 kW and follows the demand
     // halfway to the best system point (NOx target: the minimum-BSNOx point), 4 kW per
     // percent of SOC error (as SeriesRule).
@@ -144,6 +124,26 @@ StrategyParams StrategyParams::defaults(StrategyKind kind, const SeriesProblem& 
     // loss is about zero at the best NOx point and positive elsewhere, as the fuel loss is at the
     // best fuel point (the thesis' 220 MJ/kg leaves Q_NOx·ṁ_NOx far below P_EM2,el on these maps).
     if (nox && line.best_power_per_nox > 0) p.tlm.q_nox = line.best_power_per_nox;
+}
+}  // namespace
+
+template <class Topology>
+StrategyParams StrategyParams::defaults(StrategyKind kind, const HybridProblem<Topology>& problem) {
+    StrategyParams p;
+    p.kind = kind;
+    const auto& layout = problem.car().battery.layout();
+    if (problem.car().plug_in) p.cs_start_soc = layout.soc_min + layout.soc_derating_band;
+    const double sustain = p.cs_start_soc.value_or(problem.soc_target());
+    p.tlm.basis = kind == StrategyKind::tlm_rec ? LossBasis::recoverable : LossBasis::total;
+    p.tlm.soc = SocCost::around(sustain);
+    if (kind == StrategyKind::aecms) p.ecms = adaptive_ecms_defaults();
+    const auto& obj = problem.options().objective;
+    if (obj.nox_weight > 0 && obj.fuel_weight == 0) {  // NOx target: the NOx terms on
+        p.tlm.c5 = 1.0;
+        p.tlst.c3 = 0.5;
+    }
+    p.architecture = architecture_of(problem.car());
+    tune_defaults(p, problem);
     return p;
 }
 
@@ -241,44 +241,50 @@ void StrategyParams::save(const std::filesystem::path& path) const {
 }
 
 namespace {
-std::unique_ptr<ParallelLaw> sustaining_law(const StrategyParams& p, const ParallelProblem& problem, double target) {
+template <class TlmLaw, class TlstLaw, class EcmsLaw>
+struct LawClasses {
+    using Tlm = TlmLaw;
+    using Tlst = TlstLaw;
+    using Ecms = EcmsLaw;
+};
+/// Each topology's charge-sustaining laws: the same strategies over its own physics.
+template <class Topology>
+struct SustainingLaws;
+template <>
+struct SustainingLaws<P2Topology> : LawClasses<TlmParallel, TlstParallel, EcmsParallel> {};
+template <>
+struct SustainingLaws<SeriesTopology> : LawClasses<TlmSeries, TlstSeries, EcmsSeries> {};
+
+template <class Topology>
+std::unique_ptr<HybridLaw<Topology>> sustaining_law(const StrategyParams& p, const HybridProblem<Topology>& problem,
+                                                    double target) {
+    using Laws = SustainingLaws<Topology>;
     switch (p.kind) {
         case StrategyKind::tlm_tot:
-        case StrategyKind::tlm_rec: return std::make_unique<TlmParallel>(p.tlm);
-        case StrategyKind::tlst: return std::make_unique<TlstParallel>(p.tlst, problem, target);
+        case StrategyKind::tlm_rec: return std::make_unique<typename Laws::Tlm>(p.tlm);
+        case StrategyKind::tlst: return std::make_unique<typename Laws::Tlst>(p.tlst, problem, target);
         case StrategyKind::ecms:
-        case StrategyKind::aecms: return std::make_unique<EcmsParallel>(p.ecms, problem, target);
+        case StrategyKind::aecms: return std::make_unique<typename Laws::Ecms>(p.ecms, problem, target);
     }
     throw InputError("strategy", "kind", "unknown");
 }
-
-std::unique_ptr<SeriesLaw> sustaining_law(const StrategyParams& p, const SeriesProblem& problem, double target) {
-    switch (p.kind) {
-        case StrategyKind::tlm_tot:
-        case StrategyKind::tlm_rec: return std::make_unique<TlmSeries>(p.tlm);
-        case StrategyKind::tlst: return std::make_unique<TlstSeries>(p.tlst, problem, target);
-        case StrategyKind::ecms:
-        case StrategyKind::aecms: return std::make_unique<EcmsSeries>(p.ecms, problem, target);
-    }
-    throw InputError("strategy", "kind", "unknown");
-}
-
-const std::string& car_name(const ParallelCar& c) { return c.drivetrain.name; }
-const std::string& car_name(const SeriesCar& c) { return c.name; }
 
 /// Refuses parameters that the car would silently ignore: SOC_CS,start steers only a plug-in.
 template <class Problem>
 void check_fits_car(const StrategyParams& p, const Problem& problem) {
     if (p.cs_start_soc && !problem.car().plug_in)
         throw InputError(p.source.empty() ? std::string("parameters") : p.source, "parameters.cs_start_soc",
-                         "is for plug-in hybrids only and the vehicle " + car_name(problem.car()) +
+                         "is for plug-in hybrids only and the vehicle " + name_of(problem.car()) +
                              " is not one (remove the key)");
 }
+}  // namespace
 
-template <class Law, class Problem>
-std::unique_ptr<Law> law_for(const StrategyParams& p, const Problem& problem, Architecture architecture) {
+template <class Topology>
+std::unique_ptr<HybridLaw<Topology>> make_law(const StrategyParams& p, const HybridProblem<Topology>& problem) {
+    using Law = HybridLaw<Topology>;
     p.check();
     check_fits_car(p, problem);
+    const Architecture architecture = architecture_of(problem.car());
     if (p.architecture != architecture)
         throw InputError("parameters", "architecture",
                          "these parameters steer a " + to_string(p.architecture) + " hybrid, the vehicle is " +
@@ -289,36 +295,28 @@ std::unique_ptr<Law> law_for(const StrategyParams& p, const Problem& problem, Ar
             p.hybrid_depleting ? sustaining_law(p, problem, problem.soc_target()) : nullptr);
     return sustaining_law(p, problem, problem.soc_target());
 }
-}  // namespace
 
-std::unique_ptr<ParallelLaw> make_law(const StrategyParams& p, const ParallelProblem& problem) {
-    return law_for<ParallelLaw>(p, problem, Architecture::parallel);
-}
-
-std::unique_ptr<SeriesLaw> make_law(const StrategyParams& p, const SeriesProblem& problem) {
-    return law_for<SeriesLaw>(p, problem, Architecture::series);
-}
-
-Evaluation evaluate_strategy(const ParallelProblem& problem, const StrategyParams& params) {
+template <class Topology>
+Evaluation evaluate_strategy(const HybridProblem<Topology>& problem, const StrategyParams& params) {
     auto law = make_law(params, problem);
     return problem.evaluate_law(*law);
 }
 
-Evaluation evaluate_strategy(const SeriesProblem& problem, const StrategyParams& params) {
-    auto law = make_law(params, problem);
-    return problem.evaluate_law(*law);
-}
-
-Result simulate_strategy(const ParallelProblem& problem, const StrategyParams& params, History& history,
+template <class Topology>
+Result simulate_strategy(const HybridProblem<Topology>& problem, const StrategyParams& params, History& history,
                          Evaluation* evaluation) {
     auto law = make_law(params, problem);
     return problem.simulate_law(*law, history, evaluation);
 }
 
-Result simulate_strategy(const SeriesProblem& problem, const StrategyParams& params, History& history,
-                         Evaluation* evaluation) {
-    auto law = make_law(params, problem);
-    return problem.simulate_law(*law, history, evaluation);
-}
+// The strategies on each topology.
+#define HEV_STRATEGIES_FOR(T)                                                                                     \
+    template StrategyParams StrategyParams::defaults(StrategyKind, const HybridProblem<T>&);                      \
+    template std::unique_ptr<HybridLaw<T>> make_law(const StrategyParams&, const HybridProblem<T>&);              \
+    template Evaluation evaluate_strategy(const HybridProblem<T>&, const StrategyParams&);                        \
+    template Result simulate_strategy(const HybridProblem<T>&, const StrategyParams&, History&, Evaluation*);
+HEV_STRATEGIES_FOR(P2Topology)
+HEV_STRATEGIES_FOR(SeriesTopology)
+#undef HEV_STRATEGIES_FOR
 
 }  // namespace hev

@@ -6,11 +6,12 @@
 // end within ±`soc_window` of the target: J's SOC term (weight w_3) and a steep penalty beyond
 // the window drive the search there, and `finish()` then shoots the SOC-steering parameter
 // (TLM c1, TLST c2, ECMS s; plug-in: SOC_CS,start is left alone) so that the final SOC meets
-// the target within the shooting tolerance. Either architecture: the problem is held by pointer
-// (it must outlive the calibration) and each evaluation dispatches on its type.
+// the target within the shooting tolerance. Any topology: the calibration keeps a strategy run
+// on the problem, which must outlive it. The functions over a problem are templates over its
+// topology, instantiated for each in calibration.cpp.
+#include <functional>
 #include <span>
 #include <string>
-#include <variant>
 #include <vector>
 
 #include "hev/strategies/strategy.hpp"
@@ -24,16 +25,15 @@ public:
         std::string name;
         double lower, upper;
     };
-    Calibration(const ParallelProblem& problem, StrategyParams base, std::vector<Parameter> free,
-                double soc_window = 0.005);
-    Calibration(const SeriesProblem& problem, StrategyParams base, std::vector<Parameter> free,
+    template <class Topology>
+    Calibration(const HybridProblem<Topology>& problem, StrategyParams base, std::vector<Parameter> free,
                 double soc_window = 0.005);
     /// Free parameters and bounds the users start from, per strategy. Series: TLST frees
     /// c1 ∈ [0, 40 kW], c2 ∈ [0, 2·10⁶ W], c3 ∈ [0, 1] for either target; ECMS s ∈ [s0/3, 2·s0]
     /// around the defaults' exchange rate s0 (A-ECMS kp to 4·kp0, ki to 20·ki0); TLM as the
     /// parallel, and for a NOx target c1 from 0, c4 and c5 up to 20.
-    static std::vector<Parameter> default_parameters(StrategyKind kind, const ParallelProblem& problem);
-    static std::vector<Parameter> default_parameters(StrategyKind kind, const SeriesProblem& problem);
+    template <class Topology>
+    static std::vector<Parameter> default_parameters(StrategyKind kind, const HybridProblem<Topology>& problem);
 
     int dimension() const { return static_cast<int>(free_.size()); }
     const std::vector<double>& lower_bounds() const { return lower_; }
@@ -48,12 +48,12 @@ public:
     /// The current vector of `params` (the free parameters' values).
     std::vector<double> vector(const StrategyParams& params) const;
 
-    using Problem = std::variant<const ParallelProblem*, const SeriesProblem*>;
-    const Problem& problem() const { return problem_; }
-
 private:
-    void init(const StrategyParams& base);
-    Problem problem_;
+    void init();
+    /// One strategy run on the problem (evaluate_strategy of its topology); thread-safe.
+    std::function<Evaluation(const StrategyParams&)> run_;
+    double soc_target_;
+    bool plug_in_;
     StrategyParams base_;
     std::vector<Parameter> free_;
     std::vector<double> lower_, upper_;
@@ -78,17 +78,15 @@ struct ShootResult {
 /// can jump with the parameter (steps of a repetitive cycle switch together), so the best run
 /// seen is returned with `converged` false when no value meets the tolerance.
 /// Plug-in problems with cs_start_soc set: returns params unchanged (their final SOC is free).
-ShootResult shoot_soc(const ParallelProblem& problem, StrategyParams params, double lower, double upper,
-                      double tolerance = 1e-3, int max_runs = 40);
-ShootResult shoot_soc(const SeriesProblem& problem, StrategyParams params, double lower, double upper,
+template <class Topology>
+ShootResult shoot_soc(const HybridProblem<Topology>& problem, StrategyParams params, double lower, double upper,
                       double tolerance = 1e-3, int max_runs = 40);
 
 /// The end of a calibration: shoot_soc on the SOC-steering parameter within its `bounds`
 /// (a calibration's parameters); for TLM, where that leaves the final SOC off the target, then
 /// on the SOC cost's band edges soc_high and soc_low (within theirs). The best run is kept.
-ShootResult steer_soc(const ParallelProblem& problem, StrategyParams params,
-                      const std::vector<Calibration::Parameter>& bounds, double tolerance = 1e-3);
-ShootResult steer_soc(const SeriesProblem& problem, StrategyParams params,
+template <class Topology>
+ShootResult steer_soc(const HybridProblem<Topology>& problem, StrategyParams params,
                       const std::vector<Calibration::Parameter>& bounds, double tolerance = 1e-3);
 
 }  // namespace hev

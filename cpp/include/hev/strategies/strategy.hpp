@@ -10,7 +10,8 @@
 // Plug-in cars add `cs_start_soc` (plugin.hpp); the charge-sustaining law then holds it.
 // Parameters belong to one architecture (`architecture`, the parameter file's key of that name):
 // the same names steer different laws (TLST: Eq. 3.26–3.28 or 3.30), so make_law refuses
-// parameters of the other architecture.
+// parameters of the other architecture. The functions over a problem are templates over its
+// topology, instantiated for each in strategy.cpp.
 #include <filesystem>
 #include <memory>
 #include <optional>
@@ -45,11 +46,11 @@ struct StrategyParams {
     bool hybrid_depleting = false;
     std::string source;  ///< the file `load` read them from (named in errors); empty when built in code
 
-    /// Defaults for `kind` on `problem` (SOC knots around its target; plug-in: SOC_CS,start
-    /// 0.05 above the battery's SOC floor).
-    static StrategyParams defaults(StrategyKind kind, const ParallelProblem& problem);
-    /// The same for a series hybrid (architecture series; TLST thresholds of the bus's power).
-    static StrategyParams defaults(StrategyKind kind, const SeriesProblem& problem);
+    /// Defaults for `kind` on `problem`, of its architecture (SOC knots around its target;
+    /// plug-in: SOC_CS,start 0.05 above the battery's SOC floor), tuned to the topology (series:
+    /// TLST thresholds of the bus's power, ECMS from the engine–generator's exchange rate).
+    template <class Topology>
+    static StrategyParams defaults(StrategyKind kind, const HybridProblem<Topology>& problem);
     /// The names of this strategy's parameters, in file order.
     std::vector<std::string> names() const;
     double get(const std::string& name) const;
@@ -66,15 +67,14 @@ struct StrategyParams {
 
 /// The law that runs `params` on `problem` (one per run: laws may carry state). Throws
 /// InputError("parameters", "architecture", …) for parameters of the other architecture.
-std::unique_ptr<ParallelLaw> make_law(const StrategyParams& params, const ParallelProblem& problem);
-std::unique_ptr<SeriesLaw> make_law(const StrategyParams& params, const SeriesProblem& problem);
+template <class Topology>
+std::unique_ptr<HybridLaw<Topology>> make_law(const StrategyParams& params, const HybridProblem<Topology>& problem);
 
 /// One run of a strategy over the problem's cycle.
-Evaluation evaluate_strategy(const ParallelProblem& problem, const StrategyParams& params);
-Evaluation evaluate_strategy(const SeriesProblem& problem, const StrategyParams& params);
-Result simulate_strategy(const ParallelProblem& problem, const StrategyParams& params, History& history,
-                         Evaluation* evaluation = nullptr);
-Result simulate_strategy(const SeriesProblem& problem, const StrategyParams& params, History& history,
+template <class Topology>
+Evaluation evaluate_strategy(const HybridProblem<Topology>& problem, const StrategyParams& params);
+template <class Topology>
+Result simulate_strategy(const HybridProblem<Topology>& problem, const StrategyParams& params, History& history,
                          Evaluation* evaluation = nullptr);
 
 }  // namespace hev
