@@ -62,8 +62,10 @@ void candidates(const SeriesProblem& p, int /*k*/, const DpSettings& s, std::vec
 }
 int least_control_points(const SeriesProblem&) { return 3; }
 
-template <class Problem>
-DpResult solve(const Problem& p, const DpSettings& s) {
+}  // namespace
+
+template <class Topology>
+DpResult solve_dp(const HybridProblem<Topology>& p, const DpSettings& s) {
     if (!p.options().quasi_static) throw InputError("DP", "options.quasi_static", "must be true (SOC is DP's only state)");
     if (p.options().hold_steps != 1) throw InputError("DP", "options.hold_steps", "must be 1");
     if (s.soc_points < 2) throw InputError("DpSettings", "soc_points", "must be >= 2 (got " + std::to_string(s.soc_points) + ")");
@@ -139,9 +141,7 @@ DpResult solve(const Problem& p, const DpSettings& s) {
     return r;
 }
 
-}  // namespace
-
-DpResult solve_dp(const ParallelProblem& p, const DpSettings& s) { return solve(p, s); }
-DpResult solve_dp(const SeriesProblem& p, const DpSettings& s) { return solve(p, s); }
+template DpResult solve_dp(const HybridProblem<P2Topology>&, const DpSettings&);
+template DpResult solve_dp(const HybridProblem<SeriesTopology>&, const DpSettings&);
 
 }  // namespace hev::optim

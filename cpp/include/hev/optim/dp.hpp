@@ -41,9 +41,9 @@ struct DpResult {
     long long stage_evaluations = 0;
 };
 
-/// Needs options.quasi_static and hold_steps = 1; throws InputError otherwise.
-DpResult solve_dp(const ParallelProblem& problem, const DpSettings& settings = {});
-/// The series hybrid over engine speeds (see above); the same requirements.
-DpResult solve_dp(const SeriesProblem& problem, const DpSettings& settings = {});
+/// Needs options.quasi_static and hold_steps = 1; throws InputError otherwise. Instantiated
+/// for each topology in dp.cpp, beside its control candidates.
+template <class Topology>
+DpResult solve_dp(const HybridProblem<Topology>& problem, const DpSettings& settings = {});
 
 }  // namespace hev::optim
