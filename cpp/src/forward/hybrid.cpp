@@ -758,19 +758,6 @@ ForwardResult simulate_forward(const SeriesProblem& problem, std::span<const dou
     return drive(model, problem, problem.car().engine, problem.car().plug_in, options, detail);
 }
 
-namespace {
-template <class Problem>
-ForwardComparison compare_hybrid(const Problem& problem, std::span<const double> controls,
-                                 const ForwardOptions& options) {
-    ForwardComparison c;
-    c.forward = simulate_forward(problem, controls, options, &c.detail);  // checks the controls first
-    History h;
-    c.kernel = problem.simulate(controls, h);
-    c.controls.assign(controls.begin(), controls.end());
-    return c;
-}
-}  // namespace
-
 ForwardComparison compare_forward(const ConventionalProblem& problem, const ForwardOptions& options) {
     ForwardComparison c;
     c.forward = simulate_forward(problem, options);
@@ -778,14 +765,20 @@ ForwardComparison compare_forward(const ConventionalProblem& problem, const Forw
     return c;
 }
 
-ForwardComparison compare_forward(const ParallelProblem& problem, std::span<const double> controls,
+template <class Topology>
+ForwardComparison compare_forward(const HybridProblem<Topology>& problem, std::span<const double> controls,
                                   const ForwardOptions& options) {
-    return compare_hybrid(problem, controls, options);
+    ForwardComparison c;
+    c.forward = simulate_forward(problem, controls, options, &c.detail);  // checks the controls first
+    History h;
+    c.kernel = problem.simulate(controls, h);
+    c.controls.assign(controls.begin(), controls.end());
+    return c;
 }
 
-ForwardComparison compare_forward(const SeriesProblem& problem, std::span<const double> controls,
-                                  const ForwardOptions& options) {
-    return compare_hybrid(problem, controls, options);
-}
+template ForwardComparison compare_forward(const HybridProblem<P2Topology>&, std::span<const double>,
+                                           const ForwardOptions&);
+template ForwardComparison compare_forward(const HybridProblem<SeriesTopology>&, std::span<const double>,
+                                           const ForwardOptions&);
 
 }  // namespace hev

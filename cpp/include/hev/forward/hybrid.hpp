@@ -160,10 +160,10 @@ struct ForwardComparison {
 
 /// The conventional car: its kernel follows the same driving rules (gears, modes).
 ForwardComparison compare_forward(const ConventionalProblem& problem, const ForwardOptions& options = {});
-/// A hybrid for `controls` (the problem's genes); the errors of simulate_forward.
-ForwardComparison compare_forward(const ParallelProblem& problem, std::span<const double> controls,
-                                  const ForwardOptions& options = {});
-ForwardComparison compare_forward(const SeriesProblem& problem, std::span<const double> controls,
+/// A hybrid for `controls` (the problem's genes); the errors of simulate_forward. Instantiated
+/// for each topology that has a forward car (hybrid.cpp).
+template <class Topology>
+ForwardComparison compare_forward(const HybridProblem<Topology>& problem, std::span<const double> controls,
                                   const ForwardOptions& options = {});
 
 }  // namespace hev
