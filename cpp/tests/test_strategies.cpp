@@ -54,7 +54,6 @@ TEST_CASE("TLM loss terms by hand (Eq. 3.17a-3.22)") {
     const auto& p = hot_nedc();
     int k = 0;
     while (p.demand()[k].kind != ParallelProblem::Kind::traction || !p.demand()[k].engine_allowed) ++k;
-    const auto& s = p.demand()[k];
     const auto& e = p.car().drivetrain.engine;
     ParallelNow now;
     now.k = k;
@@ -82,11 +81,12 @@ TEST_CASE("TLM loss terms by hand (Eq. 3.17a-3.22)") {
     }
     SUBCASE("REC") {
         t.basis = LossBasis::recoverable;
-        const double expect = 1.3 * (s.best_efficiency * q * 1e-3 - 15000) + 0.7 * l_th + 1.1 * l_el + 0.9 * l_soc +
-                              0.4 * (s.best_power_per_nox * 2e-5 - 15000);
+        const auto& best = p.best_points(now.k);
+        const double expect = 1.3 * (best.best_efficiency * q * 1e-3 - 15000) + 0.7 * l_th + 1.1 * l_el + 0.9 * l_soc +
+                              0.4 * (best.best_power_per_nox * 2e-5 - 15000);
         CHECK(TlmParallel(t).loss(p, now, c) == Approx(expect).epsilon(1e-12));
-        CHECK(s.best_efficiency > 0.3);
-        CHECK(s.best_efficiency < 0.45);
+        CHECK(best.best_efficiency > 0.3);
+        CHECK(best.best_efficiency < 0.45);
     }
 }
 
@@ -152,7 +152,7 @@ TEST_CASE("TLST: electric below c1, Eq. 3.27 load shift capped at the optimal li
     now.soc = target + 0.01;  // above: the machine assists by c2·0.01
     CHECK(law.control(p, now) == Approx(2000));
     now.soc = target - 0.5;   // far below: charging, capped at the optimal line
-    CHECK(law.control(p, now) == Approx(12000 - std::max(12000.0, s.best_power)));
+    CHECK(law.control(p, now) == Approx(12000 - std::max(12000.0, p.best_points(k).best_power)));
 }
 
 TEST_CASE("ECMS: a higher equivalence factor saves the battery, and shooting meets the target") {

@@ -71,8 +71,7 @@ HybridCore<Car>::HybridCore(Car car, Cycle cycle, HybridOptions options)
     soc_target_ = std::isnan(options_.objective.soc_target) ? default_target : options_.objective.soc_target;
     const Engine& e = engine_of(car_);
     const double amb = options_.sim.ambient_k;
-    friction_factor_ = detail::tabulate(std::min(150.0, amb), e.warmup.warm_temperature_k,
-                                        [&](double th) { return e.cold_friction_factor(th); });
+    friction_factor_ = detail::cold_friction_table(e, std::min(150.0, amb));
     engine_thermal_ = ThermalStep::exact(e.warmup.heat_loss_w_per_k, e.warmup.thermal_capacity_j_per_k, amb, cycle_.dt);
 }
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <mutex>
 
 #include "driveline.hpp"
 #include "hev/errors.hpp"
@@ -13,7 +14,7 @@ namespace {
 
 /// The engine's best hot points at speed w (SPEC §6.2–6.3): the highest fuel efficiency and the
 /// highest power per NOx rate, searched on the fuel map's torque nodes refined 4× up to full load.
-void best_points(const Engine& e, double w, P2Topology::Step& s) {
+void search_best_points(const Engine& e, double w, P2Topology::BestPoints& s) {
     const Axis& torque = e.fuel.y();
     const double t_max = e.max_torque(w);
     for (int j = 0; j + 1 < torque.size(); ++j)
@@ -49,9 +50,24 @@ struct P2Topology::RuleControl {
     }
 };
 
+struct P2Topology::BestTable {
+    std::once_flag once;
+    std::vector<BestPoints> points;
+};
+
 P2Topology::P2Topology(ParallelCar car, Cycle cycle, HybridOptions options, Extra)
-    : HybridCore(std::move(car), std::move(cycle), options) {
+    : HybridCore(std::move(car), std::move(cycle), options), best_(std::make_shared<BestTable>()) {
     build();
+}
+
+const P2Topology::BestPoints& P2Topology::best_points(int k) const {
+    if (k < 0 || k >= steps()) throw InputError("best_points", "k", "must be a step of the cycle");
+    std::call_once(best_->once, [&] {
+        best_->points.resize(steps_.size());
+        for (std::size_t i = 0; i < steps_.size(); ++i)
+            if (steps_[i].kind != Kind::standstill) search_best_points(car_.drivetrain.engine, steps_[i].w_e, best_->points[i]);
+    });
+    return best_->points[static_cast<std::size_t>(k)];
 }
 
 void P2Topology::build() {
@@ -64,7 +80,7 @@ void P2Topology::build() {
     const double eps_fd = d.final_drive_efficiency;
     const int n = cycle_.steps();
     steps_.assign(static_cast<std::size_t>(n), Step{});
-    gearbox_weight_ = detail::tabulate(150.0, 500.0, [&](double th) { return gb.temperature_weight(th); });
+    gearbox_weight_ = detail::gearbox_weight_table(gb);
     const auto road = road_demand();
 
     const double shaft_inertia = gb.input_inertia + m.inertia;
@@ -125,7 +141,6 @@ void P2Topology::build() {
         s.e_start = 0.5 * e.inertia * we0 * we0;
         s.e_end = 0.5 * e.inertia * we1 * we1;
         s.p_engine_inertia = (s.e_end - s.e_start) / dt;
-        best_points(e, s.w_e, s);
 
         if (s.kind == Kind::traction) {
             // Bounds: generate at most the machine's limit, motor at most its limit and never

@@ -44,14 +44,14 @@ TlmParallel::TlmParallel(const TlmParams& params) : p_(params) {
 }
 
 double TlmParallel::loss(const ParallelProblem& problem, const ParallelNow& now, const ParallelCandidate& c) const {
-    const auto& s = problem.demand()[static_cast<std::size_t>(now.k)];
     const auto& w = problem.car().drivetrain.engine.warmup;
     const double q_hv = problem.car().drivetrain.engine.lhv_j_per_kg;
     const bool total = p_.basis == LossBasis::total;
     double l_ice = 0, l_nox = 0;
     if (c.engine_on) {
-        l_ice = (total ? q_hv : s.best_efficiency * q_hv) * c.fuel - c.p_ice;              // Eq. 3.18a/b
-        l_nox = (total ? p_.q_nox : s.best_power_per_nox) * c.nox - c.p_ice;               // Eq. 3.22a/b
+        const auto& best = problem.best_points(now.k);
+        l_ice = (total ? q_hv : best.best_efficiency * q_hv) * c.fuel - c.p_ice;           // Eq. 3.18a/b
+        l_nox = (total ? p_.q_nox : best.best_power_per_nox) * c.nox - c.p_ice;            // Eq. 3.22a/b
     }
     const double th = std::clamp(now.engine_temperature, w.cold_temperature_k, w.warm_temperature_k);
     const double cold = (w.warm_temperature_k - th) / (w.warm_temperature_k - w.cold_temperature_k);

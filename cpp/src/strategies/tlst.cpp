@@ -14,8 +14,9 @@ double TlstParallel::control(const ParallelProblem& problem, const ParallelNow& 
     if (now.p_need < p_.c1) return now.p_need;                                   // Eq. 3.26: electric
     const double target = soc_target_ - kinetic_soc_ * s.v * s.v;                // Eq. 3.28
     double p_ice = now.p_need - p_.c2 * (now.soc - target);                      // Eq. 3.27
-    p_ice += p_.c3 * (s.best_nox_power - now.p_need);                            // Eq. 4.5
-    if (p_ice > now.p_need) p_ice = std::min(p_ice, std::max(now.p_need, s.best_power));  // up to the optimal line
+    const auto& best = problem.best_points(now.k);
+    p_ice += p_.c3 * (best.best_nox_power - now.p_need);                         // Eq. 4.5
+    if (p_ice > now.p_need) p_ice = std::min(p_ice, std::max(now.p_need, best.best_power));  // up to the optimal line
     return now.p_need - std::max(p_ice, 0.0);
 }
 

@@ -15,6 +15,7 @@
 // and temperature derating, engine full load) are saturated; the shortfall counts in the
 // energy not supplied, and the cut control energy in `Evaluation::saturated_j`.
 #include <filesystem>
+#include <memory>
 #include <span>
 #include <string>
 #include <vector>
@@ -96,12 +97,19 @@ public:
         // control bounds [W]
         double lo = 0, hi = 0;
         bool hi_is_demand = false;       ///< hi is the demand itself: asking for hi means electric-only
-        // the engine's best points at w_e, hot (strategies, Eq. 3.18b, 3.22b, 3.27, 4.5)
+    };
+
+    /// The engine's best hot points at a step's engine speed w_e (strategies: Eq. 3.18b, 3.22b,
+    /// 3.27, 4.5), searched on the fuel map's torque nodes refined 4× up to full load.
+    struct BestPoints {
         double best_efficiency = 0;      ///< ε_max(ω): the highest P_ICE/(Q_HV·ṁ_fuel)
         double best_power = 0;           ///< P_ICE there: the optimal operating line [W]
         double best_power_per_nox = 0;   ///< the highest P_ICE/ṁ_NOx [J/kg]
         double best_nox_power = 0;       ///< P_ICE there (minimum BSNOx) [W]
     };
+    /// Step k's best points. Only strategies read them and they cost most of the demand's build,
+    /// so they are computed for every step at the first call (thread-safe) and shared by copies.
+    const BestPoints& best_points(int k) const;
 
     /// The states carried from step to step.
     struct State {
@@ -151,6 +159,7 @@ protected:
 
 private:
     struct EngineOut;
+    struct BestTable;
     void build();
     // One traction step's physics, shared by the kernel and candidate().
     double machine_electric(const Step& s, double p_em) const;
@@ -159,6 +168,7 @@ private:
     EngineOut engine_step(const Step& s, double p_clutch, double th_e, bool was_on, double e_prev_end) const;
 
     Table1D gearbox_weight_;
+    std::shared_ptr<BestTable> best_;  ///< filled at the first best_points() call
 };
 
 /// The parallel hybrid's problem. Control: the machine's power P_EM [W] of each traction step
