@@ -7,6 +7,10 @@
 #include <atomic>
 #include <filesystem>
 #include <chrono>
+#include <cstdio>
+#include <initializer_list>
+#include <string>
+#include <utility>
 #include <span>
 #include <type_traits>
 #include <pybind11/pybind11.h>
@@ -62,6 +66,19 @@ py::array_t<double> matrix(const Table2D& t) {
 }
 
 py::array_t<double> array(const std::vector<double>& v) { return py::array_t<double>(v.size(), v.data()); }
+
+/// `Name(a=1.23, b=4.56)`: the main figures of a result, 6 significant digits (all of them: to_dict()).
+std::string repr_of(const char* name, std::initializer_list<std::pair<const char*, double>> fields) {
+    std::string s = std::string(name) + "(";
+    char buffer[48];
+    bool first = true;
+    for (const auto& [key, value] : fields) {
+        std::snprintf(buffer, sizeof buffer, "%.6g", value);
+        s += (first ? "" : ", ") + std::string(key) + "=" + buffer;
+        first = false;
+    }
+    return s + ")";
+}
 
 /// A thread count for the core: as given, but 1 in a forked child (see bindings::forked), where
 /// an OpenMP team of more would wait forever on the parent's threads.
@@ -442,27 +459,54 @@ PYBIND11_MODULE(_core, m) {
         .def_readwrite("hot_start", &SimOptions::hot_start)
         .def_readwrite("ambient_k", &SimOptions::ambient_k);
 
+// The fields of the result structs, listed once for their attributes and their to_dict().
+#define HEV_AUDIT_FIELDS(X)                                                                                      \
+    X(fuel_chemical) X(battery_chemical) X(not_supplied) X(engine_losses) X(auxiliaries) X(speed_changes)        \
+    X(clutch_slip) X(gearbox_losses) X(final_drive_losses) X(machine_losses) X(battery_losses) X(friction_brakes) \
+    X(rolling) X(aero) X(potential) X(kinetic) X(rotational)
+#define HEV_TOTALS_FIELDS(X)                                                                                   \
+    X(fuel_kg) X(nox_kg) X(distance_m) X(duration_s) X(required_energy_j) X(not_supplied_j) X(final_soc)       \
+    X(final_engine_temperature_k) X(final_gearbox_temperature_k) X(fuel_g) X(fuel_l) X(fuel_l_per_100km)      \
+    X(nox_mg) X(nox_mg_per_km) X(co2_wtw_g_per_km) X(distance_km) X(energy_not_supplied_pct)
+#define HEV_EVALUATION_FIELDS(X) X(objective) X(fuel_kg) X(nox_kg) X(final_soc) X(not_supplied_share) X(saturated_j)
+#define HEV_DICT_ENTRY(f) d[#f] = v.f;
+
     py::class_<EnergyAudit>(m, "EnergyAudit", "Energy balance of one run [J]; see docs/models.md.")
 #define HEV_FIELD(f) .def_readonly(#f, &EnergyAudit::f)
-        HEV_FIELD(fuel_chemical) HEV_FIELD(battery_chemical) HEV_FIELD(not_supplied) HEV_FIELD(engine_losses)
-        HEV_FIELD(auxiliaries) HEV_FIELD(speed_changes) HEV_FIELD(clutch_slip) HEV_FIELD(gearbox_losses)
-        HEV_FIELD(final_drive_losses) HEV_FIELD(machine_losses) HEV_FIELD(battery_losses) HEV_FIELD(friction_brakes) HEV_FIELD(rolling) HEV_FIELD(aero)
-        HEV_FIELD(potential) HEV_FIELD(kinetic) HEV_FIELD(rotational)
+        HEV_AUDIT_FIELDS(HEV_FIELD)
 #undef HEV_FIELD
         .def_property_readonly("sources", &EnergyAudit::sources)
         .def_property_readonly("sinks", &EnergyAudit::sinks)
         .def_property_readonly("residual", &EnergyAudit::residual)
-        .def_property_readonly("closure_rel", &EnergyAudit::closure_rel);
+        .def_property_readonly("closure_rel", &EnergyAudit::closure_rel)
+        .def("to_dict", [](const EnergyAudit& v) {
+            py::dict d;
+            HEV_AUDIT_FIELDS(HEV_DICT_ENTRY)
+            d["sources"] = v.sources();
+            d["sinks"] = v.sinks();
+            d["residual"] = v.residual();
+            d["closure_rel"] = v.closure_rel();
+            return d;
+        }, "Every term [J], the sums and the closure, as a dict of floats.")
+        .def("__repr__", [](const EnergyAudit& v) {
+            return repr_of("EnergyAudit", {{"sources_mj", v.sources() * 1e-6}, {"sinks_mj", v.sinks() * 1e-6},
+                                                     {"closure_rel", v.closure_rel()}});
+        });
 
     py::class_<Totals>(m, "Totals", "Totals of one run, SI and per km.")
 #define HEV_FIELD(f) .def_readonly(#f, &Totals::f)
-        HEV_FIELD(fuel_kg) HEV_FIELD(nox_kg) HEV_FIELD(distance_m) HEV_FIELD(duration_s) HEV_FIELD(required_energy_j)
-        HEV_FIELD(not_supplied_j) HEV_FIELD(final_soc) HEV_FIELD(final_engine_temperature_k)
-        HEV_FIELD(final_gearbox_temperature_k) HEV_FIELD(fuel_g) HEV_FIELD(fuel_l) HEV_FIELD(fuel_l_per_100km)
-        HEV_FIELD(nox_mg) HEV_FIELD(nox_mg_per_km) HEV_FIELD(co2_wtw_g_per_km) HEV_FIELD(distance_km)
-        HEV_FIELD(energy_not_supplied_pct)
+        HEV_TOTALS_FIELDS(HEV_FIELD)
 #undef HEV_FIELD
-        ;
+        .def("to_dict", [](const Totals& v) {
+            py::dict d;
+            HEV_TOTALS_FIELDS(HEV_DICT_ENTRY)
+            return d;
+        }, "Every total as a dict of floats (final_soc NaN without a battery).")
+        .def("__repr__", [](const Totals& v) {
+            return repr_of("Totals", {{"fuel_g", v.fuel_g}, {"nox_mg", v.nox_mg}, {"final_soc", v.final_soc},
+                                                {"distance_km", v.distance_km}, {"co2_wtw_g_per_km", v.co2_wtw_g_per_km},
+                                                {"energy_not_supplied_pct", v.energy_not_supplied_pct}});
+        });
 
     py::class_<History>(m, "History", "Per-step time history; every field is a numpy view owned by this object.")
 #define HEV_FIELD(f) \
@@ -580,7 +624,21 @@ PYBIND11_MODULE(_core, m) {
         .def_readonly("nox_kg", &Evaluation::nox_kg)
         .def_readonly("final_soc", &Evaluation::final_soc)
         .def_readonly("not_supplied_share", &Evaluation::not_supplied_share)
-        .def_readonly("saturated_j", &Evaluation::saturated_j);
+        .def_readonly("saturated_j", &Evaluation::saturated_j)
+        .def("to_dict", [](const Evaluation& v) {
+            py::dict d;
+            HEV_EVALUATION_FIELDS(HEV_DICT_ENTRY)
+            return d;
+        }, "J and its parts as a dict of floats.")
+        .def("__repr__", [](const Evaluation& v) {
+            return repr_of("Evaluation", {{"objective", v.objective}, {"fuel_g", v.fuel_kg * 1e3},
+                                                    {"nox_mg", v.nox_kg * 1e6}, {"final_soc", v.final_soc},
+                                                    {"not_supplied_share", v.not_supplied_share}});
+        });
+#undef HEV_DICT_ENTRY
+#undef HEV_EVALUATION_FIELDS
+#undef HEV_TOTALS_FIELDS
+#undef HEV_AUDIT_FIELDS
 
     py::class_<ParallelRule>(m, "ParallelRule")
         .def(py::init<>())

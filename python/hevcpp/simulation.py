@@ -50,6 +50,18 @@ class Run:
             "closure_rel": self.audit.closure_rel,
         }
 
+    def to_dict(self) -> dict:
+        """Plain data (JSON-ready but for NaN): vehicle, architecture, cycle, every total and every
+        term of the energy audit. The time history is left out (see ``history``)."""
+        return {"vehicle": self.vehicle, "architecture": self.architecture.name, "cycle": self.cycle.name,
+                "totals": self.totals.to_dict(), "audit": self.audit.to_dict(), "history": self.history is not None}
+
+    def __repr__(self) -> str:
+        t = self.totals
+        return (f"Run({self.vehicle!r}, {self.architecture.name}, {self.cycle.name!r}: fuel {t.fuel_g:.1f} g, "
+                f"NOx {t.nox_mg:.0f} mg, final SOC {t.final_soc:.4f}, {t.distance_km:.2f} km, "
+                f"CO2 {t.co2_wtw_g_per_km:.1f} g/km)")
+
 
 _CARS = (_core.ConventionalCar, _core.ParallelCar, _core.SeriesCar)
 
