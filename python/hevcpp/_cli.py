@@ -1,7 +1,8 @@
 """Console entry point: runs the compiled `hevsim` shipped inside the package.
 
 It imports nothing but os, sys and signal (not numpy, not the compiled core), so that a call
-costs the interpreter's start and one exec.
+costs the interpreter's start and one exec. The one exception is `hevsim study ...`: the study
+runner is Python (hevcpp.study), so that subcommand runs it here instead of the C++ program.
 """
 import os
 import signal
@@ -9,6 +10,12 @@ import sys
 
 
 def main() -> None:
+    if sys.argv[1:2] == ["study"]:
+        # Studies run in Python (process pool, Dask, SQLite, pandas): see hevcpp.study. Only this
+        # subcommand imports more than the standard library.
+        from .study.__main__ import main as study_main
+
+        sys.exit(study_main(sys.argv[2:]))
     # A Ctrl-C before the exec ends the launcher quietly with the signal's own status, as it
     # would end the program itself (no KeyboardInterrupt traceback).
     signal.signal(signal.SIGINT, signal.SIG_DFL)

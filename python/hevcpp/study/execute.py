@@ -1,0 +1,155 @@
+"""Runs one case of a study: the function every executor (in-process, process pool, Dask) calls.
+
+It takes and returns plain data (dicts, numpy arrays), so that it pickles to any worker and
+back; it imports the compiled core only when called, so that a spawned worker may set its thread
+count first. A Python exception inside a case is returned as the case's error: the study goes on.
+"""
+from __future__ import annotations
+
+import os
+import socket
+import time
+import traceback
+
+HISTORY_FIELDS = ("time_s", "speed_m_s", "wheel_power_w", "brake_power_w", "engine_speed_rad_s",
+                  "engine_torque_nm", "fuel_rate_kg_s", "nox_rate_kg_s", "engine_temperature_k",
+                  "gearbox_temperature_k", "gearbox_efficiency", "gear", "engine_mode", "machine_power_w",
+                  "machine_electric_power_w", "battery_power_w", "soc", "battery_temperature_k")
+
+
+def execute(task: dict) -> dict:
+    """The outcome of one case: status ``ok`` with totals, audit, evaluation, method details and
+    the time history, or status ``failed`` with the error. KeyboardInterrupt is not caught."""
+    started = time.time()
+    t0 = time.perf_counter()
+    outcome = {"id": task["id"], "worker": f"{socket.gethostname()}:{os.getpid()}", "started_at": started}
+    try:
+        outcome.update(_run(task))
+        outcome["status"], outcome["error"] = "ok", None
+    except Exception as e:  # noqa: BLE001 - a failing case is recorded, the study goes on
+        outcome.update(status="failed", error=f"{type(e).__name__}: {e}", traceback=traceback.format_exc())
+    outcome["wall_s"] = time.perf_counter() - t0
+    outcome["finished_at"] = time.time()
+    return outcome
+
+
+def _history(h) -> dict:
+    import numpy as np
+
+    return {name: np.array(getattr(h, name)) for name in HISTORY_FIELDS}
+
+
+def _objective(target: str | None):
+    from .. import _core
+
+    objective = _core.Objective()
+    if target == "nox":
+        objective.fuel_weight, objective.nox_weight = 0.0, 1.0
+    return objective
+
+
+def _problem(car, cycle, d: dict, quasi_static: bool):
+    from .. import _core
+    from ..simulation import parallel_problem, series_problem
+
+    make = series_problem if isinstance(car, _core.SeriesCar) else parallel_problem
+    return make(car, cycle, hot_start=d["start"] == "hot", hold_steps=d["hold_steps"],
+                objective=_objective(d["target"]), quasi_static=quasi_static)
+
+
+def _interrupted_if(status) -> None:
+    """An optimizer stopped by Ctrl-C returns its best so far: that is no result to record."""
+    from .. import _core
+
+    if status == _core.GaStatus.interrupted:
+        raise KeyboardInterrupt
+
+
+def _run(task: dict) -> dict:
+    from .. import _core
+    from ..simulation import load_cycle, load_vehicle, simulate
+
+    d = task["definition"]
+    car = load_vehicle(task["vehicle_file"])
+    cycle = load_cycle(task["cycle_file"])
+    method, s = d["method"], d["settings"]
+    info: dict = {}
+    t0 = time.perf_counter()
+    if method == "rule" and d["model"] == "full" and d["hold_steps"] == 1:
+        # The car's own default strategy: the one-shot path, one simulation.
+        run = simulate(car, cycle, hot_start=d["start"] == "hot")
+        result_totals, audit, history, evaluation = run.totals, run.audit, run.history, None
+    else:
+        problem = _problem(car, cycle, d, d["model"] == "quasi-static")
+        genes = None
+        if method == "rule":
+            genes = problem.rule_genes()
+        elif method == "bo":
+            genes, info = _bo(problem, d, s)
+        elif method == "dp":
+            genes, info = _dp(car, cycle, d, s, problem)
+        if genes is not None:
+            result, h, evaluation = problem.simulate(genes)
+        else:
+            result, h, evaluation, info = _strategy(problem, d, s)
+        result_totals, audit, history = result.totals, result.audit, h
+    compute_s = time.perf_counter() - t0
+    return {"totals": result_totals.to_dict(), "audit": audit.to_dict(),
+            "evaluation": None if evaluation is None else evaluation.to_dict(),
+            "method_info": info, "history": _history(history), "compute_s": compute_s,
+            "version": _core.__version__}
+
+
+def _bo(problem, d: dict, s: dict):
+    from ..optimize import benchmark_optimize, benchmark_settings
+
+    settings = benchmark_settings(problem.dimension)
+    settings.population, settings.generations, settings.seed = s["population"], s["generations"], d["seed"]
+    if "max_seconds" in s:
+        settings.max_seconds = s["max_seconds"]
+    r = benchmark_optimize(problem, settings=settings, seed_with_rule=s["seed_with_rule"], progress=False)
+    _interrupted_if(r.ga.status)
+    return r.controls, {"objective": r.objective, "generations": r.ga.generations, "evaluations": r.ga.evaluations,
+                        "status": r.ga.status.name, "optimizer_s": r.ga.wall_seconds}
+
+
+def _dp(car, cycle, d: dict, s: dict, problem):
+    """DP solves the quasi-static model; on a case of the full model its controls are then driven
+    on the full model (the optimum of the simpler model, not of the case's)."""
+    from .. import _core
+
+    qs = problem if d["model"] == "quasi-static" else _problem(car, cycle, d, True)
+    if qs.dimension != problem.dimension:
+        raise _core.InputError(f"{d['vehicle']}: dp: the quasi-static model's genome differs from the case's")
+    settings = _core.DpSettings()
+    settings.soc_points, settings.control_points = s["soc_points"], s["control_points"]
+    dp = _core.solve_dp(qs, settings)
+    return dp.genes, {"value": dp.value, "optimizer_s": dp.wall_seconds, "stage_evaluations": dp.stage_evaluations,
+                      "solved_model": "quasi-static"}
+
+
+def _strategy(problem, d: dict, s: dict):
+    from ..strategies import calibrate, run_strategy, strategy_params
+
+    method = d["method"]
+    info: dict = {"calibration": s["calibration"]}
+    if s["calibration"] == "none":
+        params = strategy_params(problem, method)
+    else:
+        r = calibrate(problem, method, method=s["calibration"], population=s["population"],
+                      generations=s["generations"], seed=d.get("seed", 0), max_seconds=s.get("max_seconds"),
+                      max_evaluations=s["max_evaluations"], soc_window=s["soc_window"], progress=False)
+        params = r.params
+        info.update(evaluations=r.evaluations, optimizer_s=r.wall_seconds, soc_converged=r.soc_converged)
+    info["params"] = params.to_dict()
+    result, history, evaluation = run_strategy(problem, params)
+    return result, history, evaluation, info
+
+
+def worker_init() -> None:
+    """A pool worker: one OpenMP thread (the pool's processes are the parallelism) and no
+    KeyboardInterrupt of its own (the parent stops the study on Ctrl-C and ends the workers)."""
+    import signal
+
+    os.environ["OMP_NUM_THREADS"] = "1"
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
