@@ -114,3 +114,21 @@ def test_oop_variant_study_writes_csv_and_markdown(tmp_path):
     assert rows[-1]["fuel_pct_vs_5"] == 0.0
     assert (tmp_path / "tab42.csv").read_text().startswith("variant,fuel_g,final_soc")
     assert "| OOP map |" in (tmp_path / "tab42.md").read_text()
+
+
+def test_hybrid_problem_picks_the_problem_of_the_cars_architecture():
+    par = hevcpp.hybrid_problem("parallel-ci", "nedc")
+    ser = hevcpp.hybrid_problem(hevcpp.load_vehicle("series-ci"), "nedc", quasi_static=True)
+    assert isinstance(par, hevcpp.ParallelProblem) and isinstance(ser, hevcpp.SeriesProblem)
+    assert ser.options.quasi_static
+    # the same problem as the architecture's own constructor, evaluated alike
+    x = par.rule_genes()
+    assert par.evaluate(x).objective == hevcpp.parallel_problem("parallel-ci", "nedc").evaluate(x).objective
+    with pytest.raises(hevcpp.InputError, match="architecture: a hybrid"):
+        hevcpp.hybrid_problem("conventional-ci", "nedc")
+    with pytest.raises(hevcpp.InputError, match="oop: an OOP cube is for series hybrids only"):
+        car = hevcpp.load_vehicle("series-ci")
+        hevcpp.hybrid_problem("parallel-ci", "nedc",
+                              oop=hevcpp.OopCube.cached(car.engine, car.generator, car.oop_options(hevcpp.OopTarget.fuel)))
+    with pytest.raises(ValueError, match="architecture: a parallel hybrid is needed"):
+        hevcpp.parallel_problem("series-ci", "nedc")

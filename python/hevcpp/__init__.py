@@ -21,7 +21,7 @@ _CORE_NAMES = (
 )
 # Names re-exported from the Python modules, by module.
 _MODULE_NAMES = {
-    "simulation": ("ForwardRun", "Run", "load_cycle", "load_vehicle", "parallel_problem", "series_problem",
+    "simulation": ("ForwardRun", "Run", "hybrid_problem", "load_cycle", "load_vehicle", "parallel_problem", "series_problem",
                    "simulate", "simulate_forward"),
     "optimize": ("BenchmarkResult", "benchmark_optimize", "benchmark_settings", "nlopt_optimize", "time_independence"),
     "strategies": ("STRATEGIES", "CalibrationResult", "calibrate", "recalibrate_on_road", "run_strategy",

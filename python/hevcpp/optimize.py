@@ -101,14 +101,13 @@ def time_independence(vehicle, cycle,  holds=(1, 2, 4, 8, 16), *, seconds_each: 
                       population: int = 200, seed: int = 0, hot_start: bool = True) -> list[dict]:
     """Results against the number of genes (thesis Fig. 3.17): the benchmark optimizer with each
     gene holding the control over ``hold`` traction steps, each run given the same wall time."""
-    from .simulation import load_cycle, load_vehicle, parallel_problem, series_problem
+    from .simulation import hybrid_problem, load_cycle, load_vehicle
 
     car = vehicle if isinstance(vehicle, (_core.ParallelCar, _core.SeriesCar)) else load_vehicle(vehicle)
-    make = series_problem if isinstance(car, _core.SeriesCar) else parallel_problem
     cyc = load_cycle(cycle)
     rows = []
     for hold in holds:
-        problem = make(car, cyc, hot_start=hot_start, hold_steps=hold)
+        problem = hybrid_problem(car, cyc, hot_start=hot_start, hold_steps=hold)
         s = benchmark_settings(problem.dimension)
         s.population, s.generations, s.seed, s.max_seconds = population, 10**7, seed, seconds_each
         r = benchmark_optimize(problem, settings=s, progress=False)

@@ -78,10 +78,11 @@ def simulate(vehicle, cycle, *, hot_start: bool = False, ambient_k: float = 298.
     return Run(run.vehicle, run.architecture, cyc, result.totals, result.audit, run.history if history else None, car)
 
 
-def _hybrid_options(hot_start, hold_steps, objective, soc_start, quasi_static=False) -> _core.HybridOptions:
+def _hybrid_options(hot_start, hold_steps, objective, soc_start, quasi_static=False,
+                    ambient_k: float = 298.15) -> _core.HybridOptions:
     options = _core.HybridOptions()
     options.quasi_static = quasi_static
-    options.sim = _core.SimOptions(hot_start=hot_start)
+    options.sim = _core.SimOptions(hot_start=hot_start, ambient_k=ambient_k)
     options.hold_steps = hold_steps
     if objective is not None:
         options.objective = objective
@@ -90,30 +91,50 @@ def _hybrid_options(hot_start, hold_steps, objective, soc_start, quasi_static=Fa
     return options
 
 
+# The one place in Python that maps a car to its problem class.
+_HYBRID_PROBLEMS = {_core.ParallelCar: _core.ParallelProblem, _core.SeriesCar: _core.SeriesProblem}
+
+
+def hybrid_problem(vehicle, cycle, *, hot_start: bool = False, hold_steps: int = 1,
+                   objective: _core.Objective | None = None, soc_start: float | None = None,
+                   quasi_static: bool = False, ambient_k: float = 298.15, oop: _core.OopCube | None = None):
+    """The optimization problem of any hybrid (a preset, a path or a loaded car), by its
+    architecture: a :class:`ParallelProblem` (controls P_EM [W] per gene) or a
+    :class:`SeriesProblem` (engine speeds ω_ICE [rad/s] per gene; ``oop`` reuses an OOP cube).
+    ``quasi_static`` holds the thermal and RC states (SOC the only state): the model
+    :func:`hevcpp.solve_dp` solves, so that DP and the benchmark optimizer are comparable."""
+    car = vehicle if isinstance(vehicle, _CARS) else load_vehicle(vehicle)
+    problem_class = _HYBRID_PROBLEMS.get(type(car))
+    if problem_class is None:
+        raise _core.InputError(f"{vehicle}: architecture: a hybrid (parallel or series) is needed here")
+    if oop is not None and problem_class is not _core.SeriesProblem:
+        raise _core.InputError(f"{vehicle}: oop: an OOP cube is for series hybrids only")
+    options = _hybrid_options(hot_start, hold_steps, objective, soc_start, quasi_static, ambient_k)
+    return problem_class(car, load_cycle(cycle), options, *(() if oop is None else (oop,)))
+
+
+def _hybrid_of(kind, vehicle):
+    car = vehicle if isinstance(vehicle, _CARS) else load_vehicle(vehicle)
+    if not isinstance(car, kind):
+        name = "parallel" if kind is _core.ParallelCar else "series"
+        raise _core.InputError(f"{vehicle}: architecture: a {name} hybrid is needed here")
+    return car
+
+
 def parallel_problem(vehicle, cycle, *, hot_start: bool = False, hold_steps: int = 1,
                      objective: _core.Objective | None = None, soc_start: float | None = None,
                      quasi_static: bool = False) -> _core.ParallelProblem:
-    """The optimization problem of a parallel hybrid: evaluate vectors of P_EM [W] per gene.
-    ``quasi_static`` holds the thermal and RC states (SOC the only state): the model
-    :func:`hevcpp.solve_dp` solves, so that DP and the benchmark optimizer are comparable."""
-    car = vehicle if isinstance(vehicle, _core.ParallelCar) else load_vehicle(vehicle)
-    if not isinstance(car, _core.ParallelCar):
-        raise ValueError(f"{vehicle}: architecture: a parallel hybrid is needed here")
-    options = _hybrid_options(hot_start, hold_steps, objective, soc_start, quasi_static)
-    return _core.ParallelProblem(car, load_cycle(cycle), options)
+    """:func:`hybrid_problem` of a parallel hybrid (anything else is refused)."""
+    return hybrid_problem(_hybrid_of(_core.ParallelCar, vehicle), cycle, hot_start=hot_start, hold_steps=hold_steps,
+                          objective=objective, soc_start=soc_start, quasi_static=quasi_static)
 
 
 def series_problem(vehicle, cycle, *, hot_start: bool = False, hold_steps: int = 1,
                    objective: _core.Objective | None = None, soc_start: float | None = None,
                    oop: _core.OopCube | None = None, quasi_static: bool = False) -> _core.SeriesProblem:
-    """The optimization problem of a series hybrid: evaluate vectors of engine speeds ω_ICE [rad/s]
-    per gene (below idle: engine off). ``oop`` reuses an OOP cube instead of generating one.
-    ``quasi_static``: hot engine, battery RC and temperature held, no shaft inertia (DP's model)."""
-    car = vehicle if isinstance(vehicle, _core.SeriesCar) else load_vehicle(vehicle)
-    if not isinstance(car, _core.SeriesCar):
-        raise ValueError(f"{vehicle}: architecture: a series hybrid is needed here")
-    options = _hybrid_options(hot_start, hold_steps, objective, soc_start, quasi_static)
-    return _core.SeriesProblem(car, load_cycle(cycle), options, oop)
+    """:func:`hybrid_problem` of a series hybrid (anything else is refused)."""
+    return hybrid_problem(_hybrid_of(_core.SeriesCar, vehicle), cycle, hot_start=hot_start, hold_steps=hold_steps,
+                          objective=objective, soc_start=soc_start, quasi_static=quasi_static, oop=oop)
 
 
 @dataclass(frozen=True)
@@ -168,15 +189,10 @@ def _forward_problem(vehicle, cycle, hot_start: bool, ambient_k: float):
         return vehicle
     if cycle is None:
         raise _core.InputError("simulate_forward: cycle: is needed with a vehicle")
-    car = vehicle if isinstance(vehicle, (_core.ConventionalCar, _core.ParallelCar, _core.SeriesCar)) \
-        else load_vehicle(vehicle)
-    sim = _core.SimOptions(hot_start=hot_start, ambient_k=ambient_k)
+    car = vehicle if isinstance(vehicle, _CARS) else load_vehicle(vehicle)
     if isinstance(car, _core.ConventionalCar):
-        return _core.ConventionalProblem(car, load_cycle(cycle), sim)
-    options = _core.HybridOptions()
-    options.sim = sim
-    problem_class = _core.ParallelProblem if isinstance(car, _core.ParallelCar) else _core.SeriesProblem
-    return problem_class(car, load_cycle(cycle), options)
+        return _core.ConventionalProblem(car, load_cycle(cycle), _core.SimOptions(hot_start=hot_start, ambient_k=ambient_k))
+    return hybrid_problem(car, cycle, hot_start=hot_start, ambient_k=ambient_k)
 
 
 def _forward_controls(problem, controls, strategy):
