@@ -36,9 +36,13 @@ add_library(hevcore STATIC
   src/strategies/recalibration.cpp
   src/workflows.cpp
 )
-target_include_directories(hevcore PUBLIC include)
+add_library(hevcpp::hevcore ALIAS hevcore)
+include(GNUInstallDirs)
+target_include_directories(hevcore PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                                          $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 target_compile_options(hevcore PRIVATE ${HEV_WARNINGS})
-target_compile_definitions(hevcore PRIVATE HEV_SOURCE_DATA_DIR="${PROJECT_SOURCE_DIR}")
+target_compile_definitions(hevcore PRIVATE HEV_SOURCE_DATA_DIR="${PROJECT_SOURCE_DIR}"
+                                           HEV_INSTALL_DATA_DIR="${CMAKE_INSTALL_FULL_DATADIR}/hevcpp")
 target_link_libraries(hevcore
   PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX
   PRIVATE nlohmann_json::nlohmann_json SUNDIALS::cvode_shared SUNDIALS::nvecserial_shared ${NLOPT_LIBRARIES})
@@ -62,6 +66,28 @@ if(HEV_BUILD_PYTHON)
   # The cycles travel with their README (sources) and the licence texts of the packages they come from.
   install(DIRECTORY ${PROJECT_SOURCE_DIR}/cycles/ DESTINATION hevcpp/data/cycles
           FILES_MATCHING PATTERN "*.csv" PATTERN "README.md" PATTERN "*.txt")
+endif()
+
+# The C++ library as a CMake package (outside the Python wheel): `cmake --install` puts the
+# headers, libhevcore, hevsim, the shipped data and hevcppConfig.cmake with the exported target
+# hevcpp::hevcore, so that another project says find_package(hevcpp).
+if(NOT SKBUILD)
+  include(CMakePackageConfigHelpers)
+  set(hev_cmake_dir ${CMAKE_INSTALL_LIBDIR}/cmake/hevcpp)
+  install(TARGETS hevcore EXPORT hevcppTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+  install(DIRECTORY include/hev DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+  install(TARGETS hevsim RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+  install(DIRECTORY ${PROJECT_SOURCE_DIR}/maps/ DESTINATION ${CMAKE_INSTALL_DATADIR}/hevcpp/maps
+          FILES_MATCHING PATTERN "*.json")
+  install(DIRECTORY ${PROJECT_SOURCE_DIR}/cycles/ DESTINATION ${CMAKE_INSTALL_DATADIR}/hevcpp/cycles
+          FILES_MATCHING PATTERN "*.csv" PATTERN "README.md" PATTERN "*.txt")
+  install(EXPORT hevcppTargets NAMESPACE hevcpp:: DESTINATION ${hev_cmake_dir})
+  configure_package_config_file(hevcppConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/hevcppConfig.cmake
+                                INSTALL_DESTINATION ${hev_cmake_dir})
+  write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/hevcppConfigVersion.cmake
+                                   COMPATIBILITY SameMinorVersion)
+  install(FILES ${CMAKE_CURRENT_BINARY_DIR}/hevcppConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/hevcppConfigVersion.cmake
+          DESTINATION ${hev_cmake_dir})
 endif()
 
 if(HEV_BUILD_TESTS)

@@ -60,6 +60,12 @@ std::filesystem::path root() {
     std::error_code ec;
     const auto exe = std::filesystem::read_symlink("/proc/self/exe", ec);
     if (!ec && is_root(exe.parent_path().parent_path() / "data")) return exe.parent_path().parent_path() / "data";
+    // An installed C++ package: PREFIX/bin/hevsim beside PREFIX/share/hevcpp, or where it was installed.
+    if (!ec && is_root(exe.parent_path().parent_path() / "share" / "hevcpp"))
+        return exe.parent_path().parent_path() / "share" / "hevcpp";
+#ifdef HEV_INSTALL_DATA_DIR
+    if (is_root(HEV_INSTALL_DATA_DIR)) return HEV_INSTALL_DATA_DIR;
+#endif
 #ifdef HEV_SOURCE_DATA_DIR
     if (is_root(HEV_SOURCE_DATA_DIR)) return HEV_SOURCE_DATA_DIR;
 #endif

@@ -11,3 +11,14 @@ foreach(suite table cycle engine machine battery gearbox vehicle conventional pa
   target_link_libraries(test_${suite} PRIVATE hevcore hev_test_main)
   doctest_discover_tests(test_${suite} TEST_PREFIX "${suite}: ")
 endforeach()
+
+# The installed C++ package, used from a project outside this tree (find_package(hevcpp)).
+if(NOT SKBUILD)
+  add_test(NAME "package: find_package(hevcpp) from an outside project runs a car over a cycle"
+           COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${CMAKE_CURRENT_SOURCE_DIR}/package
+                   -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/package -DGENERATOR=${CMAKE_GENERATOR}
+                   "-DCXX_FLAGS=${CMAKE_CXX_FLAGS}" "-DLINKER_FLAGS=${CMAKE_EXE_LINKER_FLAGS}"
+                   -P ${CMAKE_CURRENT_SOURCE_DIR}/package/run.cmake)
+  set_tests_properties("package: find_package(hevcpp) from an outside project runs a car over a cycle"
+                       PROPERTIES TIMEOUT 600)
+endif()
