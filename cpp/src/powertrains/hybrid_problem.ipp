@@ -207,7 +207,14 @@ Result HybridProblem<T>::simulate_rule(const Rule& rule, History& h, Evaluation*
 
 template <class T>
 template <bool Full, bool Record, class Control>
-auto HybridProblem<T>::run(Control control, History* h, State* from, int k0, int k1) const -> Output {
+auto HybridProblem<T>::run(Control control, History* h) const -> Output {
+    return run<Full, Record>(control, h, nullptr, 0, -1);
+}
+
+template <class T>
+template <bool Full, bool Record, class Control>
+[[gnu::always_inline]] inline auto HybridProblem<T>::run(Control control, History* h, State* from, int k0, int k1) const
+    -> Output {
     const Engine& e = engine_of(this->car_);
     const double dt = this->cycle_.dt;
     const double lhv = e.lhv_j_per_kg;

@@ -146,7 +146,11 @@ private:
     /// [k0, k1) start from that state and leave the final state in it (k1 < 0: to the end); the
     /// audit and totals (Full) are meant for the whole cycle from the start.
     template <bool Full, bool Record, class Control>
-    Output run(Control control, History* history, State* from = nullptr, int k0 = 0, int k1 = -1) const;
+    Output run(Control control, History* history, State* from, int k0, int k1) const;
+    /// run() over the whole cycle from the initial state: the range fixed at compile time, so
+    /// that the kernel's loop is compiled for it.
+    template <bool Full, bool Record, class Control>
+    Output run(Control control, History* history) const;
     void build_genome();
 
     GenomeMap genome_;
