@@ -644,7 +644,9 @@ PYBIND11_MODULE(_core, m) {
         .def(py::init<>())
         .def_readwrite("electric_below_w", &ParallelRule::electric_below_w)
         .def_readwrite("soc_gain_w", &ParallelRule::soc_gain_w)
-        .def_readwrite("max_shift_w", &ParallelRule::max_shift_w);
+        .def_readwrite("max_shift_w", &ParallelRule::max_shift_w)
+        .def_readwrite("regen_credit", &ParallelRule::regen_credit)
+        .def_readwrite("floor_margin", &ParallelRule::floor_margin);
 
     py::class_<ParallelCar>(m, "ParallelCar", "P2 parallel hybrid: engine, clutch, 30 kW machine, gearbox, battery.")
         .def_static("load", &io::load_parallel_car, py::arg("path"))
@@ -728,7 +730,9 @@ PYBIND11_MODULE(_core, m) {
         .def_readwrite("soc_band", &SeriesRule::soc_band)
         .def_readwrite("soc_gain_w", &SeriesRule::soc_gain_w)
         .def_readwrite("min_power_w", &SeriesRule::min_power_w)
-        .def_readwrite("start_above_w", &SeriesRule::start_above_w);
+        .def_readwrite("start_above_w", &SeriesRule::start_above_w)
+        .def_readwrite("regen_credit", &SeriesRule::regen_credit)
+        .def_readwrite("sustain_soc", &SeriesRule::sustain_soc);
     py::class_<SeriesCar>(m, "SeriesCar", "Series hybrid: EM1 traction, engine-generator EM2, battery.")
         .def_static("load", &io::load_series_car, py::arg("path"))
         .def_readonly("name", &SeriesCar::name)

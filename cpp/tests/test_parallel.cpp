@@ -216,7 +216,7 @@ TEST_CASE("the default rule is charge-sustaining on NEDC and beats the conventio
         const ParallelProblem p(car(name), nedc());
         const auto ev = p.evaluate_rule();
         INFO(name);
-        CHECK(std::abs(ev.final_soc - p.soc_start()) < 0.01);
+        CHECK(std::abs(ev.final_soc - p.soc_start()) < 0.005);  // docs/models.md: the default rules
         CHECK(ev.not_supplied_share == 0.0);
         const auto conv =
             ConventionalProblem(io::load_conventional_car(data::vehicle_path("conventional-" + name.substr(9))), nedc())

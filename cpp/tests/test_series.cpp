@@ -468,7 +468,7 @@ TEST_CASE("the objective's target picks the cube: NOx when only NOx is weighted"
     CHECK(SeriesProblem(car("series-ci"), constant(30, 11), hot()).oop().target() == OopTarget::fuel);
 }
 
-TEST_CASE("rule-based strategy: charge sustaining on NEDC within ±0.02, cold start costs fuel") {
+TEST_CASE("rule-based strategy: charge sustaining on NEDC within ±0.005, cold start costs fuel") {
     for (const std::string name : {"series-ci", "series-si"}) {
         double fuel[2] = {0, 0};
         for (bool warm : {false, true}) {
@@ -480,7 +480,7 @@ TEST_CASE("rule-based strategy: charge sustaining on NEDC within ±0.02, cold st
             const auto r = p.simulate_rule({}, h, &ev);
             INFO(name << (warm ? " hot" : " cold") << ": final SOC " << ev.final_soc << ", fuel " << ev.fuel_kg * 1e3
                       << " g");
-            CHECK(std::abs(ev.final_soc - p.soc_start()) <= 0.02);
+            CHECK(std::abs(ev.final_soc - p.soc_start()) <= 0.005);
             CHECK(ev.not_supplied_share < 1e-6);
             CHECK(ev.fuel_kg > 0);
             CHECK(r.audit.closure_rel() < 1e-9);

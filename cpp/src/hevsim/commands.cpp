@@ -13,7 +13,9 @@
 #include <iostream>
 #include <limits>
 #include <nlohmann/json.hpp>
+#include <type_traits>
 #include <utility>
+#include <variant>
 
 #include "hev/data.hpp"
 #include "hev/errors.hpp"
@@ -243,15 +245,31 @@ struct TableRow {
     hev::Architecture architecture = hev::Architecture::conventional;
     bool nox_map = true;
     hev::Totals cold, hot;
+    double soc_start = 0;        ///< a charge-sustaining car's target
+    double soc_floor = 0;        ///< a plug-in's target
+    bool plug_in = false;
 };
+
+/// A charge-sustaining hybrid ending further than this from its start SOC is marked.
+constexpr double kSocTolerance = 0.005;
+/// A plug-in ending further than this above its SOC floor did not deplete its battery.
+constexpr double kPlugInDepletedWithin = 0.02;
+
+/// The marker of a run's final SOC: '+' a charge-sustaining hybrid not charge-balanced, '~' a
+/// plug-in ending well above its SOC floor, ' ' otherwise.
+char soc_mark(const TableRow& r, double final_soc) {
+    if (r.architecture == hev::Architecture::conventional || std::isnan(final_soc)) return ' ';
+    if (r.plug_in) return final_soc > r.soc_floor + kPlugInDepletedWithin ? '~' : ' ';
+    return std::abs(final_soc - r.soc_start) > kSocTolerance ? '+' : ' ';
+}
 
 }  // namespace
 
 int cmd_table(const Options& o) {
     const std::vector<std::string> cycles = o.cycles.empty() ? std::vector<std::string>{"nedc"} : o.cycles;
-    std::printf("%-20s %-14s %8s %8s %12s %10s %7s %7s %8s\n", "vehicle", "cycle", "fuel g", "l/100km",
+    std::printf("%-20s %-14s %8s %8s %12s %10s %8s %7s %8s\n", "vehicle", "cycle", "fuel g", "l/100km",
                 "CO2 WTW g/km", "NOx mg/km", "SOC end", "ENS %", "cold +%");
-    bool any_tiny = false, any_unburnt = false, any_no_map = false;
+    bool any_tiny = false, any_unburnt = false, any_no_map = false, any_unbalanced = false, any_undepleted = false;
     for (const auto& c : cycles) {
         const auto cycle = hev::Cycle::load(hev::data::cycle_path(c));
         std::vector<TableRow> rows;
@@ -260,14 +278,24 @@ int cmd_table(const Options& o) {
             const auto car = hev::io::load_vehicle(hev::data::vehicle_path(v));  // once per vehicle and cycle
             TableRow row{v, hev::architecture_of(car), has_nox_map(engine_of(car)),
                          simulate(car, cycle, false, false).result.totals, simulate(car, cycle, true, false).result.totals};
+            std::visit([&](const auto& c) {
+                if constexpr (!std::is_same_v<std::decay_t<decltype(c)>, hev::ConventionalCar>) {
+                    row.soc_start = c.soc_start;
+                    row.soc_floor = c.battery.layout().soc_min;
+                    row.plug_in = c.plug_in;
+                }
+            }, car);
             if (row.architecture == hev::Architecture::conventional)
                 conventional_fuel = std::min(conventional_fuel, row.cold.fuel_kg);
             rows.push_back(std::move(row));
         }
         for (const auto& r : rows) {
             const auto& t = o.hot_start ? r.hot : r.cold;
-            char soc[16] = "      -", nox[16] = "    no map", cold[16] = "       -";
-            if (!std::isnan(t.final_soc)) std::snprintf(soc, sizeof soc, "%7.3f", t.final_soc);
+            char soc[16] = "      - ", nox[16] = "    no map", cold[16] = "       -";
+            const char mark = soc_mark(r, t.final_soc);
+            any_unbalanced |= mark == '+';
+            any_undepleted |= mark == '~';
+            if (!std::isnan(t.final_soc)) std::snprintf(soc, sizeof soc, "%7.3f%c", t.final_soc, mark);
             if (r.nox_map) std::snprintf(nox, sizeof nox, "%10.1f", t.nox_mg_per_km);
             any_no_map |= !r.nox_map;
             if (r.hot.fuel_kg > 0) {
@@ -277,13 +305,20 @@ int cmd_table(const Options& o) {
             } else {
                 any_unburnt = true;
             }
-            std::printf("%-20s %-14s %8.1f %8.2f %12.1f %10s %7s %7.3f %8s\n", r.vehicle.c_str(), cycle.name.c_str(),
+            std::printf("%-20s %-14s %8.1f %8.2f %12.1f %10s %8s %7.3f %8s\n", r.vehicle.c_str(), cycle.name.c_str(),
                         t.fuel_g, t.fuel_l_per_100km, t.co2_wtw_g_per_km, nox, soc, t.energy_not_supplied_pct, cold);
         }
     }
     std::printf("\nCO2 WTW: well-to-wheel CO2, the fuel's plus that of the electricity taken from the battery\n"
                 "(Eq. 4.2-4.4). cold +%%: the extra fuel of a cold start over a hot one.\n");
     if (any_no_map) std::printf("no map: the engine file has no NOx table.\n");
+    if (any_unbalanced)
+        std::printf("+: the default rule ends more than %.3f from the start SOC: the run is not charge-balanced\n"
+                    "   and its fuel is not comparable.\n",
+                    kSocTolerance);
+    if (any_undepleted)
+        std::printf("~: a plug-in ending more than %.2f above its SOC floor: the cycle did not use up the battery.\n",
+                    kPlugInDepletedWithin);
     if (any_unburnt) std::printf("cold +%% -: no fuel burnt from a hot start, so no ratio.\n");
     if (any_tiny)
         std::printf("*: fuel under %.0f %% of a conventional car's on the cycle; the ratio is of a few grams and says\n"

@@ -37,14 +37,14 @@ void search_best_points(const Engine& e, double w, P2Topology::BestPoints& s) {
 
 struct P2Topology::RuleControl {
     ParallelRule rule;
-    double soc_target;
-    double kinetic_soc;  ///< SOC that braking from 1 m/s² of v² would bring back (Eq. 3.28 with ε = 0.6)
+    double sustain;      ///< SOC to sustain at standstill
+    double kinetic_soc;  ///< SOC that braking from 1 m/s of speed (per v²) brings back (Eq. 3.28)
+    bool plug_in;
     double operator()(const ParallelNow& now, const Step& s) const {
         const double soc = now.soc, p_need = now.p_need;
-        // Aim below the target by the SOC that braking from the present speed will bring back.
-        const double v = s.v;
-        const double aim = soc_target - kinetic_soc * v * v;
-        if (p_need < rule.electric_below_w && soc > aim) return p_need;  // electric
+        // Aim below the SOC to sustain by the SOC that braking from the present speed brings back.
+        const double aim = sustain - kinetic_soc * s.v * s.v;
+        if (soc > aim && (plug_in || p_need < rule.electric_below_w)) return p_need;  // electric (depleting)
         // negative: the engine charges; positive: the machine assists
         return std::clamp(rule.soc_gain_w * (soc - aim), -rule.max_shift_w, rule.max_shift_w);
     }
@@ -167,8 +167,11 @@ P2Topology::State P2Topology::initial_state() const {
 }
 
 auto P2Topology::make_rule(const ParallelRule& rule) const -> RuleControl {
-    const double kinetic_per_v2 = 0.6 * 0.5 * car_.drivetrain.body.equivalent_mass();
-    return RuleControl{rule, soc_target_, kinetic_per_v2 / car_.battery.nominal_energy_j()};
+    const double kinetic_per_v2 = rule.regen_credit * 0.5 * car_.drivetrain.body.equivalent_mass();
+    const auto& l = car_.battery.layout();
+    // A plug-in's target is its SOC floor, where the battery gives no power: sustain just above.
+    const double sustain = car_.plug_in ? std::max(soc_target_, l.soc_min + rule.floor_margin) : soc_target_;
+    return RuleControl{rule, sustain, kinetic_per_v2 / car_.battery.nominal_energy_j(), car_.plug_in};
 }
 
 struct P2Topology::EngineOut {

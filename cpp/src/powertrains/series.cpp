@@ -116,13 +116,18 @@ struct SeriesTopology::RuleControl {
         const double soc = now.soc;
         const double ref = sustain - rule.regen_credit * s.kinetic_credit * inv_energy;  // Eq. 3.28
         const double demand = s.p_el + p_aux;
+        // What the generator should give to steer the SOC to its reference.
+        const double need = demand + rule.soc_gain_w * (ref - soc);
         if (on) {
-            if (soc > ref + rule.soc_band && demand < rule.start_above_w) on = false;
+            // Stop once the SOC has passed the band, or when the battery can steer it alone
+            // (braking, or a SOC just above its reference): the engine's least power would
+            // otherwise charge on top of the regeneration and overshoot.
+            if (demand < rule.start_above_w && (soc > ref + rule.soc_band || need <= 0)) on = false;
         } else if (soc < ref - rule.soc_band || demand > rule.start_above_w) {
             on = true;
         }
         if (!on) return 0.0;
-        const double p = std::max(demand + rule.soc_gain_w * (ref - soc), rule.min_power_w);
+        const double p = std::max(need, rule.min_power_w);
         return line_speed_at(line_p, line_w, line_n, p);
     }
 };

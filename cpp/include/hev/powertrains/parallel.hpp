@@ -29,12 +29,18 @@
 
 namespace hev {
 
-/// The default rule-based strategy: regenerate, drive electrically below a power threshold,
-/// otherwise engine with a load shift proportional to the SOC error (charge sustaining).
+/// The default rule-based strategy (docs/models.md): regenerate, drive electrically below a
+/// power threshold while the SOC lies above its reference, otherwise engine with a load shift
+/// proportional to the SOC error. The reference is the SOC to sustain lowered by what braking
+/// from the present speed will bring back (Eq. 3.28), so that the SOC returns to the target when
+/// the car stops. A plug-in car drives electrically first (the engine only beyond the machine's
+/// or the battery's limits) until its SOC reaches the reference, then sustains there.
 struct ParallelRule {
-    double electric_below_w = 5000;     ///< electric-only when the demand is below this
-    double soc_gain_w = 2.0e5;          ///< load shift per unit SOC error [W]
-    double max_shift_w = 10000;         ///< load-shift magnitude limit [W]
+    double electric_below_w = 12000;    ///< electric-only when the demand is below this
+    double soc_gain_w = 3.0e6;          ///< load shift per unit SOC error [W]
+    double max_shift_w = 20000;         ///< load-shift magnitude limit [W]
+    double regen_credit = 0.5;          ///< ε_reg,br of Eq. 3.28: the kinetic energy's share braking returns
+    double floor_margin = 0.01;         ///< a plug-in sustains this far above its SOC floor target
 };
 
 /// What a real-time strategy knows at a traction step before it decides (SPEC §6.2–6.4).

@@ -128,11 +128,11 @@ OopOptions oop_options(const SeriesCar& car, OopTarget target);
 /// within [min_power_w, the line's top], at the speed of the optimal operating line
 /// (dω/dt = 0, hot) whose electric power matches P*.
 struct SeriesRule {
-    double soc_band = 0.01;          ///< hysteresis half-width around SOC*
-    double soc_gain_w = 4.0e5;       ///< power per unit SOC error [W]
+    double soc_band = 0.002;         ///< hysteresis half-width around SOC*
+    double soc_gain_w = 4.0e6;       ///< power per unit SOC error [W]
     double min_power_w = 8000;       ///< least electric power while running [W]
     double start_above_w = 40000;    ///< bus demand that starts the engine whatever the SOC [W]
-    double regen_credit = 0.6;       ///< ε_reg,br of Eq. 3.28
+    double regen_credit = 0.7;       ///< ε_reg,br of Eq. 3.28
     /// SOC to sustain; NaN: the problem's target, raised to at least the top of the lower SOC
     /// derating band (soc_min + soc_derating_band) so that the pack keeps its power.
     double sustain_soc = std::numeric_limits<double>::quiet_NaN();
