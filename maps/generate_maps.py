@@ -96,6 +96,17 @@ CI_ENGINE = dict(
         k_egr=3.7,                # dilution: EI * exp(-k*EGR)
         speed_exponent=0.4,       # hotter charge at higher speed (boost, less heat loss)
     ),
+    # Combustion noise (docs/models.md, "Combustion noise"): the premixed burn is loud, the
+    # diffusion burn quiet. Fuel injected during the ignition delay (EGR and long residence time
+    # at low speed lengthen it) burns premixed; its share of the cycle's fuel sets the noise.
+    noise=dict(
+        motored_db=70.0,          # L_0: compression-only pressure trace, no fuel
+        delay_fuel_bar=3.0,       # Q_id,0: fuel MEP injected during the delay, no EGR, 1500 rpm
+        delay_egr_gain=6.0,       # Q_id grows as (1 + k * EGR): dilution delays ignition
+        delay_speed_exponent=0.5, # Q_id ~ (1.5/N)^m: time per crank angle (residence time)
+        rise_speed_exponent=0.5,  # dp/dphi of the premixed burn ~ (1.5/N)^s: more mixing time
+        ref_fuel_bar=1.0,         # Q_ref: premixed fuel MEP that adds 6 dB to L_0
+    ),
     warmup=dict(
         thermal_capacity_j_per_k=65.0e3,
         heat_fraction=0.30,
@@ -105,6 +116,33 @@ CI_ENGINE = dict(
         cold_friction_factor=0.60,         # friction x 1.6 at 298 K
         cold_friction_exponent=1.5,
     ),
+)
+
+# Downsized CI engine of the same family (thesis §4.3.1: -20 % displacement, about -4 % fuel
+# on the NEDC). Same MEP-based model and constants except for what does not scale with the
+# swept volume: per-cycle heat loss grows with surface/volume ~ (V_ref/V)^(1/3); half of the
+# speed-independent and linear friction (valve train, oil/water/injection pumps) is per engine,
+# so its MEP grows ~ 1/V. A higher-boost turbo gives 10 % more plateau BMEP but builds boost
+# later, so the low-speed BMEP is lower (the torque lag a belt starter-generator fills); the
+# rated power drops less than the swept volume. Inertia, warm-up capacity and heat loss x 0.8.
+DOWNSIZING = 0.8              # displacement ratio
+PER_ENGINE_FRICTION = 0.5     # share of the FMEP a and b terms that does not scale with volume
+_FRICTION_SCALE = 1.0 - PER_ENGINE_FRICTION + PER_ENGINE_FRICTION / DOWNSIZING
+CI_ENGINE_DOWNSIZED = dict(
+    CI_ENGINE,
+    file="engine_ci_1p4l.json",
+    name="CI 1.36 l common-rail turbo diesel (1.7 l downsized by 20 %), 85 kW",
+    displacement_l=round(DOWNSIZING * CI_ENGINE["displacement_l"], 3),
+    fmep=(CI_ENGINE["fmep"][0] * _FRICTION_SCALE, CI_ENGINE["fmep"][1] * _FRICTION_SCALE,
+          CI_ENGINE["fmep"][2]),
+    heat_loss=(CI_ENGINE["heat_loss"][0] * DOWNSIZING ** (-1.0 / 3.0), CI_ENGINE["heat_loss"][1]),
+    inertia_kg_m2=0.16,
+    torque_axis_nm=(-40.0, 250.0, 5.0),
+    rated_power_kw=85.0,
+    full_load_knots=((600, 72), (850, 92), (1000, 108), (1250, 142), (1500, 176),
+                     (1750, 205), (2000, 220), (2750, 220), (3250, 217), (3750, 210),
+                     (4000, 200), (4400, 176), (4800, 141)),
+    warmup=dict(CI_ENGINE["warmup"], thermal_capacity_j_per_k=52.0e3, heat_loss_w_per_k=12.0),
 )
 
 # PMSM + inverter. Loss shares are fractions of rated power: copper and inverter at rated
@@ -286,6 +324,23 @@ def ci_nox_index(p, N, B, fuel_mep, fuel_mep_fl):
             * (N / 1.5) ** q["speed_exponent"])
 
 
+def ci_combustion_noise(p, N, B, fuel_mep):
+    """Combustion noise [dB] (AVL-meter level) at speed N [krpm], BMEP B [bar], fuel MEP [bar].
+
+    Fuel injected during the ignition delay burns premixed, with a steep pressure rise; the
+    rest burns in a diffusion flame as fast as it is injected, quietly. The delay holds the fuel
+    MEP Q_id = Q_id,0 * (1 + k * EGR) * (1.5/N)^m; the premixed fuel is Q_pm = Q_id * (1 -
+    exp(-Q/Q_id)) (all of a small injection, at most Q_id). So the noise peaks at intermediate
+    load: enough fuel to fill the delay, and still high EGR (thesis Fig. 4.39).
+    """
+    q = p["noise"]
+    q_id = (q["delay_fuel_bar"] * (1.0 + q["delay_egr_gain"] * ci_egr(p, N, B))
+            * (1.5 / N) ** q["delay_speed_exponent"])
+    q_pm = q_id * (1.0 - np.exp(-fuel_mep / q_id))
+    rise = (1.5 / N) ** q["rise_speed_exponent"]
+    return q["motored_db"] + 20.0 * np.log10(1.0 + q_pm / q["ref_fuel_bar"] * rise)
+
+
 def engine(p):
     """Fuel (and NOx) tables, full-load and motoring curves on the engine's grid."""
     n = axis(*p["speed_axis_rpm"])
@@ -315,6 +370,9 @@ def engine(p):
         q_fl = ci_fuel_mep(p, N, b_fl, b_fl)
         ei, ei0 = ci_nox_index(p, N, B, q, q_fl), ci_nox_index(p, N, B0, q0, q_fl)
         out["nox"] = np.where(neg, ei0, ei) * fuel    # g/kg * g/s = mg/s
+        # The fuelled part of the cycle follows the fuel (linear fall to zero at the motoring
+        # torque, none below): a motored engine reads L_0.
+        out["noise"] = ci_combustion_noise(p, N, B, np.where(neg, q0 * frac, q))
     return out
 
 
@@ -390,6 +448,8 @@ def engine_file(p, dict_name):
         fuel_g_per_s=rnd(m["fuel"], 5))
     if "nox" in m:
         data["nox_mg_per_s"] = rnd(m["nox"], 4)
+    if "noise" in m:
+        data["combustion_noise_db"] = rnd(m["noise"], 2)
     data.update(
         full_load_torque_nm=rnd(m["t_fl"], 2), motoring_torque_nm=rnd(m["t_mot"], 2),
         warmup=dict(thermal_capacity_j_per_k=wu["thermal_capacity_j_per_k"],
@@ -655,6 +715,7 @@ def build():
     return {
         SI_ENGINE["file"]: engine_file(SI_ENGINE, "SI_ENGINE"),
         CI_ENGINE["file"]: engine_file(CI_ENGINE, "CI_ENGINE"),
+        CI_ENGINE_DOWNSIZED["file"]: engine_file(CI_ENGINE_DOWNSIZED, "CI_ENGINE_DOWNSIZED"),
         **{m["file"]: machine_file(m) for m in MACHINES},
         CELL["file"]: cell_file(CELL),
         GEARBOX["file"]: gearbox_file(GEARBOX),

@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 MAPS = ROOT / "maps"
 PUBLIC = Path(__file__).resolve().parents[2] / "shared" / "data" / "maps"
 
-SHIPPED = ["engine_si_1p8l.json", "engine_ci_1p7l.json", "machine_pm_30kw.json",
+SHIPPED = ["engine_si_1p8l.json", "engine_ci_1p7l.json", "engine_ci_1p4l.json", "machine_pm_30kw.json",
            "machine_pm_90kw.json", "machine_pm_100kw.json", "cell_liion_4p5ah.json",
            "gearbox_6mt.json", "wheel_205_55r16.json"]
 RPM = math.pi / 30.0
@@ -90,7 +90,7 @@ KEYS = {
                        "efficiency", "thermal"},
     "hevcpp-wheel": {"tyre", "dynamic_radius_m", "inertia_kg_m2"},
 }
-OPTIONAL = {"hevcpp-engine": {"nox_mg_per_s"}}
+OPTIONAL = {"hevcpp-engine": {"nox_mg_per_s", "combustion_noise_db"}}
 AXES = {"hevcpp-engine": ["speed_rpm", "torque_nm"], "hevcpp-machine": ["speed_rpm", "torque_nm"],
         "hevcpp-cell": ["soc", "temperature_k"],
         "hevcpp-gearbox": ["input_speed_rpm", "input_torque_nm"]}
@@ -137,6 +137,9 @@ def test_engine_format_rules(name):
     if "nox_mg_per_s" in e:
         nox = arr(e, "nox_mg_per_s")
         assert nox.shape == fuel.shape and np.all(np.isfinite(nox)) and np.all(nox >= 0)
+    if "combustion_noise_db" in e:
+        cn = arr(e, "combustion_noise_db")
+        assert cn.shape == fuel.shape and np.all(np.isfinite(cn)) and np.all((cn >= 40) & (cn <= 120))
 
 
 # ---------------------------------------------------------------------------------------
@@ -171,7 +174,8 @@ def test_si_is_about_20_percent_worse_than_ci():
 
 
 @pytest.mark.parametrize("name,kw,plateau", [("engine_si_1p8l.json", 92.6, (3500, 4500, 165, 175)),
-                                             ("engine_ci_1p7l.json", 95.5, (1750, 2750, 240, 260))])
+                                             ("engine_ci_1p7l.json", 95.5, (1750, 2750, 240, 260)),
+                                             ("engine_ci_1p4l.json", 85.0, (2000, 2750, 215, 226))])
 def test_engine_full_load(name, kw, plateau):
     e = load(name)
     n, fl = arr(e, "speed_rpm"), arr(e, "full_load_torque_nm")
@@ -181,7 +185,7 @@ def test_engine_full_load(name, kw, plateau):
     assert band.min() >= tmin and band.max() <= tmax
 
 
-@pytest.mark.parametrize("name", ["engine_si_1p8l.json", "engine_ci_1p7l.json"])
+@pytest.mark.parametrize("name", ["engine_si_1p8l.json", "engine_ci_1p7l.json", "engine_ci_1p4l.json"])
 def test_fuel_map_shape(name):
     e = load(name)
     t, fuel, mot = arr(e, "torque_nm"), arr(e, "fuel_g_per_s"), arr(e, "motoring_torque_nm")
@@ -198,6 +202,39 @@ def test_fuel_map_shape(name):
         assert fuel[i, mid] == pytest.approx(expected, abs=tol)
     # Fuel rises with speed at fixed positive torque (friction grows with speed).
     assert np.all(np.diff(fuel[:, j0 + 1:], axis=0) > 0)
+
+
+def test_downsized_ci_is_the_same_family():
+    big, small = load("engine_ci_1p7l.json"), load("engine_ci_1p4l.json")
+    assert small["displacement_l"] == pytest.approx(0.8 * big["displacement_l"])
+    # Same MEP model, plus the per-engine friction and the larger surface/volume of a small
+    # cylinder: at the same BMEP a little less efficient, at the same torque (the same car)
+    # more efficient, since it runs at a higher BMEP.
+    for bar in (4, 8, 12):
+        assert 0.003 < engine_eta(big, 1500, bar) - engine_eta(small, 1500, bar) < 0.015
+    for torque in (30, 60, 100):
+        bar_big = torque * 4 * math.pi / (1e5 * big["displacement_l"] * 1e-3)
+        assert engine_eta(small, 1500, bar_big / 0.8) > engine_eta(big, 1500, bar_big)
+
+    def bmep(e, rpm):
+        tq = np.interp(rpm, e["speed_rpm"], e["full_load_torque_nm"])
+        return tq * 4 * math.pi / (1e5 * e["displacement_l"] * 1e-3)
+    # Higher-boost plateau, but the boost builds later: less BMEP at low speed (the torque lag).
+    assert bmep(small, 2250) > 1.05 * bmep(big, 2250)
+    for rpm in (1000, 1250):
+        assert bmep(small, rpm) < bmep(big, rpm)
+
+
+def test_ci_combustion_noise_shape():
+    e = load("engine_ci_1p7l.json")
+    n, t, cn = e["speed_rpm"], e["torque_nm"], arr(e, "combustion_noise_db")
+
+    def noise(rpm, bar):
+        return kf.bilinear(n, t, cn, rpm, bmep_torque(bar, e["displacement_l"]))
+    assert noise(1250, 6) > noise(1250, 14) + 3 and noise(1250, 6) > noise(1250, 1) + 3
+    assert noise(1500, 6) > noise(3000, 6) > noise(4000, 6)
+    # Below the motoring torque the engine is motored: the model's L_0.
+    assert np.all(cn[:, 0] == 70.0)
 
 
 def test_ci_bsnox_minimum_near_4_bar_at_1500_rpm():
