@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
 
 #include "../json_reader.hpp"
 #include "hev/units.hpp"
@@ -16,6 +17,9 @@ const io::Range speed_range = io::Range::closed(0, 30000);         // rpm
 const io::Range torque_range = io::Range::closed(-10000, 10000);   // N·m
 const io::Range bmep_range = io::Range::closed(-50, 50);           // bar
 const io::Range temperature_range = io::Range::kelvin_closed(200, 450);
+// Combustion noise as the AVL meter reports it: a motored engine reads about 60-70 dB, a loud diesel
+// point about 100 dB; outside [40, 120] the file is in another unit (Pa, bar/deg) or wrong.
+const io::Range combustion_noise_range = io::Range::closed(40, 120);  // dB
 
 // A torque-like quantity may come as N·m or as BMEP [bar]; exactly one of the two keys. The
 // ranges apply to the file's values, in the file's unit.
@@ -64,6 +68,9 @@ Engine Engine::load(const std::filesystem::path& path) {
     e.fuel = Table2D(speed, torque, std::move(fuel), where + ": fuel_g_per_s");
     e.nox = Table2D(speed, torque, std::move(nox), where + ": nox_mg_per_s");
     e.fuel_nox = Table2DSet<2>({&e.fuel, &e.nox});
+    if (r.has("combustion_noise_db"))
+        e.combustion_noise = Table2D(speed, torque, r.matrix_in("combustion_noise_db", ns, nt, combustion_noise_range),
+                                     where + ": combustion_noise_db");
 
     auto tmax = torque_values(r, "full_load_torque_nm", Range::left_open(0, 10000), "full_load_bmep_bar",
                               Range::left_open(0, 50), ns, e.displacement_m3);
@@ -113,6 +120,11 @@ double Engine::nox_rate(double w, double torque, double theta) const {
     const double fr = cold_friction(w, theta);
     if (torque <= motoring_torque(w) - fr) return 0.0;
     return std::max(0.0, nox(w, torque + fr));
+}
+
+double Engine::combustion_noise_db(double w, double torque) const {
+    if (!has_combustion_noise()) throw std::logic_error(name + ": the engine file has no combustion_noise_db map");
+    return combustion_noise(w, torque);
 }
 
 double Engine::temperature_decay(double dt) const {

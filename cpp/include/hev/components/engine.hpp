@@ -5,6 +5,9 @@
 //   cold friction ΔT_fr = T_fr,extra(ω)·((θ_warm − θ)/(θ_warm − θ_cold))^n   for θ < θ_warm, else 0
 //   warm-up     C·dθ/dt = x_heat·(ṁ_f·Q_HV − T·ω) − h·(θ − θ_air)  while θ < θ_warm (thermostat)
 //
+// Combustion noise (CI engines, optional): CN(ω, T) [dB] on the fuel map's grid, hot engine, looked up at
+// the brake torque; ΔCN = CN − CN_ref with CN_ref the noise at idle speed and zero torque (docs/models.md).
+//
 // Maps span from the motoring torque (zero fuel) to beyond full load; the speed range of the
 // maps is the engine's speed range. Operating points outside it are infeasible for the callers.
 #include <filesystem>
@@ -41,6 +44,7 @@ public:
     Table2D fuel;                    ///< ṁ_f [kg/s] over speed [rad/s] × torque [N·m]
     Table2D nox;                     ///< ṁ_NOx [kg/s], same grid (zeros when the file has none)
     Table2DSet<2> fuel_nox;          ///< both maps interleaved: one lookup in the kernels
+    Table2D combustion_noise;        ///< CN [dB], same grid (empty when the file has none)
     Table1D full_load;               ///< T_max(ω) [N·m]
     Table1D motoring;                ///< T_mot(ω) < 0 [N·m]
     EngineWarmup warmup;
@@ -58,6 +62,17 @@ public:
     /// Fuel rate [kg/s] at brake torque T, engine temperature θ; zero at or below motoring torque.
     double fuel_rate(double w, double torque, double theta) const;
     double nox_rate(double w, double torque, double theta) const;
+    /// Whether the file carries a `combustion_noise_db` map.
+    bool has_combustion_noise() const { return combustion_noise.x().size() > 0; }
+    /// Combustion noise CN [dB] at speed w [rad/s] and brake torque [N·m]: bilinear, clamped to the
+    /// grid. Throws std::logic_error when the engine has no noise map.
+    double combustion_noise_db(double w, double torque) const;
+    /// CN_ref [dB]: the noise at idle speed and zero brake torque, the zero of ΔCN (thesis Fig. 4.45).
+    double combustion_noise_reference_db() const { return combustion_noise_db(idle_speed, 0.0); }
+    /// ΔCN = CN − CN_ref [dB].
+    double combustion_noise_delta_db(double w, double torque) const {
+        return combustion_noise_db(w, torque) - combustion_noise_reference_db();
+    }
     /// Exact one-step solution of the warm-up balance with constant heat input, capped at θ_warm.
     double next_temperature(double theta, double fuel_power, double brake_power, double ambient,
                             double dt) const;
