@@ -161,6 +161,14 @@ double HybridProblem<T>::stage(int k, double soc, double control, double& soc_ne
 }
 
 template <class T>
+double HybridProblem<T>::stage(int k, State& state, double control) const {
+    if (k < 0 || k >= this->steps())
+        throw InputError("stage", "k", "must lie within 0.." + std::to_string(this->steps() - 1) + " (got " + std::to_string(k) + ")");
+    const auto o = run<false, false>(detail::ConstantControl{control}, nullptr, &state, k, k + 1);
+    return this->options_.objective.value(o.evaluation.fuel_kg, o.evaluation.nox_kg, o.evaluation.not_supplied_share);
+}
+
+template <class T>
 double HybridProblem<T>::terminal_cost(double soc) const {
     return this->options_.objective.soc_term(soc, this->soc_target_, this->car_.plug_in);
 }

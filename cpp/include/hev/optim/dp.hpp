@@ -46,4 +46,33 @@ struct DpResult {
 template <class Topology>
 DpResult solve_dp(const HybridProblem<Topology>& problem, const DpSettings& settings = {});
 
+/// The cold DP's grid (solve_dp_cold).
+struct DpColdSettings {
+    int soc_points = 61;                ///< SOC grid nodes over the battery's window, ≥ 2
+    int temperature_points = 16;        ///< θ_ICE grid nodes from the ambient to θ_warm, ≥ 2
+    int control_points = 11;            ///< control candidates per step, ≥ 2 (series: ≥ 3)
+    int passes = 1;                     ///< solves, each taking the slow states from the last path, 1–5
+    double infeasible_penalty = 1.0e5;  ///< J per unit SOC beyond the grid
+    int threads = 0;                    ///< OpenMP threads over the grid (≤ 0: default)
+};
+
+struct DpColdResult {
+    std::vector<double> genes;          ///< the control vector of the forward path, ready for evaluate()
+    std::vector<double> soc;            ///< SOC at each step start of the path (steps + 1)
+    std::vector<double> engine_temperature;  ///< θ_ICE at each step start of the path (steps + 1) [K]
+    double value = 0;                   ///< J_0 at the start state: DP's own estimate of the optimum
+    double path_objective = 0;          ///< J of the forward path, its stages summed plus the terminal cost
+    double kernel_objective = 0;        ///< evaluate(genes).objective: the full kernel's J of the path
+    int modes = 0;                      ///< discrete engine states per (SOC, θ) node
+    double wall_seconds = 0;
+    long long stage_evaluations = 0;
+};
+
+/// Dynamic programming in the full model (cold or hot start, options.quasi_static false): the
+/// state is (SOC, θ_ICE, the engine's discrete state), θ_ICE on a grid from the ambient to
+/// θ_warm; the other states follow a reference path (docs/models.md, "Dynamic programming and
+/// the quasi-static model"). Needs hold_steps = 1; throws InputError otherwise.
+template <class Topology>
+DpColdResult solve_dp_cold(const HybridProblem<Topology>& problem, const DpColdSettings& settings = {});
+
 }  // namespace hev::optim

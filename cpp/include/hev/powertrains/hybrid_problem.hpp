@@ -121,6 +121,12 @@ public:
     /// the SOC after it. Dynamic programming's model: the kernel's own code over steps [k, k + 1),
     /// so summed along a path it gives evaluate()'s J less the terminal cost.
     double stage(int k, double soc, double control, double& soc_next) const;
+    /// One step of whatever model the options choose (full or quasi-static) from a full state:
+    /// the stage cost of Eq. 3.16 (fuel, NOx, energy not supplied) of `control` at step k, with
+    /// `state` advanced over the step. The kernel's own code over steps [k, k + 1): chained along
+    /// a path from initial_state() it gives evaluate()'s J less the terminal cost (the cold
+    /// dynamic programming's model).
+    double stage(int k, State& state, double control) const;
     /// The SOC term of Eq. 3.16 at the end of the cycle (zero for a plug-in car ending above its target).
     double terminal_cost(double soc) const;
 
