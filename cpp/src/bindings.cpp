@@ -897,6 +897,38 @@ PYBIND11_MODULE(_core, m) {
           "The global optimum of a quasi-static hybrid problem (parallel: P_EM, series: engine speed) by dynamic "
           "programming over SOC.");
 
+    py::class_<DpColdSettings>(m, "DpColdSettings", "The cold DP's grid (SOC x engine temperature); see hev/optim/dp.hpp.")
+        .def(py::init<>())
+        .def_readwrite("soc_points", &DpColdSettings::soc_points)
+        .def_readwrite("temperature_points", &DpColdSettings::temperature_points)
+        .def_readwrite("control_points", &DpColdSettings::control_points)
+        .def_readwrite("passes", &DpColdSettings::passes)
+        .def_readwrite("infeasible_penalty", &DpColdSettings::infeasible_penalty)
+        .def_property("threads", [](const DpColdSettings& s) { return s.threads; },
+                      [](DpColdSettings& s, const py::object& n) { s.threads = bindings::thread_arg(n); });
+    py::class_<DpColdResult>(m, "DpColdResult")
+        .def_property_readonly("genes", [](const DpColdResult& r) { return array(r.genes); })
+        .def_property_readonly("soc", [](const DpColdResult& r) { return array(r.soc); })
+        .def_property_readonly("engine_temperature", [](const DpColdResult& r) { return array(r.engine_temperature); })
+        .def_readonly("value", &DpColdResult::value)
+        .def_readonly("path_objective", &DpColdResult::path_objective)
+        .def_readonly("kernel_objective", &DpColdResult::kernel_objective)
+        .def_readonly("modes", &DpColdResult::modes)
+        .def_readonly("wall_seconds", &DpColdResult::wall_seconds)
+        .def_readonly("stage_evaluations", &DpColdResult::stage_evaluations);
+    const auto dp_cold = [](const auto& problem, DpColdSettings s) {
+        s.threads = threads_for(s.threads);
+        bindings::serial_if_forked();
+        py::gil_scoped_release release;
+        return solve_dp_cold(problem, s);
+    };
+    m.def("solve_dp_cold", [dp_cold](const ParallelProblem& p, const DpColdSettings& s) { return dp_cold(p, s); },
+          py::arg("problem"), py::arg("settings") = DpColdSettings{});
+    m.def("solve_dp_cold", [dp_cold](const SeriesProblem& p, const DpColdSettings& s) { return dp_cold(p, s); },
+          py::arg("problem"), py::arg("settings") = DpColdSettings{},
+          "Dynamic programming in the full model (cold or hot start): SOC x engine temperature x the engine's "
+          "discrete state; the kernel's J of its path in kernel_objective.");
+
     py::class_<NloptSettings>(m, "NloptSettings", "NLopt alternative on the same genome; see hev/optim/nlopt.hpp.")
         .def(py::init<>())
         .def_readwrite("algorithm", &NloptSettings::algorithm)

@@ -16,8 +16,9 @@ _CORE_NAMES = (
     "GaResult", "GaSettings", "GoldenResult", "History", "HybridOptions", "InputError", "Objective", "ParallelCar",
     "ParallelProblem", "ParallelRule", "OopCube", "OopOptions", "OopTarget", "OopVariant", "Result", "SeriesCar",
     "SeriesProblem", "SeriesRule", "SimOptions", "Calibration", "RecalibrationResult", "RecalibrationSettings",
-    "StrategyKind", "StrategyParams", "Totals", "__version__", "DpResult", "DpSettings", "achieved_cycle",
-    "cycle_path", "solve_dp", "cycle_presets", "data_root", "golden_section", "vehicle_path", "vehicle_presets",
+    "StrategyKind", "StrategyParams", "Totals", "__version__", "DpColdResult", "DpColdSettings", "DpResult",
+    "DpSettings", "achieved_cycle", "cycle_path", "solve_dp", "solve_dp_cold", "cycle_presets", "data_root",
+    "golden_section", "vehicle_path", "vehicle_presets",
 )
 # Names re-exported from the Python modules, by module.
 _MODULE_NAMES = {
