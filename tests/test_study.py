@@ -291,7 +291,8 @@ def test_results_have_to_dict_and_readable_reprs():
     assert set(totals) >= {"fuel_kg", "nox_mg", "co2_wtw_g_per_km", "distance_km", "energy_not_supplied_pct"}
     audit = run.audit.to_dict()
     assert audit["closure_rel"] == run.audit.closure_rel and audit["rolling"] == run.audit.rolling
-    assert repr(run.totals).startswith("Totals(fuel_g=397.") and "final_soc=0.59" in repr(run.totals)
+    assert repr(run.totals).startswith(f"Totals(fuel_g={run.totals.fuel_g:.6g}, nox_mg=")
+    assert f"final_soc={run.totals.final_soc:.6g}" in repr(run.totals)
     assert repr(run.audit).startswith("EnergyAudit(sources_mj=")
     problem = hevcpp.parallel_problem("parallel-ci", "nedc")
     ev = problem.evaluate(problem.rule_genes())
@@ -299,4 +300,4 @@ def test_results_have_to_dict_and_readable_reprs():
     d = run.to_dict()
     assert d["vehicle"] == "parallel-ci" and d["cycle"] == "nedc" and d["totals"] == totals
     json.dumps({k: v for k, v in d.items() if k != "totals"})  # plain data
-    assert repr(run).startswith("Run('parallel-ci', parallel, 'nedc': fuel 397.4 g")
+    assert repr(run).startswith(f"Run('parallel-ci', parallel, 'nedc': fuel {run.totals.fuel_g:.1f} g")

@@ -15,6 +15,7 @@ HISTORY_FIELDS = ("time_s", "speed_m_s", "wheel_power_w", "brake_power_w", "engi
                   "engine_torque_nm", "fuel_rate_kg_s", "nox_rate_kg_s", "engine_temperature_k",
                   "gearbox_temperature_k", "gearbox_efficiency", "gear", "engine_mode", "machine_power_w",
                   "machine_electric_power_w", "battery_power_w", "soc", "battery_temperature_k")
+_HOST = socket.gethostname()
 
 
 def execute(task: dict) -> dict:
@@ -22,7 +23,7 @@ def execute(task: dict) -> dict:
     the time history, or status ``failed`` with the error. KeyboardInterrupt is not caught."""
     started = time.time()
     t0 = time.perf_counter()
-    outcome = {"id": task["id"], "worker": f"{socket.gethostname()}:{os.getpid()}", "started_at": started}
+    outcome = {"id": task["id"], "worker": f"{_HOST}:{os.getpid()}", "started_at": started}
     try:
         outcome.update(_run(task))
         outcome["status"], outcome["error"] = "ok", None
@@ -34,9 +35,13 @@ def execute(task: dict) -> dict:
 
 
 def _history(h) -> dict:
+    """The history packed as the store keeps it: one float64 row a field (gear and mode are exact
+    in float64), the field names and their own dtypes; one array pickles and writes fast."""
     import numpy as np
 
-    return {name: np.array(getattr(h, name)) for name in HISTORY_FIELDS}
+    arrays = [getattr(h, name) for name in HISTORY_FIELDS]
+    return {"fields": np.array(HISTORY_FIELDS), "dtypes": np.array([a.dtype.str for a in arrays]),
+            "values": np.stack(arrays).astype(np.float64, copy=False)}
 
 
 def _objective(target: str | None):
@@ -65,13 +70,48 @@ def _interrupted_if(status) -> None:
         raise KeyboardInterrupt
 
 
+_LOADED: dict[tuple, object] = {}  # (kind, path, digest) -> car or cycle, for the cases of this process
+_LOADED_MAX = 64
+_DIGESTS: dict[tuple, str] = {}  # (path, mtime, size) -> SHA-256 of the bytes
+
+
+def _input(kind: str, path: str, digest: str):
+    """The car or cycle of a file, loaded once per process and content: its bytes must still be
+    those the case's id was made from (else the case would run on other data than it names)."""
+    import hashlib
+
+    from .. import _core
+    from ..simulation import load_cycle, load_vehicle
+
+    try:
+        stat = os.stat(path)
+        seen = (path, stat.st_mtime_ns, stat.st_size)
+        now = _DIGESTS.get(seen)
+        if now is None:  # hashed once while the file's time stamp and size stay the same
+            if len(_DIGESTS) > 4096:
+                _DIGESTS.clear()
+            with open(path, "rb") as f:
+                now = _DIGESTS[seen] = hashlib.sha256(f.read()).hexdigest()
+    except OSError as e:
+        raise _core.InputError(f"{path}: cannot read the {kind} file ({e})") from None
+    if now != digest:
+        raise _core.InputError(f"{path}: the {kind} file changed after the study was read "
+                               f"(run the study again to plan its cases anew)")
+    key = (kind, path, digest)
+    if key not in _LOADED:
+        if len(_LOADED) >= _LOADED_MAX:
+            _LOADED.pop(next(iter(_LOADED)))
+        _LOADED[key] = load_vehicle(path) if kind == "vehicle" else load_cycle(path)
+    return _LOADED[key]
+
+
 def _run(task: dict) -> dict:
     from .. import _core
-    from ..simulation import load_cycle, load_vehicle, simulate
+    from ..simulation import simulate
 
     d = task["definition"]
-    car = load_vehicle(task["vehicle_file"])
-    cycle = load_cycle(task["cycle_file"])
+    car = _input("vehicle", task["vehicle_file"], d["vehicle_sha256"])
+    cycle = _input("cycle", task["cycle_file"], d["cycle_sha256"])
     method, s = d["method"], d["settings"]
     info: dict = {}
     t0 = time.perf_counter()
@@ -96,7 +136,8 @@ def _run(task: dict) -> dict:
     compute_s = time.perf_counter() - t0
     return {"totals": result_totals.to_dict(), "audit": audit.to_dict(),
             "evaluation": None if evaluation is None else evaluation.to_dict(),
-            "method_info": info, "history": _history(history), "compute_s": compute_s,
+            "method_info": info, "history": _history(history) if task.get("history", True) else None,
+            "compute_s": compute_s,
             "version": _core.__version__}
 
 

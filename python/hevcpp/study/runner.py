@@ -79,7 +79,7 @@ def run(spec_or_path, out: str | PathLike, *, executor="process", workers: int |
         interrupted = False
         try:
             if todo:
-                _executor(executor, workers, dask).run(todo, record)
+                _executor(executor, workers, dask).run(todo, record, study.histories)
         except KeyboardInterrupt:
             interrupted = True
         finally:
@@ -121,9 +121,9 @@ def _executor(executor, workers, dask):
 class _Inline:
     """Every case in this process, one after another. Ctrl-C: the optimizers of the compiled core
     catch it themselves (they stop with their best so far), so a handler of our own notes it and
-    that case is dropped, not recorded as finished."""
+    that case is dropped, not recorded as finished (it reruns next time)."""
 
-    def run(self, cases, record):
+    def run(self, cases, record, history=True):
         stopped = []
 
         def on_sigint(signum, frame):
@@ -137,7 +137,7 @@ class _Inline:
             previous = None
         try:
             for case in cases:
-                outcome = execute(case.task())
+                outcome = execute(case.task(history))
                 if stopped:
                     raise KeyboardInterrupt
                 record(case, outcome)
@@ -147,22 +147,39 @@ class _Inline:
 
 
 class _Futures:
-    """Any concurrent.futures executor: every case submitted, recorded as it completes."""
+    """Any concurrent.futures executor: every case submitted, recorded as it completes. On
+    Ctrl-C the cases not started are cancelled and those running finish and are recorded (a
+    second Ctrl-C stops waiting for them)."""
 
     def __init__(self, pool):
         self.pool = pool
 
-    def run(self, cases, record):
+    def run(self, cases, record, history=True):
         from concurrent.futures import as_completed
 
-        futures = {self.pool.submit(execute, c.task()): c for c in cases}
+        futures = {}
+        recorded = set()
+
+        def take(future):
+            recorded.add(future)
+            record(futures[future], _outcome(future, futures[future]))
+
         try:
+            for c in cases:
+                futures[self.pool.submit(execute, c.task(history))] = c
             for future in as_completed(futures):
-                record(futures[future], _outcome(future, futures[future]))
-        except BaseException:
-            for f in futures:
-                f.cancel()
+                take(future)
+        except KeyboardInterrupt:
+            finishing = [f for f in futures if not f.cancel() and f not in recorded]
+            try:
+                for future in as_completed(finishing):
+                    take(future)
+            except KeyboardInterrupt:
+                self.abandon()
             raise
+
+    def abandon(self) -> None:
+        """What a second Ctrl-C does: stop waiting for the running cases."""
 
 
 def _outcome(future, case) -> dict:
@@ -174,28 +191,28 @@ def _outcome(future, case) -> dict:
 
 
 class _Pool(_Futures):
-    """A local pool of spawned processes, ended (not waited for) on Ctrl-C."""
+    """A local pool of spawned processes (workers ignore Ctrl-C: this process handles it)."""
 
     def __init__(self, workers):
         self.workers = workers or os.cpu_count() or 1
 
-    def run(self, cases, record):
+    def run(self, cases, record, history=True):
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
-        pool = ProcessPoolExecutor(max_workers=min(self.workers, len(cases)), mp_context=mp.get_context("spawn"),
-                                   initializer=worker_init)
-        self.pool = pool
+        self.pool = ProcessPoolExecutor(max_workers=min(self.workers, len(cases)),
+                                        mp_context=mp.get_context("spawn"), initializer=worker_init)
         try:
-            super().run(cases, record)
-        except BaseException:
-            # The running cases would finish first: end their processes (their results are lost,
-            # they rerun next time), then let the pool close.
-            for process in list(getattr(pool, "_processes", {}).values()):
-                process.terminate()
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
-        pool.shutdown(wait=True)
+            super().run(cases, record, history)
+        finally:
+            self.pool.shutdown(wait=not getattr(self, "abandoned", False), cancel_futures=True)
+
+    def abandon(self) -> None:
+        # Ending a worker while it sends its result could leave the pool's reader waiting for the
+        # rest of the message; only a second Ctrl-C takes that risk.
+        self.abandoned = True
+        for process in list(getattr(self.pool, "_processes", {}).values()):
+            process.terminate()
 
 
 class _Dask:
@@ -205,7 +222,7 @@ class _Dask:
     def __init__(self, where, workers):
         self.where, self.workers = where, workers
 
-    def run(self, cases, record):
+    def run(self, cases, record, history=True):
         from distributed import Client, LocalCluster, as_completed
 
         cluster = client = None
@@ -224,7 +241,7 @@ class _Dask:
         futures = {}
         try:
             for c in cases:
-                futures[client.submit(execute, c.task(), key=f"hevcpp-case-{c.id}", pure=False)] = c
+                futures[client.submit(execute, c.task(history), key=f"hevcpp-case-{c.id}", pure=False)] = c
             for future in as_completed(futures):
                 record(futures[future], _outcome(future, futures[future]))
         except BaseException:

@@ -117,10 +117,11 @@ class Case:
             parts.append(f"seed {d['seed']}")
         return " / ".join(parts)
 
-    def task(self) -> dict:
-        """What a worker needs to run the case: picklable plain data."""
+    def task(self, history: bool = True) -> dict:
+        """What a worker needs to run the case: picklable plain data (``history``: return the
+        time history too)."""
         return {"id": self.id, "definition": self.definition, "vehicle_file": self.vehicle_file,
-                "cycle_file": self.cycle_file}
+                "cycle_file": self.cycle_file, "history": history}
 
 
 def case_id(definition: dict) -> str:
@@ -131,13 +132,16 @@ def case_id(definition: dict) -> str:
 
 @dataclass(frozen=True)
 class Study:
-    """A parsed study file: its name, its source text (kept in the store) and its cases in order."""
+    """A parsed study file: its name, its source text (kept in the store), its cases in order,
+    and whether the store keeps each case's time history (``[study] histories``, default true:
+    ~170 kB a NEDC case; not part of a case's id)."""
 
     name: str
     description: str
     source: str
     path: str
     cases: tuple[Case, ...]
+    histories: bool = True
 
     def __len__(self) -> int:
         return len(self.cases)
@@ -149,7 +153,7 @@ class Study:
 # ---------------------------------------------------------------------------------------------- parsing
 
 _TOP_KEYS = {"study", "settings", "cases", "baselines"}
-_STUDY_KEYS = {"name", "description", "format", "format_version"}
+_STUDY_KEYS = {"name", "description", "format", "format_version", "histories"}
 _BLOCK_KEYS = {"name", "vehicles", "cycles", "methods", "targets", "starts", "seeds", "model", "hold_steps",
                "settings", "baselines"}
 _BASELINE_KEYS = {"label", "vehicles", "method", "target", "model"}
@@ -365,6 +369,9 @@ def _parse(data: dict, text: str, path: str, base: Path) -> Study:
         raise _error("study.name", f"must be a non-empty string (got {name!r})")
     if not isinstance(description, str):
         raise _error("study.description", f"must be a string (got {description!r})")
+    histories = head.get("histories", True)
+    if not isinstance(histories, bool):
+        raise _error("study.histories", f"must be true or false (got {histories!r})")
     if head.get("format", FORMAT) != FORMAT:
         raise _error("study.format", f"must be {FORMAT!r} (got {head['format']!r})")
     if head.get("format_version", FORMAT_VERSION) != FORMAT_VERSION:
@@ -388,7 +395,7 @@ def _parse(data: dict, text: str, path: str, base: Path) -> Study:
         expanded = _block_cases(where, block, settings, inputs, _core.__version__)
         cases += expanded
         owners += [(where, names)] * len(expanded)
-    return Study(name, description, text, path, tuple(_link_baselines(path, owners, baselines, cases)))
+    return Study(name, description, text, path, tuple(_link_baselines(path, owners, baselines, cases)), histories)
 
 
 def load(path: str | PathLike) -> Study:

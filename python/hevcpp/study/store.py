@@ -2,7 +2,8 @@
 
 ``DIR/results.sqlite`` holds one row per case, written in one transaction when the case
 finishes (a killed runner leaves whole rows or none); ``DIR/histories/<case id>.npz`` holds the
-case's time history, written (atomically, by rename) before its row, so that a row's history
+case's time history (``fields``: names, ``dtypes``, ``values``: one row a field; read it with
+:func:`load_history`), written (atomically, by rename) before its row, so that a row's history
 always exists. NPZ and not Parquet: numpy is already a dependency and a case's history is a
 handful of equal-length arrays read back whole; Parquet would add pyarrow (~100 MB) for
 columnar scans the study does not make.
@@ -43,6 +44,10 @@ def _json(value) -> str | None:
     """JSON with NaN as null (a conventional car's final SOC is NaN; JSON has no NaN)."""
     if value is None:
         return None
+    try:
+        return json.dumps(value, sort_keys=True, allow_nan=False)
+    except ValueError:
+        pass
 
     def clean(v):
         if isinstance(v, float) and not math.isfinite(v):
@@ -151,7 +156,9 @@ class Store:
         tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
         try:
             with open(tmp, "wb") as f:
-                np.savez(f, **arrays)  # uncompressed: a few hundred kB a case, written fast
+                # uncompressed: ~170 kB a NEDC case, written in ~0.2 ms. Packed by the worker as one
+                # matrix, not one array a field: a zip member costs ~0.1 ms, a case ~1 ms.
+                np.savez(f, **arrays)
             os.replace(tmp, path)
         except BaseException:  # Ctrl-C while writing included: no half-written file stays
             tmp.unlink(missing_ok=True)
@@ -204,4 +211,5 @@ def load_history(folder: str | os.PathLike, case_id: str) -> dict:
 
     path = Path(folder) / HISTORY_DIR / f"{case_id}.npz"
     with np.load(path) as data:
-        return {k: data[k] for k in data.files}
+        values = data["values"]
+        return {str(name): values[i].astype(dtype) for i, (name, dtype) in enumerate(zip(data["fields"], data["dtypes"]))}
