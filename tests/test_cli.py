@@ -195,7 +195,9 @@ def test_table_labels_and_never_prints_nan(table):
     assert "CO2 WTW g/km" in header and "CO2 g/km" not in header
     assert "well-to-wheel" in text
     assert "nan" not in text.lower() and "inf" not in text.lower()
-    assert len(rows) == 2 * 12
+    # Every listed vehicle preset, on both cycles.
+    listing = hevsim("list").stdout.split("cycles:")[0].split()[1:]
+    assert len(listing) >= 12 and len(rows) == 2 * len(listing)
 
 
 def test_table_says_no_map_for_engines_without_a_nox_table(table):

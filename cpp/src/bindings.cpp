@@ -410,7 +410,17 @@ PYBIND11_MODULE(_core, m) {
         .def("nox_rate", &Engine::nox_rate, py::arg("speed"), py::arg("torque"), py::arg("temperature"))
         .def("max_torque", &Engine::max_torque, py::arg("speed"))
         .def("bsfc_g_per_kwh", &Engine::bsfc_g_per_kwh, py::arg("speed"), py::arg("torque"))
-        .def("best_efficiency", &Engine::best_efficiency, py::arg("speed"));
+        .def("best_efficiency", &Engine::best_efficiency, py::arg("speed"))
+        .def("has_combustion_noise", &Engine::has_combustion_noise)
+        .def("combustion_noise_db", &Engine::combustion_noise_db, py::arg("speed"), py::arg("torque"),
+             "Combustion noise [dB] at speed [rad/s] and brake torque [N*m] (bilinear, clamped); "
+             "RuntimeError when the engine has no noise map.")
+        .def("combustion_noise_reference_db", &Engine::combustion_noise_reference_db,
+             "The zero of delta-CN [dB]: the noise at idle speed and zero torque.")
+        .def_property_readonly("combustion_noise_map_db", [](const Engine& e) {
+            if (!e.has_combustion_noise()) return py::object(py::none());
+            return py::object(matrix(e.combustion_noise));
+        });
 
     py::class_<Machine>(m, "Machine", "Electric machine: efficiency map over both quadrants and torque limits.")
         .def_static("load", &Machine::load, py::arg("path"))
