@@ -1,7 +1,7 @@
 """Study runner throughput: cases per second on the process pool and on Dask with 1 and 2
 workers, and the runner's overhead per case against the case's own simulation.
 
-    python benchmarks/study_scaling.py [--cases 200] [--no-dask] [--resume-check]
+    python benchmarks/study_scaling.py [--cases 200] [--no-dask] [--resume-check] [--only-resume]
 
 The cases are uncalibrated (each vehicle's default strategy over the NEDC from a cold start):
 the conventional and parallel presets, each also as copies with other masses, so that every case
@@ -145,6 +145,7 @@ def main() -> None:
     ap.add_argument("--cases", type=int, default=200)
     ap.add_argument("--no-dask", action="store_true")
     ap.add_argument("--resume-check", action="store_true")
+    ap.add_argument("--only-resume", action="store_true", help="the resume check alone (e.g. --cases 10000)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
@@ -154,6 +155,10 @@ def main() -> None:
         report = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version(),
                               "platform": platform.platform()},
                   "cases": len(study), "executors": {}}
+        if args.only_resume:
+            report["resume"] = resume_check(path, folder, len(study))
+            print(json.dumps(report, indent=2))
+            return
         report["overhead"] = overhead(study, folder)
         kinds = [("process", {"executor": "process"})]
         if not args.no_dask:
