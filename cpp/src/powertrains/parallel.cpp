@@ -40,13 +40,27 @@ struct P2Topology::RuleControl {
     double sustain;      ///< SOC to sustain at standstill
     double kinetic_soc;  ///< SOC that braking from 1 m/s of speed (per v²) brings back (Eq. 3.28)
     bool plug_in;
+    double p_aux;        ///< the accessories on the battery [W]
+    double inv_dt;       ///< 1/dt [1/s]
     double operator()(const ParallelNow& now, const Step& s) const {
         const double soc = now.soc, p_need = now.p_need;
+        // What the machine can give now: its torque limit and the battery's discharge limit
+        // (with a margin for the machine's losses). Beyond it the engine must run, else the
+        // trace is left short.
+        const double machine = std::min(s.t_motor * s.w_m, 0.85 * (now.battery.discharge - p_aux));
         // Aim below the SOC to sustain by the SOC that braking from the present speed brings back.
         const double aim = sustain - kinetic_soc * s.v * s.v;
-        if (soc > aim && (plug_in || p_need < rule.electric_below_w)) return p_need;  // electric (depleting)
-        // negative: the engine charges; positive: the machine assists
-        return std::clamp(rule.soc_gain_w * (soc - aim), -rule.max_shift_w, rule.max_shift_w);
+        if (soc > aim && (plug_in || p_need < rule.electric_below_w) && p_need <= machine)
+            return p_need;  // electric (depleting)
+        // negative: the engine charges; positive: the machine assists, within what it can give
+        // and never so far that the engine stops while the machine cannot carry the demand
+        const double shift = std::min(std::clamp(rule.soc_gain_w * (soc - aim), -rule.max_shift_w, rule.max_shift_w),
+                                      std::max(machine, 0.0));
+        // Never more than the engine can give at this speed (a charging shift at a high demand
+        // would otherwise leave the trace short): the machine takes what lies beyond 95 % of it.
+        const double spin_up = now.engine_was_on ? 0.0 : s.e_start * inv_dt;  // a start spins the engine up
+        const double engine_power = (s.t_max * s.w_e - s.p_engine_inertia - spin_up) / s.slip_ratio;
+        return std::max(shift, p_need - 0.95 * engine_power);
     }
 };
 
@@ -171,7 +185,8 @@ auto P2Topology::make_rule(const ParallelRule& rule) const -> RuleControl {
     const auto& l = car_.battery.layout();
     // A plug-in's target is its SOC floor, where the battery gives no power: sustain just above.
     const double sustain = car_.plug_in ? std::max(soc_target_, l.soc_min + rule.floor_margin) : soc_target_;
-    return RuleControl{rule, sustain, kinetic_per_v2 / car_.battery.nominal_energy_j(), car_.plug_in};
+    return RuleControl{rule, sustain, kinetic_per_v2 / car_.battery.nominal_energy_j(), car_.plug_in,
+                       car_.drivetrain.auxiliary_power, 1.0 / cycle_.dt};
 }
 
 struct P2Topology::EngineOut {
