@@ -267,7 +267,10 @@ char soc_mark(const TableRow& r, double final_soc) {
 
 int cmd_table(const Options& o) {
     const std::vector<std::string> cycles = o.cycles.empty() ? std::vector<std::string>{"nedc"} : o.cycles;
-    std::printf("%-20s %-14s %8s %8s %12s %10s %8s %7s %8s\n", "vehicle", "cycle", "fuel g", "l/100km",
+    // The vehicle column as wide as the longest preset name.
+    int name_width = 20;
+    for (const auto& v : hev::data::vehicle_presets()) name_width = std::max(name_width, static_cast<int>(v.size()));
+    std::printf("%-*s %-14s %8s %8s %12s %10s %8s %7s %8s\n", name_width, "vehicle", "cycle", "fuel g", "l/100km",
                 "CO2 WTW g/km", "NOx mg/km", "SOC end", "ENS %", "cold +%");
     bool any_tiny = false, any_unburnt = false, any_no_map = false, any_unbalanced = false, any_undepleted = false;
     for (const auto& c : cycles) {
@@ -305,7 +308,7 @@ int cmd_table(const Options& o) {
             } else {
                 any_unburnt = true;
             }
-            std::printf("%-20s %-14s %8.1f %8.2f %12.1f %10s %8s %7.3f %8s\n", r.vehicle.c_str(), cycle.name.c_str(),
+            std::printf("%-*s %-14s %8.1f %8.2f %12.1f %10s %8s %7.3f %8s\n", name_width, r.vehicle.c_str(), cycle.name.c_str(),
                         t.fuel_g, t.fuel_l_per_100km, t.co2_wtw_g_per_km, nox, soc, t.energy_not_supplied_pct, cold);
         }
     }
