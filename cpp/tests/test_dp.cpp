@@ -117,7 +117,7 @@ TEST_CASE("series: the kernel confirms DP's optimum over engine speeds, and DP b
     // 1001×101; 1 % leaves a sixfold margin.
     CHECK(ev.objective <= r.value);
     CHECK(ev.objective == Approx(r.value).epsilon(0.01));
-    const auto rule = p.evaluate_rule();  // 460.4 g, SOC 0.613, J 524.5
+    const auto rule = p.evaluate_rule();  // the default rule, above DP in J and in fuel
     CHECK(ev.objective < rule.objective);
     CHECK(ev.fuel_kg < rule.fuel_kg);
     for (double w : {0.0, idle, p.oop().best_point().speed, units::rpm_to_rad_s(2000), top}) {
