@@ -5,6 +5,8 @@ import subprocess
 
 import pytest
 
+import hevcpp
+
 HEVSIM = shutil.which("hevsim")
 pytestmark = pytest.mark.skipif(HEVSIM is None, reason="hevsim is not on PATH (pip install . puts it there)")
 
@@ -175,6 +177,26 @@ def test_optimize_dp_json():
     assert abs(series["final_soc"] - series["soc_start"]) < 0.01
     conv = hevsim("optimize", "dp", "--vehicle", "conventional-ci", "--cycle", "nedc")
     assert conv.returncode == 1 and "needs a hybrid" in conv.stderr
+
+
+def test_optimize_dp_cold_json_solves_the_full_model():
+    args = ("optimize", "dp", "--vehicle", "parallel-ci", "--cycle", "nedc", "--soc-points", "101",
+            "--temperature-points", "6", "--control-points", "7", "--json")
+    out = hevsim(*args, "--cold")
+    assert out.returncode == 0, out.stderr
+    j = json.loads(out.stdout)
+    assert j["model"] == "cold" and j["grid"] == [101, 6, 7]
+    assert abs(j["final_soc"] - j["soc_start"]) < 0.01
+    # the path is the kernel's, in the cold model: its engine warms up from the ambient
+    assert 298.15 < j["final_engine_temperature_k"] < 400
+    # the quasi-static optimum driven in the cold model, which it does not know, costs more
+    qs = hevcpp.parallel_problem("parallel-ci", "nedc", quasi_static=True)
+    cold = hevcpp.parallel_problem("parallel-ci", "nedc")
+    settings = hevcpp.DpSettings()
+    settings.soc_points, settings.control_points = 101, 7
+    assert j["objective"] < cold.evaluate(hevcpp.solve_dp(qs, settings).genes).objective
+    wrong = hevsim(*args)  # --temperature-points without --cold
+    assert wrong.returncode != 0 and "--temperature-points: is for --cold only" in wrong.stderr
 
 
 @pytest.fixture(scope="module")

@@ -73,7 +73,7 @@ hev::HybridOptions hybrid_options(const Options& o) {
     hev::HybridOptions opt;
     opt.sim.hot_start = o.hot_start;
     opt.hold_steps = o.hold;
-    opt.quasi_static = o.quasi_static || o.method == "dp";
+    opt.quasi_static = o.quasi_static || (o.method == "dp" && !o.cold);
     if (o.target == "nox") {
         opt.objective.fuel_weight = 0.0;
         opt.objective.nox_weight = 1.0;
@@ -437,26 +437,44 @@ int optimize_bo(const Options& o, const Problem& problem) {
     return r.ga.status == hev::optim::GaStatus::interrupted ? kInterruptedStatus : 0;
 }
 
-/// Dynamic programming on either hybrid (quasi-static), the kernel re-simulating its path.
-template <class Problem>
-int optimize_dp(const Options& o, const Problem& problem) {
-    hev::optim::DpSettings s;
-    s.soc_points = o.soc_points;
-    s.control_points = o.control_points;
-    const auto r = hev::optim::solve_dp(problem, s);
+/// The kernel's run of a DP path, reported: the controls file, JSON or a summary.
+template <class Problem, class Dp, class Grid>
+int report_dp(const Options& o, const Problem& problem, const Dp& r, const Grid& grid, const std::string& what) {
     hev::History h;
     hev::Evaluation ev;
     const auto result = problem.simulate(r.genes, h, &ev);
     if (!o.controls.empty()) write_controls(o.controls, h);
     if (o.json) {
-        std::cout << to_json(r, ev, result, problem.soc_start(), s).dump(2) << '\n';
+        std::cout << to_json(r, ev, result, problem.soc_start(), grid).dump(2) << '\n';
     } else {
-        std::printf("%s: DP on %d SOC x %d controls in %.1f s\n", problem.cycle().name.c_str(), s.soc_points,
-                    s.control_points, r.wall_seconds);
+        std::printf("%s: %s in %.1f s\n", problem.cycle().name.c_str(), what.c_str(), r.wall_seconds);
         std::printf("  J %.4f (DP value %.4f)  fuel %.1f g  NOx %.1f mg  SOC %.4f -> %.4f\n", ev.objective, r.value,
                     ev.fuel_kg * 1e3, ev.nox_kg * 1e6, problem.soc_start(), ev.final_soc);
     }
     return 0;
+}
+
+/// Dynamic programming on either hybrid, the kernel re-simulating its path: over SOC in the
+/// quasi-static model, or (--cold) over SOC × engine temperature in the full model.
+template <class Problem>
+int optimize_dp(const Options& o, const Problem& problem) {
+    if (o.cold) {
+        hev::optim::DpColdSettings s;
+        s.soc_points = o.soc_points.value_or(s.soc_points);
+        s.temperature_points = o.temperature_points.value_or(s.temperature_points);
+        s.control_points = o.control_points.value_or(s.control_points);
+        const auto r = hev::optim::solve_dp_cold(problem, s);
+        return report_dp(o, problem, r, s,
+                         "cold DP on " + std::to_string(s.soc_points) + " SOC x " + std::to_string(s.temperature_points) +
+                             " temperatures x " + std::to_string(s.control_points) + " controls");
+    }
+    if (o.temperature_points) throw hev::InputError("optimize dp", "--temperature-points", "is for --cold only");
+    hev::optim::DpSettings s;
+    s.soc_points = o.soc_points.value_or(s.soc_points);
+    s.control_points = o.control_points.value_or(s.control_points);
+    const auto r = hev::optim::solve_dp(problem, s);
+    return report_dp(o, problem, r, s,
+                     "DP on " + std::to_string(s.soc_points) + " SOC x " + std::to_string(s.control_points) + " controls");
 }
 
 /// `hevsim calibrate`: the shared workflow, its parameter file written, the result reported.

@@ -1,6 +1,7 @@
 #pragma once
 // The commands of hevsim, each given the parsed command line; main.cpp defines the flags.
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -21,7 +22,9 @@ struct Options {
     std::string checkpoint, controls;
     bool resume = false;
     bool quasi_static = false;
-    int soc_points = 1001, control_points = 101;
+    /// dp: the grid; unset, the method's default (dp 1001 × 101, dp --cold 61 × 16 × 11)
+    std::optional<int> soc_points, control_points, temperature_points;
+    bool cold = false;                  ///< dp --cold: the full model, θ_ICE a state beside SOC
     std::string strategy, params, out;  ///< run --strategy/--params; calibrate NAME --out
     bool forward = false;               ///< run --forward: the virtual driver and CVODE beside the kernel
 };

@@ -102,8 +102,10 @@ nlohmann::json to_json(const hev::BenchmarkResult& r, double soc_start) {
     return j;
 }
 
-nlohmann::json to_json(const hev::optim::DpResult& r, const hev::Evaluation& ev, const hev::Result& result,
-                       double soc_start, const hev::optim::DpSettings& grid) {
+namespace {
+/// What both DP results report: the DP value beside the kernel's J of its path, and the path's totals.
+template <class Dp>
+nlohmann::json dp_json(const Dp& r, const hev::Evaluation& ev, const hev::Result& result, double soc_start) {
     nlohmann::json j;
     j["value"] = r.value;
     j["objective"] = ev.objective;
@@ -114,7 +116,23 @@ nlohmann::json to_json(const hev::optim::DpResult& r, const hev::Evaluation& ev,
     j["soc_start"] = soc_start;
     j["co2_wtw_g_per_km"] = result.totals.co2_wtw_g_per_km;
     j["wall_s"] = r.wall_seconds;
+    return j;
+}
+}  // namespace
+
+nlohmann::json to_json(const hev::optim::DpResult& r, const hev::Evaluation& ev, const hev::Result& result,
+                       double soc_start, const hev::optim::DpSettings& grid) {
+    auto j = dp_json(r, ev, result, soc_start);
     j["grid"] = {grid.soc_points, grid.control_points};
+    return j;
+}
+
+nlohmann::json to_json(const hev::optim::DpColdResult& r, const hev::Evaluation& ev, const hev::Result& result,
+                       double soc_start, const hev::optim::DpColdSettings& grid) {
+    auto j = dp_json(r, ev, result, soc_start);
+    j["model"] = "cold";
+    j["grid"] = {grid.soc_points, grid.temperature_points, grid.control_points};
+    j["final_engine_temperature_k"] = result.totals.final_engine_temperature_k;
     return j;
 }
 

@@ -33,6 +33,8 @@ nlohmann::json to_json(const hev::BenchmarkResult& r, double soc_start);
 /// `hevsim optimize dp`: the DP value, the kernel's re-simulation of its path, and the grid.
 nlohmann::json to_json(const hev::optim::DpResult& r, const hev::Evaluation& ev, const hev::Result& result,
                        double soc_start, const hev::optim::DpSettings& grid);
+nlohmann::json to_json(const hev::optim::DpColdResult& r, const hev::Evaluation& ev, const hev::Result& result,
+                       double soc_start, const hev::optim::DpColdSettings& grid);
 
 /// What `hevsim calibrate` was asked: names the JSON repeats beside the result.
 struct CalibrationRequest {

@@ -133,17 +133,21 @@ void define_optimize(CLI::App& app, Options& o) {
     cmd->add_option("--controls", o.controls, "write the best control per step")->type_name("FILE.csv");
     cmd->add_flag("--json", o.json, "print the result as one JSON object");
     cmd->add_flag("--quasi-static", o.quasi_static, "the model DP solves (always on for dp)");
-    cmd->add_option("--soc-points", o.soc_points, "dp: SOC grid nodes")
+    cmd->add_option("--soc-points", o.soc_points, "dp: SOC grid nodes (default 1001; --cold: 61)")
         ->check(whole_number)
-        ->type_name("N")
-        ->capture_default_str();
-    cmd->add_option("--control-points", o.control_points, "dp: control candidates per step")
+        ->type_name("N");
+    cmd->add_option("--control-points", o.control_points, "dp: control candidates per step (default 101; --cold: 11)")
         ->check(whole_number)
-        ->type_name("N")
-        ->capture_default_str();
+        ->type_name("N");
+    cmd->add_flag("--cold", o.cold,
+                  "dp: the full model (cold or hot start as asked), the engine temperature a state beside SOC");
+    cmd->add_option("--temperature-points", o.temperature_points, "dp --cold: engine-temperature grid nodes (default 16)")
+        ->check(whole_number)
+        ->type_name("N");
     cmd->footer(
         "dp solves the quasi-static model (hot engine and gearbox held, the battery's RC pair at rest, no engine\n"
         "inertia), a parallel or series hybrid's global optimum; bo on the same model: add --quasi-static.\n"
+        "dp --cold solves the full model over SOC x engine temperature (the other states follow a reference path).\n"
         "Ctrl-C stops bo after the current generation, writes the checkpoint, reports the best so far\n"
         "(\"status\": \"interrupted\") and exits with status 130. --resume refuses a checkpoint written\n"
         "for another vehicle, component file, cycle, option, target or GA setting, naming what differs.");
