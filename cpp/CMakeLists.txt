@@ -14,6 +14,7 @@ add_library(hevcore STATIC
   src/vehicle_reader.cpp
   src/io/vehicle.cpp
   src/io/component_cache.cpp
+  src/io/fit.cpp
   src/powertrains/driveline.cpp
   src/powertrains/conventional.cpp
   src/powertrains/hybrid.cpp
