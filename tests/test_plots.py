@@ -57,3 +57,199 @@ def test_strategy_gap_bars_and_recalibration_plot(tmp_path):
     np.testing.assert_allclose(fig.axes[0].lines[0].get_ydata(), r.coefficient)
     fig.savefig(tmp_path / "recal.png")
     assert (tmp_path / "recal.png").stat().st_size > 10_000
+
+
+# ------------------------------------------------------------------ the study figures, on a real store
+
+import matplotlib.text
+import pytest
+
+import hevcpp.study as hs
+
+SMALL_STUDY = """
+[study]
+name = "small"
+description = "two hybrids against both baselines, NEDC, fast methods"
+
+[settings.dp]
+soc_points = 41
+control_points = 11
+
+[settings.ecms]
+calibration = "none"
+
+[baselines.conventional]
+vehicles = { "parallel-ci" = "conventional-ci", "series-ci" = "conventional-ci" }
+
+[baselines.stop-start]
+vehicles = { "parallel-ci" = "conventional-ci-ss", "series-ci" = "conventional-ci-ss" }
+
+[[cases]]
+vehicles = ["conventional-ci", "conventional-ci-ss"]
+cycles = ["nedc"]
+methods = ["rule"]
+
+[[cases]]
+vehicles = ["parallel-ci", "series-ci"]
+cycles = ["nedc"]
+targets = ["fuel", "nox"]
+methods = ["rule", "dp", "ecms"]
+baselines = ["conventional", "stop-start"]
+"""
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("small")
+    (folder / "small.toml").write_text(SMALL_STUDY)
+    summary = hs.run(folder / "small.toml", folder / "out", executor="inline", progress=False)
+    assert summary.failed == 0
+    return folder / "out"
+
+
+def _case_id(store, vehicle, method="rule"):
+    frame = hs.load(store)
+    return frame[(frame["vehicle"] == vehicle) & (frame["method"] == method)]["case_id"].iloc[0]
+
+
+def _numeric(labels) -> bool:
+    texts = [t.get_text().replace("\u2212", "-") for t in labels if t.get_text()]
+    try:
+        return bool(texts) and all(float(t) is not None for t in texts)
+    except ValueError:
+        return False
+
+
+def _assert_units_on_every_axis(fig):
+    """Every axis with a numeric scale names its quantity and its unit ("[...]"); a categorical
+    axis (vehicles, modes) is named."""
+    fig.canvas.draw()
+    for ax in fig.axes:
+        for labels, name in ((ax.get_xticklabels(), ax.get_xlabel()), (ax.get_yticklabels(), ax.get_ylabel())):
+            if _numeric(labels):
+                assert "[" in name and "]" in name, f"a numeric axis without a unit: {name!r}"
+    assert any(ax.get_xlabel() for ax in fig.axes), "no x axis is labelled"
+
+
+def _boxes(fig, texts):
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    return [t.get_window_extent(renderer) for t in texts if t.get_text() and t.get_visible()]
+
+
+def _assert_no_overlap(fig, texts):
+    boxes = _boxes(fig, texts)
+    assert len(boxes) >= 2
+    for i, a in enumerate(boxes):
+        for b in boxes[i + 1:]:
+            assert not a.overlaps(b), f"labels overlap: {a} and {b}"
+
+
+@pytest.mark.parametrize("vehicle", ["series-ci", "parallel-ci", "conventional-ci"])
+def test_time_history_has_no_empty_panel_and_units_everywhere(vehicle):
+    run = hevcpp.simulate(vehicle, "nedc")
+    fig = plots.time_history(run)
+    _assert_units_on_every_axis(fig)
+    labels = [ax.get_ylabel() for ax in fig.axes]
+    assert labels[0] == "speed [km/h]" and "engine mode [-]" in labels
+    np.testing.assert_allclose(fig.axes[0].lines[0].get_ydata(), run.history.speed_m_s * 3.6)
+    gear_axes = [ax for ax in fig.axes if ax.get_ylabel() == "gear [-]"]
+    if vehicle == "series-ci":
+        assert not gear_axes, "a series hybrid drives no gearbox: no gear panel"
+    else:
+        assert len(gear_axes) == 1 and max(gear_axes[0].lines[0].get_ydata()) >= 5
+    assert ("SOC [-]" in labels) == (vehicle != "conventional-ci")
+    for ax in fig.axes:
+        assert ax.lines and any(np.ptp(line.get_ydata()) > 0 for line in ax.lines), f"empty panel {ax.get_ylabel()}"
+
+
+def test_time_history_from_the_store_matches_the_stored_arrays(store):
+    cid = _case_id(store, "parallel-ci", "dp")
+    stored = hs.load_history(store, cid)
+    fig = plots.time_history(plots.case(store, cid))
+    np.testing.assert_allclose(fig.axes[0].lines[0].get_ydata(), stored["speed_m_s"] * 3.6)
+    soc_ax = next(ax for ax in fig.axes if ax.get_ylabel() == "SOC [-]")
+    np.testing.assert_allclose(soc_ax.lines[0].get_ydata(), stored["soc"])
+
+
+def test_operating_density_is_the_running_time_over_both_maps_with_a_colour_bar(tmp_path):
+    run = hevcpp.simulate("parallel-ci", "nedc")
+    fig = plots.operating_density(run)
+    maps = [ax for ax in fig.axes if ax.get_title().startswith(("BSFC", "BSNOx"))]
+    assert [ax.get_title() for ax in maps] == ["BSFC [g/kWh]", "BSNOx [g/kWh]"]
+    colour_bar = [ax for ax in fig.axes if ax not in maps]
+    assert len(colour_bar) == 1 and colour_bar[0].get_ylabel() == "time while running [s per cell]"
+    _assert_units_on_every_axis(fig)
+    h = run.history
+    running = h.engine_mode != 0
+    mesh = maps[0].collections[0]
+    # every running second sits in one cell (the last step lasts as long as the one before)
+    assert mesh.get_array().sum() == pytest.approx(float(running.sum()), rel=1e-9)
+    for ax in maps:
+        labels = [t for t in ax.texts if t.get_text()]
+        assert len(labels) >= 3, f"{ax.get_title()}: the contours carry labels"
+        _assert_no_overlap(fig, labels)
+        frame = ax.get_window_extent(fig.canvas.get_renderer())
+        assert all(frame.contains(b.x0, b.y0) and frame.contains(b.x1, b.y1) for b in _boxes(fig, labels))
+    fig.savefig(tmp_path / "density.png")
+    assert (tmp_path / "density.png").stat().st_size > 10_000
+
+
+def test_operating_density_from_the_store_loads_the_engine(store):
+    fig = plots.operating_density(plots.case(store, _case_id(store, "series-ci", "dp")))
+    assert fig.axes[0].collections[0].get_array().sum() > 0
+
+
+def test_energy_sankey_draws_every_term_of_the_audit_that_is_not_zero(store):
+    run = hevcpp.simulate("parallel-ci", "nedc")
+    fig = plots.energy_sankey(run)
+    texts = " ".join(t.get_text() for t in fig.axes[0].texts)
+    audit = run.audit.to_dict()
+    names = dict(plots._SOURCES + plots._POWERTRAIN_SINKS + plots._ROAD_SINKS)
+    for key, name in names.items():
+        if abs(audit[key]) > 1e-6 * audit["sources"]:
+            assert f"{name}\n{abs(audit[key]) / 1e6:.2f} MJ" in texts, key
+    assert "to the wheel" in texts and "[MJ]" in fig.axes[0].get_xlabel()
+    stored = plots.energy_sankey(plots.case(store, _case_id(store, "series-ci", "ecms")))
+    assert "machines" in " ".join(t.get_text() for t in stored.axes[0].texts)
+
+
+def test_wtw_bars_put_each_hybrid_beside_both_baselines(store):
+    frame = hs.load(store)
+    fig = plots.wtw_bars(store, method="dp")
+    co2, nox = fig.axes
+    assert co2.get_ylabel() == "WTW CO2 [g/km]" and nox.get_ylabel() == "NOx [mg/km]"
+    _assert_units_on_every_axis(fig)
+    assert [t.get_text() for t in co2.get_xticklabels()] == ["parallel-ci", "series-ci"]
+    heights = [p.get_height() for p in co2.patches]  # baseline 1 ×2, baseline 2 ×2, hybrid ×2
+    value = {v: frame[(frame.vehicle == v) & (frame.method.isin(["rule"]))]["co2_wtw_g_per_km"].iloc[0]
+             for v in ("conventional-ci", "conventional-ci-ss")}
+    np.testing.assert_allclose(heights[:4], [value["conventional-ci"]] * 2 + [value["conventional-ci-ss"]] * 2)
+    dp = frame[(frame.method == "dp") & (frame.target == "fuel")].sort_values("vehicle")["co2_wtw_g_per_km"]
+    np.testing.assert_allclose(heights[4:], dp.to_numpy())
+    assert len(co2.texts) == 2 and all(t.get_text().endswith("%") for t in co2.texts)
+
+
+def test_convergence_draws_the_worst_individual_too():
+    problem = hevcpp.parallel_problem("parallel-ci", "artemis-urban", hot_start=True, hold_steps=8)
+    bo = hevcpp.benchmark_optimize(problem, population=20, generations=6, progress=False)
+    fig = plots.convergence(bo)
+    lines = {line.get_label(): line for line in fig.axes[0].lines}
+    np.testing.assert_allclose(lines["worst of the generation"].get_ydata(), bo.convergence["worst"])
+    np.testing.assert_allclose(lines["best so far"].get_ydata(), bo.convergence["best_so_far"])
+    assert np.all(lines["worst of the generation"].get_ydata() >= lines["population mean"].get_ydata())
+    _assert_units_on_every_axis(fig)
+
+
+def test_strategy_gap_labels_never_overlap(store):
+    rows = plots.gaps_to_dp(store)
+    assert {r["method"] for r in rows} == {"DP", "ECMS", "rule"}
+    assert all(r["gap_pct"] == 0.0 for r in rows if r["method"] == "DP")
+    many = [dict(r, vehicle=f"{r['vehicle']}-variant-{i}") for i in range(6) for r in rows]
+    for data in (rows, many):
+        fig = plots.strategy_gaps(data)
+        ax = fig.axes[0]
+        _assert_no_overlap(fig, ax.get_xticklabels())
+        inside = fig.bbox
+        assert all(inside.contains(b.x0, b.y0) for b in _boxes(fig, ax.get_xticklabels())), "labels cut off"
+        _assert_units_on_every_axis(fig)
