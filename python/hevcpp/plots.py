@@ -434,20 +434,23 @@ def energy_sankey(source, title: str = ""):
 
     fig = _figure(figsize=(11, 7))
     ax = fig.add_subplot(xticks=[], yticks=[])
-    sankey = Sankey(ax=ax, scale=1.0 / (scale_j / 1e6), unit=" MJ", format="%.2f", gap=0.35, offset=0.15,
+    sankey = Sankey(ax=ax, scale=1.0 / (scale_j / 1e6), unit=" MJ", format="%.2f", gap=0.5, offset=0.15,
                     margin=0.9, shoulder=0.03, head_angle=120)
     first = terms(_SOURCES, +1) + terms(_POWERTRAIN_SINKS, -1)
     flows = [f for f, _ in first] + [-road / 1e6]
     labels = [n for _, n in first] + ["to the wheel"]
     orientations = [0 if f > 0 else 0 for f in flows]
     # inputs from the left; the losses leave alternately up and down; the wheel's flow to the right
+    # and neighbours on one side alternate short and long paths, so that their labels stagger
     outs = 0
+    paths = [0.4] * len(flows)
     for i, f in enumerate(flows[:-1]):
         if f < 0:
             orientations[i] = 1 if outs % 2 == 0 else -1
+            paths[i] = 0.25 + 0.5 * ((outs // 2) % 2)
             outs += 1
     orientations[-1] = 0
-    sankey.add(flows=flows, labels=labels, orientations=orientations, pathlengths=[0.4] * len(flows),
+    sankey.add(flows=flows, labels=labels, orientations=orientations, pathlengths=paths,
                facecolor="#f4a259", edgecolor="0.3", label="powertrain", rotation=0)
     second = terms(_ROAD_SINKS, -1)
     flows2 = [road / 1e6] + [f for f, _ in second]
@@ -456,6 +459,7 @@ def energy_sankey(source, title: str = ""):
     sankey.add(flows=flows2, labels=labels2, orientations=orientations2, pathlengths=[0.4] * len(flows2),
                prior=0, connect=(len(flows) - 1, 0), facecolor="#8cb369", edgecolor="0.3", label="at the wheel")
     diagrams = sankey.finish()
+    ax.set_adjustable("box")  # equal aspect by the box, the limits Sankey chose kept (no datalim warning)
     for d in diagrams:
         for text in d.texts:
             text.set_fontsize(8)

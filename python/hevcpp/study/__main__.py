@@ -1,4 +1,4 @@
-"""``python -m hevcpp.study run FILE --out DIR`` and ``show DIR`` (also ``hevsim study ...``).
+"""``python -m hevcpp.study run FILE --out DIR``, ``show DIR`` and ``report DIR`` (also ``hevsim study ...``).
 
 The study runner lives in Python, not in the C++ program: its executors (a process pool, Dask),
 its store (SQLite, NPZ, pandas) and its tables are Python's; the cases themselves run in the
@@ -30,6 +30,11 @@ def _parser() -> argparse.ArgumentParser:
     s = sub.add_parser("show", help="print the study's tables and write them as CSV and Markdown")
     s.add_argument("dir", help="the results folder")
     s.add_argument("--out", default=None, help="where the tables go (default: DIR/tables)")
+    h = sub.add_parser("report", help="write one self-contained HTML file: tables, figures, the study file, versions")
+    h.add_argument("dir", help="the results folder")
+    h.add_argument("--out", default=None, help="the HTML file (default: DIR/report.html)")
+    h.add_argument("--max-cases", type=int, default=12,
+                   help="vehicles whose time history, operating points and energy flow are drawn (default: 12)")
     return p
 
 
@@ -66,6 +71,16 @@ def _show(folder, out) -> int:
     return 0
 
 
+def _report(args) -> int:
+    from .report import write_report
+
+    if args.max_cases < 0:
+        print("hevsim study report: --max-cases: must be >= 0", file=sys.stderr)
+        return 2
+    print(f"report written to {write_report(args.dir, args.out, max_cases=args.max_cases)}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from .. import _core
@@ -73,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "run":
             return _run(args)
+        if args.command == "report":
+            return _report(args)
         return _show(args.dir, args.out)
     except _core.InputError as e:
         print(f"hevsim study: {e}", file=sys.stderr)
