@@ -12,6 +12,7 @@ from pathlib import Path
 import matplotlib.image
 import pytest
 
+import hevcpp
 import hevcpp.study as hs
 
 REPO = Path(__file__).resolve().parents[1]
@@ -119,6 +120,9 @@ def test_report_of_a_folder_without_results_is_an_input_error(tmp_path):
     done = subprocess.run([sys.executable, "-m", "hevcpp.study", "report", str(tmp_path)], capture_output=True,
                           text=True, timeout=120)
     assert done.returncode == 2 and "results.sqlite is missing" in done.stderr
+    with pytest.raises(hevcpp.InputError, match="results.sqlite is missing"):
+        hs.write_report(tmp_path)
+    assert not (tmp_path / "report.html").exists()
 
 
 CHECK = """<script>

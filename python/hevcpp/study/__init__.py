@@ -8,7 +8,7 @@ NPZ, resumable), and read back as a DataFrame and the thesis' tables.
 >>> hs.load("results/quick")                             # doctest: +SKIP
 
 From a shell: ``python -m hevcpp.study run FILE --out DIR`` (or ``hevsim study run ...``) and
-``python -m hevcpp.study show DIR``. See docs/studies.md.
+``python -m hevcpp.study show DIR`` and ``report DIR`` (one HTML file). See docs/studies.md.
 """
 from __future__ import annotations
 
@@ -18,5 +18,13 @@ from .spec import load as load_study
 from .store import load, load_history
 from .tables import tables, write_tables
 
+
+def write_report(folder, out=None, *, max_cases: int = 12):
+    """The study's report as one self-contained HTML file (see :mod:`hevcpp.study.report`)."""
+    from .report import write_report as write
+
+    return write(folder, out, max_cases=max_cases)
+
+
 __all__ = ["METHODS", "Case", "RunSummary", "Study", "case_id", "load", "load_history", "load_study", "parse",
-           "run", "tables", "write_tables"]
+           "run", "tables", "write_report", "write_tables"]
