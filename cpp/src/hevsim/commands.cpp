@@ -17,9 +17,12 @@
 #include <utility>
 #include <variant>
 
+#include "hev/components/engine.hpp"
+#include "hev/components/gearbox.hpp"
 #include "hev/data.hpp"
 #include "hev/errors.hpp"
 #include "hev/forward/hybrid.hpp"
+#include "hev/io/fit.hpp"
 #include "hev/optim/benchmark.hpp"
 #include "hev/optim/dp.hpp"
 #include "hev/powertrains/conventional.hpp"
@@ -523,5 +526,65 @@ int cmd_calibrate(const Options& o) {
     catch_interrupts();
     return std::visit([&](const auto& problem) { return calibrate(o, problem); }, hybrid_problem(o, "calibrate"));
 }
+
+namespace {
+
+void print_map(const char* what, const char* unit, const hev::fit::FittedMap& m) {
+    std::printf("  %-5s lambda %-8.3g cross-validated RMS %.4g %s, fit RMS %.4g %s\n", what, m.smoothing, m.cv_rms, unit,
+                m.fit_rms, unit);
+}
+
+int fit_engine(const FitOptions& o) {
+    const auto points = hev::fit::load_bench_points(o.input);
+    const auto curves = hev::fit::load_torque_curves(o.full_load);
+    hev::fit::SurfaceSettings s;
+    s.speed_nodes = o.speed_nodes;
+    s.torque_nodes = o.torque_nodes;
+    s.folds = o.folds;
+    const auto f = hev::fit::fit_engine(points, curves, s);
+    hev::fit::write_engine(f, o.template_file, o.out, o.name, o.input);
+    hev::Engine::load(o.out);  // the file must read back with the shipped loader
+    if (o.json) {
+        std::cout << to_json(f, o.out).dump(2) << '\n';
+        return 0;
+    }
+    std::printf("engine map fitted to %d points on %zu x %zu nodes (%g-%g rpm, %g-%g N.m), %d-fold cross-validation:\n",
+                f.points, f.speed_rpm.size(), f.torque_nm.size(), f.speed_rpm.front(), f.speed_rpm.back(),
+                f.torque_nm.front(), f.torque_nm.back(), o.folds);
+    print_map("fuel", "g/s", f.fuel_g_per_s);
+    if (f.nox_mg_per_s) print_map("NOx", "mg/s", *f.nox_mg_per_s);
+    std::printf("written to %s\n", o.out.c_str());
+    return 0;
+}
+
+int fit_gearbox_thermal(const FitOptions& o) {
+    const auto trace = hev::fit::load_thermal_trace(o.input);
+    std::optional<double> capacity;
+    if (!o.gearbox.empty() && !o.fit_capacity)
+        capacity = hev::Gearbox::load(o.gearbox).thermal.thermal_capacity_j_per_k;
+    const auto f = hev::fit::fit_gearbox_thermal(trace, capacity);
+    if (!o.out.empty()) {
+        hev::fit::write_gearbox(f, o.gearbox, o.out, o.input);
+        hev::Gearbox::load(o.out);
+    }
+    if (o.json) {
+        std::cout << to_json(f, o.out).dump(2) << '\n';
+        return 0;
+    }
+    std::printf("gearbox thermal model fitted to %zu samples of %s:\n", trace.time_s.size(), o.input.c_str());
+    std::printf("  C_gb       %12.6g J/K%s\n", f.capacity_j_per_k, f.capacity_fitted ? "" : " (held, from --gearbox)");
+    std::printf("  k1         %12.6g W/K      engine to gearbox\n", f.engine_conductance);
+    std::printf("  k3 + k4(0) %12.6g W/K      body and still air (one term: the trace cannot split them)\n",
+                f.still_air_and_body_conductance);
+    std::printf("  k4'        %12.6g W.s/(m.K) air, per m/s of speed\n", f.conductance_per_speed);
+    std::printf("  residual: RMS %.4g K, max %.4g K (the model re-run from %.2f K)\n", f.rms_k, f.max_abs_k,
+                f.start_temperature_k);
+    if (!o.out.empty()) std::printf("written to %s\n", o.out.c_str());
+    return 0;
+}
+
+}  // namespace
+
+int cmd_fit(const FitOptions& o) { return o.what == "engine" ? fit_engine(o) : fit_gearbox_thermal(o); }
 
 }  // namespace hevsim

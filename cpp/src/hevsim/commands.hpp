@@ -38,4 +38,15 @@ int cmd_list();
 int cmd_optimize(const Options& o);
 int cmd_calibrate(const Options& o);
 
+/// `hevsim fit engine|gearbox-thermal`: what a fit reads and writes.
+struct FitOptions {
+    std::string what;                     ///< "engine" or "gearbox-thermal"
+    std::string input;                    ///< POINTS.csv or TRACE.csv
+    std::string full_load, template_file, gearbox, out, name;
+    int speed_nodes = 41, torque_nodes = 41, folds = 5;
+    bool fit_capacity = false;            ///< gearbox-thermal: fit C_gb even when --gearbox gives it
+    bool json = false;
+};
+int cmd_fit(const FitOptions& o);
+
 }  // namespace hevsim

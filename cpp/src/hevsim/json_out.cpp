@@ -158,4 +158,37 @@ nlohmann::json to_json(const hev::CalibrationResult& r, const CalibrationRequest
     return j;
 }
 
+namespace {
+nlohmann::json map_json(const hev::fit::FittedMap& m, const std::vector<double>& candidates) {
+    return {{"smoothing", m.smoothing},
+            {"cv_rms", m.cv_rms},
+            {"fit_rms", m.fit_rms},
+            {"cv_rms_by_smoothing", {{"smoothing", candidates}, {"cv_rms", m.cv_rms_by_smoothing}}}};
+}
+}  // namespace
+
+nlohmann::json to_json(const hev::fit::EngineFit& f, const std::string& out) {
+    nlohmann::json j = {{"out", out},
+                        {"points", f.points},
+                        {"speed_nodes", f.speed_rpm.size()},
+                        {"torque_nodes", f.torque_nm.size()},
+                        {"speed_rpm", {f.speed_rpm.front(), f.speed_rpm.back()}},
+                        {"torque_nm", {f.torque_nm.front(), f.torque_nm.back()}},
+                        {"fuel_g_per_s", map_json(f.fuel_g_per_s, f.smoothing_candidates)}};
+    if (f.nox_mg_per_s) j["nox_mg_per_s"] = map_json(*f.nox_mg_per_s, f.smoothing_candidates);
+    return j;
+}
+
+nlohmann::json to_json(const hev::fit::GearboxThermalFit& f, const std::string& out) {
+    return {{"out", out.empty() ? nlohmann::json(nullptr) : nlohmann::json(out)},
+            {"thermal_capacity_j_per_k", f.capacity_j_per_k},
+            {"capacity_fitted", f.capacity_fitted},
+            {"engine_conductance_w_per_k", f.engine_conductance},
+            {"body_and_still_air_conductance_w_per_k", f.still_air_and_body_conductance},
+            {"air_conductance_per_speed_w_s_per_m_k", f.conductance_per_speed},
+            {"start_temperature_k", f.start_temperature_k},
+            {"rms_k", f.rms_k},
+            {"max_abs_k", f.max_abs_k}};
+}
+
 }  // namespace hevsim

@@ -5,6 +5,7 @@
 #include <string>
 
 #include "hev/forward/hybrid.hpp"
+#include "hev/io/fit.hpp"
 #include "hev/optim/dp.hpp"
 #include "hev/simulation.hpp"
 #include "hev/workflows.hpp"
@@ -43,5 +44,10 @@ struct CalibrationRequest {
 };
 /// `hevsim calibrate`: the calibrated parameters and their run.
 nlohmann::json to_json(const hev::CalibrationResult& r, const CalibrationRequest& request);
+
+/// `hevsim fit engine`: the grid, each map's chosen smoothing and its cross-validated error.
+nlohmann::json to_json(const hev::fit::EngineFit& f, const std::string& out);
+/// `hevsim fit gearbox-thermal`: the fitted coefficients and the re-run's residual.
+nlohmann::json to_json(const hev::fit::GearboxThermalFit& f, const std::string& out);
 
 }  // namespace hevsim

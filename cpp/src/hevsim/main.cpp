@@ -7,6 +7,8 @@
 //   hevsim list
 //   hevsim optimize bo|dp …
 //   hevsim calibrate tlm-tot|tlm-rec|tlst|ecms|aecms --vehicle … --cycle … --out FILE
+//   hevsim fit engine POINTS.csv --full-load CURVES.csv --template ENGINE.json --out FILE
+//   hevsim fit gearbox-thermal TRACE.csv [--gearbox GEARBOX.json [--out FILE]]
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <cstring>
@@ -14,6 +16,7 @@
 #include <memory>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 
 #include "commands.hpp"
 #include "hev/errors.hpp"
@@ -173,6 +176,54 @@ void define_calibrate(CLI::App& app, Options& o) {
         "and exits with status 130.");
 }
 
+void define_fit(CLI::App& app, hevsim::FitOptions& o) {
+    auto* fit = app.add_subcommand("fit", "Fits component models to measured data.");
+    fit->require_subcommand(1);
+    auto* engine = fit->add_subcommand(
+        "engine", "Fits an engine map (hevcpp-engine file) to scattered bench points.");
+    engine->add_option("points", o.input, "bench points CSV: speed_rpm,torque_nm,fuel_g_per_s[,nox_mg_per_s]")
+        ->required()
+        ->type_name("POINTS.csv");
+    engine->add_option("--full-load", o.full_load, "CSV speed_rpm,full_load_torque_nm,motoring_torque_nm")
+        ->required()
+        ->type_name("CURVES.csv");
+    engine->add_option("--template", o.template_file,
+                       "engine file whose fuel, displacement, idle speed, inertia and warm-up are copied")
+        ->required()
+        ->type_name("ENGINE.json");
+    engine->add_option("--out", o.out, "the engine file to write")->required()->type_name("FILE");
+    engine->add_option("--name", o.name, "the fitted engine's name (default: the template's)")->type_name("NAME");
+    engine->add_option("--speed-nodes", o.speed_nodes, "grid nodes over the curve's speed range")
+        ->check(whole_number)
+        ->type_name("N")
+        ->capture_default_str();
+    engine->add_option("--torque-nodes", o.torque_nodes, "grid nodes from motoring to full-load torque")
+        ->check(whole_number)
+        ->type_name("N")
+        ->capture_default_str();
+    engine->add_option("--folds", o.folds, "k of the k-fold cross-validation that picks the smoothing")
+        ->check(whole_number)
+        ->type_name("K")
+        ->capture_default_str();
+    engine->add_flag("--json", o.json, "print the result as one JSON object");
+    engine->footer("Regularised least squares: bilinear basis on the grid, thin-plate smoothness penalty, its weight\n"
+                   "chosen by cross-validation (docs/models.md).");
+    auto* gb = fit->add_subcommand("gearbox-thermal", "Fits the gearbox thermal coefficients to a measured trace.");
+    gb->add_option("trace", o.input,
+                   "CSV time_s,speed_kmh,gearbox_loss_w,engine_temperature_k,gearbox_temperature_k,ambient_temperature_k")
+        ->required()
+        ->type_name("TRACE.csv");
+    gb->add_option("--gearbox", o.gearbox, "gearbox file: its C_gb is held, and --out copies it")->type_name("GEARBOX.json");
+    gb->add_option("--out", o.out, "write --gearbox with the fitted coefficients")->type_name("FILE");
+    gb->add_flag("--fit-capacity", o.fit_capacity, "fit C_gb too, even with --gearbox");
+    gb->add_flag("--json", o.json, "print the result as one JSON object");
+    gb->footer("C_gb dθ/dt = k1 (θ_ICE − θ) + P_loss − (k3 + k4 + k4' v)(θ − θ_air), linear least squares on the\n"
+               "integrated equation. k3 and k4 share one term: the fit gives their sum, and --out splits it in the\n"
+               "ratio of the --gearbox file's own k3 : k4.");
+    for (auto* c : {engine, gb}) c->group("Commands");
+    fit->callback([&o, engine]() { o.what = engine->parsed() ? "engine" : "gearbox-thermal"; });
+}
+
 /// What CLI11 cannot say: flags every run of a command needs, and flags that need each other.
 void check_required(const std::string& command, const Options& o) {
     if (command == "run" || command == "optimize" || command == "calibrate") {
@@ -202,13 +253,18 @@ int usage_error(const char* what) {
     return 2;
 }
 
-int run_command(const std::string& command, const Options& o) {
+template <class O>
+int run_command(const std::string& command, const O& o) {
     try {
+        if constexpr (std::is_same_v<O, hevsim::FitOptions>) {
+            return hevsim::cmd_fit(o);
+        } else {
         if (command == "run") return hevsim::cmd_run(o);
         if (command == "table") return hevsim::cmd_table(o);
         if (command == "optimize") return hevsim::cmd_optimize(o);
         if (command == "calibrate") return hevsim::cmd_calibrate(o);
         return hevsim::cmd_list();
+        }
     } catch (const hev::InputError& e) {
         std::cerr << "hevsim: error: " << e.what() << '\n';
         return 1;
@@ -226,6 +282,7 @@ int main(int argc, char** argv) {
     app.set_version_flag("--version", "hevsim " HEV_VERSION);
     app.footer("hevsim COMMAND --help   options of a command");
     Options run, table, optimize, calibrate;
+    hevsim::FitOptions fit;
     calibrate.population = 40;  // a strategy has a few parameters, not a control per step
     calibrate.generations = 60;
     define_run(app, run);
@@ -233,6 +290,7 @@ int main(int argc, char** argv) {
     define_list(app);
     define_optimize(app, optimize);
     define_calibrate(app, calibrate);
+    define_fit(app, fit);
     for (auto* cmd : app.get_subcommands({})) cmd->allow_extras()->group("Commands");
     const auto options_of = [&](const std::string& command) -> const Options& {
         return command == "table" ? table : command == "optimize" ? optimize : command == "calibrate" ? calibrate : run;
@@ -245,18 +303,24 @@ int main(int argc, char** argv) {
     try {
         if (argc > 1 && argv[1][0] != '-' && !is_command(argv[1]))
             throw UsageError(std::string("unknown command '") + argv[1] +
-                             "' (valid: run, table, list, optimize, calibrate)");
+                             "' (valid: run, table, list, optimize, calibrate, fit)");
         app.parse(argc, argv);
         const auto parsed = app.get_subcommands();
         if (parsed.empty()) throw UsageError("a command is required");
         command = parsed.front()->get_name();
         refuse_extras(*parsed.front());
-        check_required(command, options_of(command));
+        if (command == "fit") {
+            if (!fit.out.empty() && fit.what == "gearbox-thermal" && fit.gearbox.empty())
+                throw UsageError("fit gearbox-thermal --out needs --gearbox GEARBOX.json (the file it copies)");
+        } else {
+            check_required(command, options_of(command));
+        }
     } catch (const CLI::ParseError& e) {
         if (e.get_exit_code() == 0) return app.exit(e);  // --help, --version
         return usage_error(e.what());
     } catch (const UsageError& e) {
         return usage_error(e.what());
     }
+    if (command == "fit") return run_command(command, fit);
     return run_command(command, options_of(command));
 }

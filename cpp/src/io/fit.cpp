@@ -64,10 +64,12 @@ NumericCsv read_csv(const std::filesystem::path& path, const std::vector<std::st
     std::vector<std::string> lines;
     {
         std::string line;
-        for (char c : text) {
+        for (std::size_t i = 0; i < text.size(); ++i) {  // \n, \r\n or a lone \r end a line
+            const char c = text[i];
             if (c == '\n' || c == '\r') {
                 lines.push_back(line);
                 line.clear();
+                if (c == '\r' && i + 1 < text.size() && text[i + 1] == '\n') ++i;
             } else {
                 line += c;
             }
