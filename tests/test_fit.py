@@ -62,7 +62,7 @@ def test_fitted_engine_gives_the_shipped_maps_nedc_fuel_within_1_percent(tmp_pat
     assert r.returncode == 0, r.stderr
     report = json.loads(r.stdout)
     assert report["points"] == 300 and report["speed_nodes"] == 41
-    assert 0 < report["fuel_g_per_s"]["cv_rms"] < 0.05  # the 1 % noise on ~1 g/s, not a misfit
+    assert 0 < report["fuel_g_per_s"]["cv_rms"] < 0.05  # relative: about the 1 % noise, not a misfit
     assert "nox_mg_per_s" in report
     fitted = json.loads(out.read_text())
     assert fitted["name"] == "fitted CI" and fitted["warmup"]["heat_fraction"] == 0.3

@@ -74,7 +74,7 @@ TEST_CASE("an engine map fitted to 300 noisy points off the shipped CI map gives
     const auto points = sample_points(shipped, 300, 0.01, 7);
     const auto fitted = fit::fit_engine(points, curves_of(shipped));
     CHECK(fitted.nox_mg_per_s.has_value());
-    // Cross-validation: about the 1 % noise on fuel rates of ~1 g/s, and it chose an inner lambda.
+    // Cross-validation: about the 1 % noise (relative misfit), and it chose an inner lambda.
     CHECK(fitted.fuel_g_per_s.cv_rms < 0.05);
     CHECK(fitted.fuel_g_per_s.smoothing > fitted.smoothing_candidates.front());
     CHECK(fitted.fuel_g_per_s.smoothing < fitted.smoothing_candidates.back());
@@ -90,7 +90,7 @@ TEST_CASE("an engine map fitted to 300 noisy points off the shipped CI map gives
     const double rebuilt = nedc_fuel(car);
     MESSAGE("NEDC fuel: shipped map " << reference * 1e3 << " g, fitted " << rebuilt * 1e3 << " g ("
                                       << 100 * (rebuilt / reference - 1) << " %), CV RMS "
-                                      << fitted.fuel_g_per_s.cv_rms << " g/s at lambda " << fitted.fuel_g_per_s.smoothing);
+                                      << fitted.fuel_g_per_s.cv_rms << " at lambda " << fitted.fuel_g_per_s.smoothing);
     CHECK(std::abs(rebuilt / reference - 1) < 0.01);
 }
 

@@ -529,9 +529,9 @@ int cmd_calibrate(const Options& o) {
 
 namespace {
 
-void print_map(const char* what, const char* unit, const hev::fit::FittedMap& m) {
-    std::printf("  %-5s lambda %-8.3g cross-validated RMS %.4g %s, fit RMS %.4g %s\n", what, m.smoothing, m.cv_rms, unit,
-                m.fit_rms, unit);
+void print_map(const char* what, const hev::fit::FittedMap& m) {
+    std::printf("  %-5s lambda %-8.3g cross-validated RMS %.3g %% (relative), fit RMS %.3g %%\n", what, m.smoothing,
+                100 * m.cv_rms, 100 * m.fit_rms);
 }
 
 int fit_engine(const FitOptions& o) {
@@ -551,8 +551,8 @@ int fit_engine(const FitOptions& o) {
     std::printf("engine map fitted to %d points on %zu x %zu nodes (%g-%g rpm, %g-%g N.m), %d-fold cross-validation:\n",
                 f.points, f.speed_rpm.size(), f.torque_nm.size(), f.speed_rpm.front(), f.speed_rpm.back(),
                 f.torque_nm.front(), f.torque_nm.back(), o.folds);
-    print_map("fuel", "g/s", f.fuel_g_per_s);
-    if (f.nox_mg_per_s) print_map("NOx", "mg/s", *f.nox_mg_per_s);
+    print_map("fuel", f.fuel_g_per_s);
+    if (f.nox_mg_per_s) print_map("NOx", *f.nox_mg_per_s);
     std::printf("written to %s\n", o.out.c_str());
     return 0;
 }

@@ -205,65 +205,68 @@ Eigen::MatrixXd solve(const SpMat& ata, const Eigen::MatrixXd& atz, double n, co
     return ldlt.solve(atz / n);
 }
 
+/// Weight floor of the relative misfit: values below this share of the largest count as it, so
+/// that a zero reading does not get an infinite weight.
+constexpr double relative_weight_floor = 0.005;
+
 /// Fits every column of z over the grid, each with the lambda its cross-validation prefers.
+/// The misfit is relative, (f − z)/z: bench instruments state their error as a share of the
+/// reading, and an absolute misfit would let the ~5 g/s points at full load drown the ~0.1 g/s
+/// idle points that dominate urban cycles.
 std::vector<FittedMap> fit_surfaces(const std::vector<double>& x, const std::vector<double>& y,
                                     const Eigen::MatrixXd& z, const std::vector<double>& xs,
                                     const std::vector<double>& ys, const SurfaceSettings& s,
                                     const std::vector<double>& lambdas) {
     const auto n = static_cast<int>(x.size());
-    const SpMat a = design_matrix(x, y, xs, ys);
+    const SpMat a_plain = design_matrix(x, y, xs, ys);
     const SpMat penalty = thin_plate_penalty(static_cast<int>(xs.size()), static_cast<int>(ys.size()));
     // Folds: a seeded shuffle, so that a run is reproducible.
     std::vector<int> order(static_cast<std::size_t>(n));
     std::iota(order.begin(), order.end(), 0);
     std::mt19937_64 rng(s.seed);
     std::shuffle(order.begin(), order.end(), rng);
-    std::vector<int> fold(static_cast<std::size_t>(n));
-    for (int k = 0; k < n; ++k) fold[static_cast<std::size_t>(order[static_cast<std::size_t>(k)])] = k % s.folds;
-
-    // Each fold's AᵀA and Aᵀz; a training set's are the total less its fold's.
-    std::vector<SpMat> ata_fold;
-    std::vector<Eigen::MatrixXd> atz_fold;
     std::vector<std::vector<int>> members(static_cast<std::size_t>(s.folds));
-    for (int k = 0; k < n; ++k) members[static_cast<std::size_t>(fold[static_cast<std::size_t>(k)])].push_back(k);
-    SpMat ata_all = SpMat(a.transpose() * a);
-    Eigen::MatrixXd atz_all = a.transpose() * z;
-    for (const auto& m : members) {
-        std::vector<Triplet> sel;
-        for (std::size_t r = 0; r < m.size(); ++r) sel.emplace_back(static_cast<int>(r), m[r], 1.0);
-        SpMat pick(static_cast<int>(m.size()), n);
-        pick.setFromTriplets(sel.begin(), sel.end());
-        const SpMat af = pick * a;
-        ata_fold.push_back(SpMat(af.transpose() * af));
-        atz_fold.push_back(af.transpose() * (pick * z));
-    }
-    const auto cols = z.cols();
-    Eigen::MatrixXd cv(static_cast<Eigen::Index>(lambdas.size()), cols);
-    for (std::size_t l = 0; l < lambdas.size(); ++l) {
-        Eigen::ArrayXd sq = Eigen::ArrayXd::Zero(cols);
-        for (std::size_t f = 0; f < members.size(); ++f) {
-            const double n_train = n - static_cast<double>(members[f].size());
-            const Eigen::MatrixXd c =
-                solve(SpMat(ata_all - ata_fold[f]), atz_all - atz_fold[f], n_train, penalty, lambdas[l]);
-            for (int k : members[f]) {
-                const Eigen::RowVectorXd pred = a.row(k) * c;
-                sq += (pred - z.row(k)).array().square().transpose();
-            }
-        }
-        cv.row(static_cast<Eigen::Index>(l)) = (sq / n).sqrt().transpose();
-    }
+    for (int k = 0; k < n; ++k) members[static_cast<std::size_t>(k % s.folds)].push_back(order[static_cast<std::size_t>(k)]);
+
     std::vector<FittedMap> out;
-    for (Eigen::Index c = 0; c < cols; ++c) {
-        Eigen::Index best = 0;
-        cv.col(c).minCoeff(&best);
-        FittedMap m;
-        m.smoothing = lambdas[static_cast<std::size_t>(best)];
-        m.cv_rms = cv(best, c);
-        for (Eigen::Index l = 0; l < cv.rows(); ++l) m.cv_rms_by_smoothing.push_back(cv(l, c));
-        const Eigen::VectorXd coef = solve(ata_all, atz_all.col(c), n, penalty, m.smoothing);
-        m.fit_rms = std::sqrt((a * coef - z.col(c)).squaredNorm() / n);
-        m.values.assign(coef.data(), coef.data() + coef.size());
-        out.push_back(std::move(m));
+    for (Eigen::Index col = 0; col < z.cols(); ++col) {
+        const double floor = relative_weight_floor * std::max(z.col(col).cwiseAbs().maxCoeff(), 1e-300);
+        const Eigen::VectorXd w = z.col(col).cwiseAbs().cwiseMax(floor).cwiseInverse();
+        const SpMat a = w.asDiagonal() * a_plain;
+        const Eigen::VectorXd zw = w.cwiseProduct(z.col(col));  // the relative residual is a·c − zw
+        const SpMat ata_all = SpMat(a.transpose() * a);
+        const Eigen::VectorXd atz_all = a.transpose() * zw;
+        // Each fold's AᵀA and Aᵀz; a training set's are the total less its fold's.
+        std::vector<SpMat> ata_fold;
+        std::vector<Eigen::VectorXd> atz_fold;
+        for (const auto& m : members) {
+            std::vector<Triplet> sel;
+            for (std::size_t r = 0; r < m.size(); ++r) sel.emplace_back(static_cast<int>(r), m[r], 1.0);
+            SpMat pick(static_cast<int>(m.size()), n);
+            pick.setFromTriplets(sel.begin(), sel.end());
+            const SpMat af = pick * a;
+            ata_fold.push_back(SpMat(af.transpose() * af));
+            atz_fold.push_back(af.transpose() * (pick * zw));
+        }
+        FittedMap map;
+        double best = std::numeric_limits<double>::infinity();
+        for (double lambda : lambdas) {
+            double sq = 0;
+            for (std::size_t f = 0; f < members.size(); ++f) {
+                const double n_train = n - static_cast<double>(members[f].size());
+                const Eigen::VectorXd c =
+                    solve(SpMat(ata_all - ata_fold[f]), atz_all - atz_fold[f], n_train, penalty, lambda);
+                for (int k : members[f]) sq += std::pow(a.row(k).dot(c) - zw(k), 2);
+            }
+            const double rms = std::sqrt(sq / n);
+            map.cv_rms_by_smoothing.push_back(rms);
+            if (rms < best) best = rms, map.smoothing = lambda;
+        }
+        map.cv_rms = best;
+        const Eigen::VectorXd coef = solve(ata_all, atz_all, n, penalty, map.smoothing);
+        map.fit_rms = std::sqrt((a * coef - zw).squaredNorm() / n);
+        map.values.assign(coef.data(), coef.data() + coef.size());
+        out.push_back(std::move(map));
     }
     return out;
 }
@@ -351,7 +354,7 @@ EngineFit fit_engine(const BenchPoints& p, const TorqueCurves& curves, const Sur
     }
     fit.smoothing_candidates = s.smoothing;
     if (fit.smoothing_candidates.empty())
-        for (int e = -9; e <= 1; ++e) fit.smoothing_candidates.push_back(std::pow(10.0, e));
+        for (int e = -12; e <= 2; ++e) fit.smoothing_candidates.push_back(std::pow(10.0, e));
 
     Eigen::MatrixXd z(static_cast<Eigen::Index>(n), p.has_nox() ? 2 : 1);
     for (std::size_t i = 0; i < n; ++i) {
@@ -404,8 +407,8 @@ void write_engine(const EngineFit& fit, const std::filesystem::path& template_fi
     e["description"] = "engine map fitted to bench points";
     std::string prov = "fitted by `hevsim fit engine` from " + std::filesystem::path(points_file).filename().string() +
                        " (" + std::to_string(fit.points) + " points; bilinear basis on the grid, thin-plate penalty, " +
-                       "fuel lambda " + io::show(fit.fuel_g_per_s.smoothing) + ", " +
-                       "cross-validated RMS " + io::show(fit.fuel_g_per_s.cv_rms) + " g/s)";
+                       "relative misfit, fuel lambda " + io::show(fit.fuel_g_per_s.smoothing) + ", " +
+                       "cross-validated RMS relative error " + io::show(100 * fit.fuel_g_per_s.cv_rms) + " %)";
     prov += "; fuel, displacement, idle, inertia and warm-up from " + template_file.filename().string();
     e["provenance"] = prov;
     for (const char* key : {"fuel_type", "fuel_lhv_mj_per_kg", "fuel_density_kg_per_l", "displacement_l",

@@ -4,7 +4,7 @@
 // Engine maps: scattered bench points (speed, torque, fuel[, NOx]) -> values at the nodes of a
 // speed x torque grid. Basis: the bilinear hat functions of that grid, the very interpolation the
 // engine tables use, so the fitted nodes are the map with no resampling step. Regularised least
-// squares: mean squared misfit + lambda * the discrete thin-plate energy (second differences along
+// squares: mean squared relative misfit + lambda * the discrete thin-plate energy (second differences along
 // both axes and the mixed difference, on the grid scaled to the unit square), whose null space is
 // the affine maps, so cells without points are filled by the smoothest continuation. lambda is
 // chosen from a log grid by k-fold cross-validation. Sparse normal equations (Eigen, LDLT).
@@ -41,7 +41,7 @@ TorqueCurves load_torque_curves(const std::filesystem::path& path);
 struct SurfaceSettings {
     int speed_nodes = 41, torque_nodes = 41;
     int folds = 5;                      ///< k of the k-fold cross-validation
-    std::vector<double> smoothing = {}; ///< candidate lambdas; empty: 1e-9 ... 1e1 by decades
+    std::vector<double> smoothing = {}; ///< candidate lambdas; empty: 1e-12 ... 1e2 by decades
     std::uint64_t seed = 1;             ///< the random split into folds
 };
 
@@ -49,8 +49,8 @@ struct SurfaceSettings {
 struct FittedMap {
     std::vector<double> values;  ///< speed_nodes x torque_nodes
     double smoothing = 0;        ///< the lambda cross-validation chose
-    double cv_rms = 0;           ///< k-fold cross-validated RMS error, in the data's unit
-    double fit_rms = 0;          ///< RMS residual of the final fit over all points
+    double cv_rms = 0;           ///< k-fold cross-validated RMS relative error (f − z)/z
+    double fit_rms = 0;          ///< RMS relative residual of the final fit over all points
     std::vector<double> cv_rms_by_smoothing;  ///< per candidate lambda
 };
 
