@@ -155,18 +155,22 @@ def _bo(problem, d: dict, s: dict):
 
 
 def _dp(car, cycle, d: dict, s: dict, problem):
-    """DP solves the quasi-static model; on a case of the full model its controls are then driven
-    on the full model (the optimum of the simpler model, not of the case's)."""
+    """DP in the case's own model: over SOC in the quasi-static model, over SOC × engine
+    temperature (the cold DP) in the full model."""
     from .. import _core
 
-    qs = problem if d["model"] == "quasi-static" else _problem(car, cycle, d, True)
-    if qs.dimension != problem.dimension:
-        raise _core.InputError(f"{d['vehicle']}: dp: the quasi-static model's genome differs from the case's")
-    settings = _core.DpSettings()
-    settings.soc_points, settings.control_points = s["soc_points"], s["control_points"]
-    dp = _core.solve_dp(qs, settings)
-    return dp.genes, {"value": dp.value, "optimizer_s": dp.wall_seconds, "stage_evaluations": dp.stage_evaluations,
-                      "solved_model": "quasi-static"}
+    if d["model"] == "quasi-static":
+        settings = _core.DpSettings()
+        settings.soc_points, settings.control_points = s["soc_points"], s["control_points"]
+        dp = _core.solve_dp(problem, settings)
+        return dp.genes, {"value": dp.value, "optimizer_s": dp.wall_seconds,
+                          "stage_evaluations": dp.stage_evaluations, "solved_model": "quasi-static"}
+    settings = _core.DpColdSettings()
+    settings.soc_points, settings.temperature_points, settings.control_points = (
+        s["cold_soc_points"], s["cold_temperature_points"], s["cold_control_points"])
+    dp = _core.solve_dp_cold(problem, settings)
+    return dp.genes, {"value": dp.value, "optimizer_s": dp.wall_seconds,
+                      "stage_evaluations": dp.stage_evaluations, "solved_model": "full (cold DP)"}
 
 
 def _strategy(problem, d: dict, s: dict):

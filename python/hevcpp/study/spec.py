@@ -65,8 +65,14 @@ METHOD_SETTINGS: dict[str, dict[str, _Field]] = {
         "seed_with_rule": _Field(bool, True),
     },
     "dp": {
+        # the quasi-static model's grid (SOC × controls)
         "soc_points": _Field(int, 201, lambda v: v >= 3, "must be >= 3"),
         "control_points": _Field(int, 41, lambda v: v >= 3, "must be >= 3"),
+        # the full model's (cold DP: SOC × engine temperature × controls; the series car weighs
+        # control_points² transitions per node, hence the coarser grid)
+        "cold_soc_points": _Field(int, 61, lambda v: v >= 3, "must be >= 3"),
+        "cold_temperature_points": _Field(int, 16, lambda v: v >= 2, "must be >= 2"),
+        "cold_control_points": _Field(int, 11, lambda v: v >= 3, "must be >= 3"),
     },
 }
 for _name in STRATEGY_METHODS:
