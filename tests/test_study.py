@@ -247,7 +247,8 @@ def _rows(db):
 
 
 def _stop_midway(cmd, db, sig):
-    """Starts the runner and sends ``sig`` once a few cases are stored; returns (process, rows then)."""
+    """Starts the runner and sends ``sig`` once a few cases are stored; returns (process, rows
+    then, its stderr)."""
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and proc.poll() is None:
@@ -255,8 +256,8 @@ def _stop_midway(cmd, db, sig):
             proc.send_signal(sig)
             break
         time.sleep(0.02)
-    proc.communicate(timeout=120)
-    return proc, _rows(db)
+    _, stderr = proc.communicate(timeout=120)
+    return proc, _rows(db), stderr
 
 
 @pytest.mark.parametrize("how", ["kill", "ctrl-c"])
@@ -268,8 +269,8 @@ def test_a_study_resumes_after_its_runner_is_stopped_with_nothing_lost_or_repeat
     db = out / "results.sqlite"
     workers = ["--inline"] if how == "kill" else ["--workers", "2"]
     cmd = [sys.executable, "-m", "hevcpp.study", "run", str(path), "--out", str(out), "--no-progress", *workers]
-    proc, before = _stop_midway(cmd, db, signal.SIGKILL if how == "kill" else signal.SIGINT)
-    assert proc.returncode == (-signal.SIGKILL if how == "kill" else 130)
+    proc, before, stderr = _stop_midway(cmd, db, signal.SIGKILL if how == "kill" else signal.SIGINT)
+    assert proc.returncode == (-signal.SIGKILL if how == "kill" else 130), stderr
     assert 4 <= len(before) < total, "the runner was not stopped midway"
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
@@ -301,3 +302,19 @@ def test_results_have_to_dict_and_readable_reprs():
     assert d["vehicle"] == "parallel-ci" and d["cycle"] == "nedc" and d["totals"] == totals
     json.dumps({k: v for k, v in d.items() if k != "totals"})  # plain data
     assert repr(run).startswith(f"Run('parallel-ci', parallel, 'nedc': fuel {run.totals.fuel_g:.1f} g")
+
+
+def test_a_transaction_an_interrupt_left_open_does_not_block_the_next_case(tmp_path):
+    """Ctrl-C can land in a transaction's exit before its COMMIT: the next case's row must still
+    be stored (not fail on a nested BEGIN), and the interrupted one is simply not there."""
+    from types import SimpleNamespace
+
+    from hevcpp.study.store import Store
+
+    store = Store(tmp_path / "s")
+    case = SimpleNamespace(id="abc", definition={"vehicle": "parallel-ci", "cycle": "nedc", "method": "rule"})
+    store.db.execute("BEGIN IMMEDIATE")  # as an interrupted record() leaves it
+    store.record(case, {"status": "failed", "error": "x"})
+    store.close()
+    with sqlite3.connect(tmp_path / "s" / "results.sqlite") as db:
+        assert db.execute("SELECT case_id, status FROM results").fetchall() == [("abc", "failed")]

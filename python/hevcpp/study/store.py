@@ -169,6 +169,11 @@ class Store:
 
         class _Tx:
             def __enter__(self):
+                # A Ctrl-C between BEGIN and COMMIT can leave a transaction open (the interrupt
+                # lands in __exit__ before its COMMIT runs): its row was never stored, so roll
+                # it back and start afresh, rather than fail on a nested BEGIN.
+                if db.in_transaction:
+                    db.execute("ROLLBACK")
                 db.execute("BEGIN IMMEDIATE")
 
             def __exit__(self, kind, value, tb):
