@@ -318,3 +318,15 @@ def test_a_transaction_an_interrupt_left_open_does_not_block_the_next_case(tmp_p
     store.close()
     with sqlite3.connect(tmp_path / "s" / "results.sqlite") as db:
         assert db.execute("SELECT case_id, status FROM results").fetchall() == [("abc", "failed")]
+
+
+def test_results_pickle_to_equal_values():
+    import pickle
+
+    problem = hevcpp.parallel_problem("parallel-ci", "nedc")
+    result, _, evaluation = hevcpp.run_strategy(problem, "tlm-tot")
+    for value in (result.totals, result.audit, evaluation):
+        back = pickle.loads(pickle.dumps(value))
+        assert type(back) is type(value) and back.to_dict() == value.to_dict()
+    back = pickle.loads(pickle.dumps(result))
+    assert back.totals.to_dict() == result.totals.to_dict() and back.audit.to_dict() == result.audit.to_dict()

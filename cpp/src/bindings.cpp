@@ -480,6 +480,11 @@ PYBIND11_MODULE(_core, m) {
     X(nox_mg) X(nox_mg_per_km) X(co2_wtw_g_per_km) X(distance_km) X(energy_not_supplied_pct)
 #define HEV_EVALUATION_FIELDS(X) X(objective) X(fuel_kg) X(nox_kg) X(final_soc) X(not_supplied_share) X(saturated_j)
 #define HEV_DICT_ENTRY(f) d[#f] = v.f;
+#define HEV_SET_ENTRY(f) v.f = state[#f].cast<double>();
+// Pickled as the dict of their fields, so that results travel to and from worker processes.
+#define HEV_PICKLE(Type, FIELDS)                                              \
+    py::pickle([](const Type& v) { py::dict d; FIELDS(HEV_DICT_ENTRY) return d; }, \
+               [](const py::dict& state) { Type v; FIELDS(HEV_SET_ENTRY) return v; })
 
     py::class_<EnergyAudit>(m, "EnergyAudit", "Energy balance of one run [J]; see docs/models.md.")
 #define HEV_FIELD(f) .def_readonly(#f, &EnergyAudit::f)
@@ -489,6 +494,7 @@ PYBIND11_MODULE(_core, m) {
         .def_property_readonly("sinks", &EnergyAudit::sinks)
         .def_property_readonly("residual", &EnergyAudit::residual)
         .def_property_readonly("closure_rel", &EnergyAudit::closure_rel)
+        .def(HEV_PICKLE(EnergyAudit, HEV_AUDIT_FIELDS))
         .def("to_dict", [](const EnergyAudit& v) {
             py::dict d;
             HEV_AUDIT_FIELDS(HEV_DICT_ENTRY)
@@ -507,6 +513,7 @@ PYBIND11_MODULE(_core, m) {
 #define HEV_FIELD(f) .def_readonly(#f, &Totals::f)
         HEV_TOTALS_FIELDS(HEV_FIELD)
 #undef HEV_FIELD
+        .def(HEV_PICKLE(Totals, HEV_TOTALS_FIELDS))
         .def("to_dict", [](const Totals& v) {
             py::dict d;
             HEV_TOTALS_FIELDS(HEV_DICT_ENTRY)
@@ -531,7 +538,9 @@ PYBIND11_MODULE(_core, m) {
 
     py::class_<Result>(m, "Result")
         .def_readonly("totals", &Result::totals)
-        .def_readonly("audit", &Result::audit);
+        .def_readonly("audit", &Result::audit)
+        .def(py::pickle([](const Result& r) { return py::make_tuple(r.totals, r.audit); },
+                        [](const py::tuple& t) { return Result{t[0].cast<Totals>(), t[1].cast<EnergyAudit>()}; }));
 
     py::class_<ConventionalProblem>(m, "ConventionalProblem",
                                     "Per-cycle demand of a conventional car, built once, and its fast kernel.")
@@ -635,6 +644,7 @@ PYBIND11_MODULE(_core, m) {
         .def_readonly("final_soc", &Evaluation::final_soc)
         .def_readonly("not_supplied_share", &Evaluation::not_supplied_share)
         .def_readonly("saturated_j", &Evaluation::saturated_j)
+        .def(HEV_PICKLE(Evaluation, HEV_EVALUATION_FIELDS))
         .def("to_dict", [](const Evaluation& v) {
             py::dict d;
             HEV_EVALUATION_FIELDS(HEV_DICT_ENTRY)
@@ -645,6 +655,8 @@ PYBIND11_MODULE(_core, m) {
                                                     {"nox_mg", v.nox_kg * 1e6}, {"final_soc", v.final_soc},
                                                     {"not_supplied_share", v.not_supplied_share}});
         });
+#undef HEV_PICKLE
+#undef HEV_SET_ENTRY
 #undef HEV_DICT_ENTRY
 #undef HEV_EVALUATION_FIELDS
 #undef HEV_TOTALS_FIELDS
