@@ -2,6 +2,7 @@
 add_library(hevcore STATIC
   src/table.cpp
   src/json_reader.cpp
+  src/csv_reader.cpp
   src/cycle.cpp
   src/kernel.cpp
   src/simulation.cpp

@@ -2,14 +2,13 @@
 
 #include <algorithm>
 #include <array>
-#include <charconv>
 #include <cmath>
 #include <fstream>
 #include <random>
-#include <sstream>
 
 #include "hev/errors.hpp"
 #include "hev/units.hpp"
+#include "csv_reader.hpp"
 #include "json_reader.hpp"
 
 namespace hev {
@@ -21,94 +20,24 @@ namespace {
 constexpr double standstill_below_m_s = 1e-6;
 
 
-std::string trim(const std::string& cell) {
-    const auto b = cell.find_first_not_of(" \t\r");
-    const auto e = cell.find_last_not_of(" \t\r");
-    return b == std::string::npos ? "" : cell.substr(b, e - b + 1);
-}
+using io::show;
+using io::csv::clip;
+using io::csv::split;
 
-std::vector<std::string> split(const std::string& line, char separator) {
-    std::vector<std::string> out;
-    std::size_t from = 0;
-    for (std::size_t at = line.find(separator); at != std::string::npos; at = line.find(separator, from)) {
-        out.push_back(trim(line.substr(from, at - from)));
-        from = at + 1;
-    }
-    if (from < line.size()) out.push_back(trim(line.substr(from)));
-    if (!line.empty() && line.back() == separator) out.emplace_back();  // a trailing empty field
-    return out;
-}
-
-/// A field as a message quotes it: at most 40 bytes, cut at a character boundary.
-std::string clip(const std::string& text) {
-    if (text.size() <= 40) return text;
-    std::size_t cut = 40;
-    while (cut > 0 && (static_cast<unsigned char>(text[cut]) & 0xC0) == 0x80) --cut;
-    return text.substr(0, cut) + "...";
-}
-
-/// How a CSV writes its fields: `,` with a decimal point, or (spreadsheets in many locales) `;`,
-/// where a decimal comma may appear as well.
-struct CsvDialect {
-    char separator = ',';
-    bool decimal_comma = false;
-};
-
-/// Where a message points: "line N, COLUMN", built only when a message needs it.
+/// Where a message points: "line N, COLUMN".
 struct CellRef {
     int line_no;
     const char* column;
-    std::string field() const { return "line " + std::to_string(line_no) + ", " + column; }
+    std::string operator()() const { return "line " + std::to_string(line_no) + ", " + column; }
 };
-
-double parse_number(std::string text, const CsvDialect& dialect, const std::string& where, const CellRef& cell) {
-    if (dialect.decimal_comma && text.find(',') != std::string::npos) {
-        // "12,5" is unambiguous; "1.234,5" or "1,2,3" could be a thousands separator or a typo.
-        if (text.find('.') != std::string::npos || text.find(',') != text.rfind(','))
-            throw InputError(where, cell.field(),
-                             "is ambiguous (\"" + clip(text) + "\" mixes decimal and thousands separators); write it as 1234.5");
-        text[text.find(',')] = '.';
-    }
-    double v = 0;
-    const auto* end = text.data() + text.size();
-    auto [p, ec] = std::from_chars(text.data(), end, v);
-    if (ec != std::errc() || p != end) throw InputError(where, cell.field(), "is not a number (\"" + clip(text) + "\")");
-    if (!std::isfinite(v)) throw InputError(where, cell.field(), "must be finite (got \"" + clip(text) + "\")");
-    return v;
-}
-
-using io::show;
-
-/// Splits `bytes` into lines (\n, \r\n or a lone \r, as old spreadsheets write).
-std::vector<std::string> lines_of(const std::string& bytes) {
-    std::vector<std::string> out;
-    std::string line;
-    for (std::size_t i = 0; i < bytes.size(); ++i) {
-        const char c = bytes[i];
-        if (c == '\n' || c == '\r') {
-            out.push_back(line);
-            line.clear();
-            if (c == '\r' && i + 1 < bytes.size() && bytes[i + 1] == '\n') ++i;
-        } else {
-            line += c;
-        }
-    }
-    if (!line.empty()) out.push_back(line);
-    return out;
-}
 
 }  // namespace
 
 Cycle Cycle::load(const std::filesystem::path& path) {
     const std::string file = path.string();
-    const auto lines = lines_of(io::read_text_file(path));
+    const auto lines = io::csv::lines_of(io::read_text_file(path));
     if (lines.empty()) throw InputError(file, "line 1", "the file is empty (expected a header)");
-    CsvDialect dialect;
-    if (lines[0].find(';') != std::string::npos) {
-        if (lines[0].find(',') != std::string::npos)
-            throw InputError(file, "line 1", "mixes , and ; as separators");
-        dialect = {';', true};
-    }
+    const auto dialect = io::csv::dialect_of(lines[0], file, "line 1");
     const auto header = split(lines[0], dialect.separator);
     int col_t = -1, col_v = -1, col_grade = -1, col_gear = -1;
     for (int i = 0; i < static_cast<int>(header.size()); ++i) {
@@ -136,10 +65,10 @@ Cycle Cycle::load(const std::filesystem::path& path) {
         auto cell = [&](int col) -> const std::string& { return cells[static_cast<std::size_t>(col)]; };
         const std::string at_line = "line " + std::to_string(line_no);  // for the messages below only
         const std::string& at = at_line;
-        const double t = parse_number(cell(col_t), dialect, file, {line_no, "time_s"});
+        const double t = io::csv::parse_number(cell(col_t), dialect, file, CellRef{line_no, "time_s"});
         if (t < 0 || t > max_cycle_time_s)
             throw InputError(file, at + ", time_s", "must be in [0, " + show(max_cycle_time_s) + "] s (got " + clip(cell(col_t)) + ")");
-        const double v = parse_number(cell(col_v), dialect, file, {line_no, "speed_kmh"});
+        const double v = io::csv::parse_number(cell(col_v), dialect, file, CellRef{line_no, "speed_kmh"});
         if (v < 0) throw InputError(file, at + ", speed_kmh", "must be >= 0 (got " + clip(cell(col_v)) + ")");
         if (v > max_cycle_speed_kmh)
             throw InputError(file, at + ", speed_kmh",
@@ -162,12 +91,12 @@ Cycle Cycle::load(const std::filesystem::path& path) {
         speed.push_back(units::kmh_to_m_s(v));
         sample_line.push_back(line_no);
         if (col_grade >= 0) {
-            const double gp = parse_number(cell(col_grade), dialect, file, {line_no, "grade_pct"});
+            const double gp = io::csv::parse_number(cell(col_grade), dialect, file, CellRef{line_no, "grade_pct"});
             if (std::abs(gp) > 30) throw InputError(file, at + ", grade_pct", "must be within ±30 %");
             grade.push_back(std::atan(gp / 100.0));
         }
         if (col_gear >= 0) {
-            const double g = parse_number(cell(col_gear), dialect, file, {line_no, "gear"});
+            const double g = io::csv::parse_number(cell(col_gear), dialect, file, CellRef{line_no, "gear"});
             if (g < 0 || g > max_cycle_gear || g != std::floor(g))
                 throw InputError(file, at + ", gear",
                                  "must be a whole number in [0, " + std::to_string(max_cycle_gear) + "] (got " +

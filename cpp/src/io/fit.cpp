@@ -3,7 +3,6 @@
 #include <Eigen/Dense>
 #include <Eigen/Sparse>
 #include <algorithm>
-#include <charconv>
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -12,6 +11,7 @@
 #include <numeric>
 #include <random>
 
+#include "../csv_reader.hpp"
 #include "../json_reader.hpp"
 #include "hev/errors.hpp"
 #include "hev/units.hpp"
@@ -22,22 +22,8 @@ namespace {
 
 // ---- numeric CSV -----------------------------------------------------------------------------
 
-std::string trim(const std::string& s) {
-    const auto b = s.find_first_not_of(" \t\r");
-    const auto e = s.find_last_not_of(" \t\r");
-    return b == std::string::npos ? "" : s.substr(b, e - b + 1);
-}
-
-std::vector<std::string> split(const std::string& line, char sep) {
-    std::vector<std::string> out;
-    std::size_t from = 0;
-    for (std::size_t at = line.find(sep); at != std::string::npos; at = line.find(sep, from)) {
-        out.push_back(trim(line.substr(from, at - from)));
-        from = at + 1;
-    }
-    out.push_back(trim(line.substr(from)));
-    return out;
-}
+using io::csv::split;
+using io::csv::trim;
 
 /// A CSV of numbers with named columns; `,` or (spreadsheets) `;` with decimal commas.
 struct NumericCsv {
@@ -59,34 +45,18 @@ NumericCsv read_csv(const std::filesystem::path& path, const std::vector<std::st
                     const std::vector<std::string>& optional) {
     NumericCsv csv;
     csv.file = path.string();
-    std::string text = io::read_text_file(path);
-    if (text.rfind("\xEF\xBB\xBF", 0) == 0) text.erase(0, 3);
-    std::vector<std::string> lines;
-    {
-        std::string line;
-        for (std::size_t i = 0; i < text.size(); ++i) {  // \n, \r\n or a lone \r end a line
-            const char c = text[i];
-            if (c == '\n' || c == '\r') {
-                lines.push_back(line);
-                line.clear();
-                if (c == '\r' && i + 1 < text.size() && text[i + 1] == '\n') ++i;
-            } else {
-                line += c;
-            }
-        }
-        if (!line.empty()) lines.push_back(line);
-    }
+    const auto lines = io::csv::lines_of(io::read_text_file(path));  // the reader drops a byte-order mark
     std::size_t first = 0;
     while (first < lines.size() && trim(lines[first]).empty()) ++first;
     if (first == lines.size()) throw InputError(csv.file, "line 1", "the file is empty (expected a header)");
-    const bool semicolon = lines[first].find(';') != std::string::npos;
-    const char sep = semicolon ? ';' : ',';
+    const std::string header_at = "line " + std::to_string(first + 1);
+    const auto dialect = io::csv::dialect_of(lines[first], csv.file, header_at);
+    const char sep = dialect.separator;
     const auto header = split(lines[first], sep);
     std::vector<std::string> expected = required;
     expected.insert(expected.end(), optional.begin(), optional.end());
     std::string list;
     for (const auto& e : expected) list += (list.empty() ? "" : ", ") + e;
-    const std::string header_at = "line " + std::to_string(first + 1);
     for (const auto& h : header) {
         if (std::find(expected.begin(), expected.end(), h) == expected.end())
             throw InputError(csv.file, header_at + ", column \"" + h + "\"", "unknown column (expected " + list + ")");
@@ -104,15 +74,9 @@ NumericCsv read_csv(const std::filesystem::path& path, const std::vector<std::st
                              "has " + std::to_string(cells.size()) + " fields, the header has " +
                                  std::to_string(header.size()));
         for (std::size_t c = 0; c < cells.size(); ++c) {
-            std::string cell = cells[c];
-            if (semicolon) std::replace(cell.begin(), cell.end(), ',', '.');
-            double v = 0;
-            const char* end = cell.data() + cell.size();
-            const auto [p, ec] = std::from_chars(cell.data(), end, v);
-            const std::string field = "line " + std::to_string(line_no) + ", " + header[c];
-            if (cell.empty() || ec != std::errc() || p != end)
-                throw InputError(csv.file, field, "is not a number (\"" + cell.substr(0, 40) + "\")");
-            if (!std::isfinite(v)) throw InputError(csv.file, field, "must be finite (got \"" + cell + "\")");
+            const double v = io::csv::parse_number(cells[c], dialect, csv.file, [&] {
+                return "line " + std::to_string(line_no) + ", " + header[c];
+            });
             csv.columns[header[c]].push_back(v);
         }
         csv.line_of_row.push_back(line_no);
