@@ -1,5 +1,7 @@
 #include "hev/simulation.hpp"
 
+#include <type_traits>
+
 #include <utility>
 #include <variant>
 
@@ -34,32 +36,28 @@ HybridOptions hybrid_options(const SimOptions& options) {
     return o;
 }
 
+/// A problem's default strategy: a conventional car's driving rules, a hybrid's rule.
+template <class Problem>
+Run run_problem(Architecture architecture, const Problem& p, bool with_history) {
+    Run run;
+    run.architecture = architecture;
+    run.vehicle = name_of(p.car());
+    if constexpr (std::is_same_v<Problem, ConventionalProblem>)
+        run.result = with_history ? p.simulate(run.history) : p.evaluate();
+    else
+        run.result = with_history ? p.simulate_rule({}, run.history) : p.result_rule({});
+    return run;
+}
+
 // The cars arrive by value: a file's car is moved into its problem, a caller's is copied once.
 Run run_default(ConventionalCar car, const Cycle& cycle, const SimOptions& options, bool with_history) {
-    Run run;
-    run.architecture = Architecture::conventional;
-    const ConventionalProblem p(std::move(car), cycle, options);
-    run.vehicle = name_of(p.car());
-    run.result = with_history ? p.simulate(run.history) : p.evaluate();
-    return run;
+    return run_problem(Architecture::conventional, ConventionalProblem(std::move(car), cycle, options), with_history);
 }
-
 Run run_default(ParallelCar car, const Cycle& cycle, const SimOptions& options, bool with_history) {
-    Run run;
-    run.architecture = Architecture::parallel;
-    const ParallelProblem p(std::move(car), cycle, hybrid_options(options));
-    run.vehicle = name_of(p.car());
-    run.result = with_history ? p.simulate_rule(ParallelRule{}, run.history) : p.result_rule(ParallelRule{});
-    return run;
+    return run_problem(Architecture::parallel, ParallelProblem(std::move(car), cycle, hybrid_options(options)), with_history);
 }
-
 Run run_default(SeriesCar car, const Cycle& cycle, const SimOptions& options, bool with_history) {
-    Run run;
-    run.architecture = Architecture::series;
-    const SeriesProblem p(std::move(car), cycle, hybrid_options(options));
-    run.vehicle = name_of(p.car());
-    run.result = with_history ? p.simulate_rule(SeriesRule{}, run.history) : p.result_rule(SeriesRule{});
-    return run;
+    return run_problem(Architecture::series, SeriesProblem(std::move(car), cycle, hybrid_options(options)), with_history);
 }
 
 }  // namespace
