@@ -21,6 +21,7 @@ add_library(hevcore STATIC
   src/powertrains/hybrid.cpp
   src/powertrains/parallel.cpp
   src/powertrains/series.cpp
+  src/powertrains/bas.cpp
   src/powertrains/oop.cpp
   src/forward/driver.cpp
   src/forward/integrator.cpp

@@ -168,6 +168,14 @@ MACHINES = [
          copper=0.035, inverter=0.020, iron=0.010, hysteresis_share=0.5, iron_load=0.25,
          iron_flux_exponent=1.0, mechanical=0.008, field_weakening=0.5, efficiency_floor=0.3,
          converter=0.040),
+    # BAS belt alternator starter (thesis §4.3): a high-voltage machine of the GM eAssist/BSG class,
+    # 15 kW / 50 N*m, on the crankshaft through a 2.6:1 belt, so that it reaches the engine's
+    # 4800 rpm (12,480 rpm here) and gives the crank up to 124 N*m below 1100 engine rpm.
+    dict(file="machine_pm_15kw.json", name="PMSM 15 kW / 50 N*m (BAS belt starter-generator)",
+         power_kw=15.0, torque_nm=50.0, max_rpm=14000.0, speed_step_rpm=200.0,
+         torque_points=16, inertia_kg_m2=0.008,
+         copper=0.045, inverter=0.014, iron=0.016, hysteresis_share=0.5, iron_load=0.25,
+         iron_flux_exponent=1.0, mechanical=0.012, field_weakening=0.7, efficiency_floor=0.3),
 ]
 
 CELL = dict(

@@ -50,7 +50,7 @@ void History::resize(std::size_t n) {
     for (auto* v : {&time_s, &speed_m_s, &wheel_power_w, &brake_power_w, &engine_speed_rad_s, &engine_torque_nm,
                     &fuel_rate_kg_s, &nox_rate_kg_s, &engine_temperature_k, &gearbox_temperature_k,
                     &gearbox_efficiency, &machine_power_w, &machine_electric_power_w, &battery_power_w, &soc,
-                    &battery_temperature_k})
+                    &battery_temperature_k, &combustion_noise_delta_db})
         v->assign(n, 0.0);
     gear.assign(n, 0);
     engine_mode.assign(n, 0);

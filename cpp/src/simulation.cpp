@@ -5,6 +5,7 @@
 #include <utility>
 #include <variant>
 
+#include "hev/powertrains/bas.hpp"
 #include "hev/powertrains/conventional.hpp"
 #include "hev/powertrains/parallel.hpp"
 #include "hev/powertrains/series.hpp"
@@ -17,15 +18,18 @@ std::string to_string(Architecture a) {
         case Architecture::conventional: return "conventional";
         case Architecture::parallel: return "parallel";
         case Architecture::series: return "series";
+        case Architecture::bas: return "bas";
     }
     return "?";
 }
 
 Architecture architecture_of(const std::filesystem::path& vehicle_file) {
     const auto r = io::JsonReader::open(vehicle_file);
-    const auto a = r.choice("architecture", {"conventional", "parallel", "series"});
-    return a == "conventional" ? Architecture::conventional : a == "parallel" ? Architecture::parallel
-                                                                               : Architecture::series;
+    const auto a = r.choice("architecture", {"conventional", "parallel", "series", "bas"});
+    return a == "conventional" ? Architecture::conventional
+           : a == "parallel"   ? Architecture::parallel
+           : a == "series"     ? Architecture::series
+                               : Architecture::bas;
 }
 
 namespace {
@@ -60,6 +64,10 @@ Run run_default(SeriesCar car, const Cycle& cycle, const SimOptions& options, bo
     return run_problem(Architecture::series, SeriesProblem(std::move(car), cycle, hybrid_options(options)), with_history);
 }
 
+Run run_default(BasCar car, const Cycle& cycle, const SimOptions& options, bool with_history) {
+    return run_problem(Architecture::bas, BasProblem(std::move(car), cycle, hybrid_options(options)), with_history);
+}
+
 }  // namespace
 
 Run simulate_default(const ConventionalCar& car, const Cycle& cycle, const SimOptions& options, bool with_history) {
@@ -71,6 +79,10 @@ Run simulate_default(const ParallelCar& car, const Cycle& cycle, const SimOption
 }
 
 Run simulate_default(const SeriesCar& car, const Cycle& cycle, const SimOptions& options, bool with_history) {
+    return run_default(car, cycle, options, with_history);
+}
+
+Run simulate_default(const BasCar& car, const Cycle& cycle, const SimOptions& options, bool with_history) {
     return run_default(car, cycle, options, with_history);
 }
 

@@ -119,7 +119,7 @@ TEST_CASE("presets resolve by name and list the valid ones otherwise") {
     data::set_root(test::source(""));
     CHECK(data::vehicle_path("conventional-ci").filename() == "conventional-ci.json");
     CHECK(data::cycle_path("nedc").filename() == "nedc.csv");
-    CHECK_THROWS_WITH_AS(data::vehicle_path("tractor"), doctest::Contains("valid: conventional-ci"), InputError);
+    CHECK_THROWS_WITH_AS(data::vehicle_path("tractor"), doctest::Contains("valid: bas-ci, bas-ci-downsized, conventional-ci,"), InputError);
     CHECK_THROWS_WITH_AS(data::cycle_path("ftp99"), doctest::Contains("nedc"), InputError);
 }
 

@@ -89,6 +89,8 @@ struct History {
     std::vector<double> engine_speed_rad_s, engine_torque_nm, fuel_rate_kg_s, nox_rate_kg_s;
     std::vector<double> engine_temperature_k, gearbox_temperature_k, gearbox_efficiency;
     std::vector<double> machine_power_w, machine_electric_power_w, battery_power_w, soc, battery_temperature_k;
+    /// ΔCN = CN − CN_ref [dB] where the engine fires (BAS mild hybrid; 0 elsewhere and for the other cars)
+    std::vector<double> combustion_noise_delta_db;
     std::vector<int> gear;           ///< from 1; 0 = neutral
     std::vector<int> engine_mode;    ///< EngineMode
     void resize(std::size_t n);

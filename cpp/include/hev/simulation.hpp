@@ -26,6 +26,7 @@ struct Run {
 Run simulate_default(const ConventionalCar& car, const Cycle& cycle, const SimOptions& options, bool with_history);
 Run simulate_default(const ParallelCar& car, const Cycle& cycle, const SimOptions& options, bool with_history);
 Run simulate_default(const SeriesCar& car, const Cycle& cycle, const SimOptions& options, bool with_history);
+Run simulate_default(const BasCar& car, const Cycle& cycle, const SimOptions& options, bool with_history);
 Run simulate_default(const AnyCar& car, const Cycle& cycle, const SimOptions& options, bool with_history);
 /// A vehicle file, loaded once (io::load_vehicle), over `cycle` with its default strategy.
 Run simulate_default(const std::filesystem::path& vehicle_file, const Cycle& cycle, const SimOptions& options,

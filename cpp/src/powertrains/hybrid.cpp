@@ -34,6 +34,7 @@ void Objective::validate() const {
     require_weight(nox_weight, "nox_weight");
     require_weight(soc_weight, "soc_weight");
     require_weight(not_supplied_weight, "not_supplied_weight");
+    require_weight(noise_weight, "noise_weight");
     require_fraction(soc_target, "objective.soc_target", true);
     require_fraction(soc_tolerance, "objective.soc_tolerance", false);
 }

@@ -157,7 +157,8 @@ double HybridProblem<T>::stage(int k, double soc, double control, double& soc_ne
     st.battery.soc = soc;
     const auto o = run<false, false>(detail::ConstantControl{control}, nullptr, &st, k, k + 1);
     soc_next = st.battery.soc;
-    return this->options_.objective.value(o.evaluation.fuel_kg, o.evaluation.nox_kg, o.evaluation.not_supplied_share);
+    return this->options_.objective.value(o.evaluation.fuel_kg, o.evaluation.nox_kg, o.evaluation.not_supplied_share, 0.0,
+                                          o.noise_dose_s);
 }
 
 template <class T>
@@ -165,7 +166,8 @@ double HybridProblem<T>::stage(int k, State& state, double control) const {
     if (k < 0 || k >= this->steps())
         throw InputError("stage", "k", "must lie within 0.." + std::to_string(this->steps() - 1) + " (got " + std::to_string(k) + ")");
     const auto o = run<false, false>(detail::ConstantControl{control}, nullptr, &state, k, k + 1);
-    return this->options_.objective.value(o.evaluation.fuel_kg, o.evaluation.nox_kg, o.evaluation.not_supplied_share);
+    return this->options_.objective.value(o.evaluation.fuel_kg, o.evaluation.nox_kg, o.evaluation.not_supplied_share, 0.0,
+                                          o.noise_dose_s);
 }
 
 template <class T>
@@ -242,6 +244,7 @@ template <bool Full, bool Record, class Control>
     double fuel_kg = 0, nox_kg = 0, not_supplied = 0, saturated = 0;
     double traction_short_j = 0;  // Totals::not_supplied_j: each step's shortfall up to its demand
     double fuel_j = 0, work_j = 0, batt_chem_j = 0, batt_loss_j = 0;  // audit only
+    double noise_s = 0;  // the combustion-noise dose of a topology that has one [s]
     auto scratch = this->scratch();  // the topology's constants and sums for this run
     Battery::Step bs;
     PackKernel::Point lim;  // the circuit and its limits, once per step (near a step ago's cells)
@@ -269,6 +272,7 @@ template <bool Full, bool Record, class Control>
         }
         fuel_kg += f.fuel * dt;
         nox_kg += f.nox * dt;
+        if constexpr (requires { f.noise_dose; }) noise_s += f.noise_dose * dt;
         if constexpr (Full) {
             batt_chem_j += bs.chemical_power * dt;
             batt_loss_j += (bs.ocv - bs.voltage) * bs.current * dt;
@@ -337,6 +341,7 @@ template <bool Full, bool Record, class Control>
         if (this->car_.plug_in && t.distance_km > 0)  // Eq. 4.4: net battery energy from the grid
             t.co2_wtw_g_per_km += std::max(batt_chem_j, 0.0) / 3.6e6 * 400.0 / (0.93 * t.distance_km);
     }
+    o.noise_dose_s = noise_s;
     auto& ev = o.evaluation;
     const double required = this->required_energy_;
     ev.fuel_kg = fuel_kg;
@@ -344,7 +349,7 @@ template <bool Full, bool Record, class Control>
     ev.final_soc = st.battery.soc;
     ev.not_supplied_share = required > 0 ? traction_short_j / required : 0.0;
     ev.saturated_j = saturated;
-    ev.objective = this->options_.objective.value(fuel_kg, nox_kg, ev.not_supplied_share, terminal_cost(st.battery.soc));
+    ev.objective = this->options_.objective.value(fuel_kg, nox_kg, ev.not_supplied_share, terminal_cost(st.battery.soc), noise_s);
     return o;
 }
 

@@ -9,14 +9,15 @@
 
 namespace hev {
 
-enum class Architecture { conventional, parallel, series };
+enum class Architecture { conventional, parallel, series, bas };
 
 /// A car of any architecture, as a vehicle file describes it.
-using AnyCar = std::variant<ConventionalCar, ParallelCar, SeriesCar>;
+using AnyCar = std::variant<ConventionalCar, ParallelCar, SeriesCar, BasCar>;
 
 constexpr Architecture architecture_of(const ConventionalCar&) { return Architecture::conventional; }
 constexpr Architecture architecture_of(const ParallelCar&) { return Architecture::parallel; }
 constexpr Architecture architecture_of(const SeriesCar&) { return Architecture::series; }
+constexpr Architecture architecture_of(const BasCar&) { return Architecture::bas; }
 Architecture architecture_of(const AnyCar& car);
 
 namespace io {
@@ -28,6 +29,7 @@ AnyCar load_vehicle(const std::filesystem::path& path);
 ConventionalCar load_conventional_car(const std::filesystem::path& path);
 ParallelCar load_parallel_car(const std::filesystem::path& path);
 SeriesCar load_series_car(const std::filesystem::path& path);
+BasCar load_bas_car(const std::filesystem::path& path);
 
 }  // namespace io
 }  // namespace hev

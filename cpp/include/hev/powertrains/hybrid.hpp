@@ -20,6 +20,9 @@ struct Objective {
     double nox_weight = 0.0;             ///< w_2 [1/g]
     double soc_weight = 5000.0;          ///< w_3 [g-equivalent per unit SOC]
     double not_supplied_weight = 1.0e4;  ///< w_4 [g-equivalent per unit share]
+    /// w_5 [g-equivalent per second at the reference noise]: prices the combustion-noise dose
+    /// Σ 10^(0.1·ΔCN)·dt where the engine fires (BAS mild hybrid only; 0: no noise term)
+    double noise_weight = 0.0;
     double soc_target = std::numeric_limits<double>::quiet_NaN();  ///< NaN: the vehicle's default
     double soc_tolerance = 0.0;
 
@@ -27,9 +30,12 @@ struct Objective {
     /// NaN or in [0, 1], the tolerance in [0, 1].
     void validate() const;
 
-    /// J from its parts (masses in kg); `soc_term` is w_3·ΔSOC (soc_term()), 0 for one stage.
-    double value(double fuel_kg, double nox_kg, double not_supplied_share, double soc_term = 0.0) const {
-        return fuel_weight * fuel_kg * 1e3 + nox_weight * nox_kg * 1e3 + soc_term + not_supplied_weight * not_supplied_share;
+    /// J from its parts (masses in kg); `soc_term` is w_3·ΔSOC (soc_term()), 0 for one stage;
+    /// `noise_dose_s` the combustion-noise dose [s] (0 for cars without one).
+    double value(double fuel_kg, double nox_kg, double not_supplied_share, double soc_term = 0.0,
+                 double noise_dose_s = 0.0) const {
+        return fuel_weight * fuel_kg * 1e3 + nox_weight * nox_kg * 1e3 + soc_term + not_supplied_weight * not_supplied_share +
+               noise_weight * noise_dose_s;
     }
     /// w_3·ΔSOC for a run ending at `soc`; a plug-in car ending at or above its target (the
     /// depletion floor) pays nothing.

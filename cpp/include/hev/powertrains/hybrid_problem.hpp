@@ -147,6 +147,7 @@ private:
     struct Output {
         Evaluation evaluation;
         Result result;
+        double noise_dose_s = 0;  ///< the combustion-noise dose, where the topology has one [s]
     };
     /// Full: the energy audit and totals too; Record: the time history too. With `from`, steps
     /// [k0, k1) start from that state and leave the final state in it (k1 < 0: to the end); the
