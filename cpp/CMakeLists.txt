@@ -35,6 +35,7 @@ add_library(hevcore STATIC
   src/strategies/ecms.cpp
   src/strategies/plugin.cpp
   src/strategies/strategy.cpp
+  src/strategies/bas_laws.cpp
   src/strategies/calibration.cpp
   src/strategies/recalibration.cpp
   src/workflows.cpp

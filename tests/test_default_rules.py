@@ -8,7 +8,7 @@ import pytest
 import hevcpp
 
 CYCLES = hevcpp.cycle_presets()
-HYBRIDS = [v for v in hevcpp.vehicle_presets() if v.startswith(("parallel", "series"))]
+HYBRIDS = [v for v in hevcpp.vehicle_presets() if v.startswith(("parallel", "series", "bas"))]
 SUSTAINING = [v for v in HYBRIDS if not v.endswith("-plugin")]
 PLUG_INS = [v for v in HYBRIDS if v.endswith("-plugin")]
 SOC_TOLERANCE = 0.005

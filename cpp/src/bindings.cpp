@@ -24,6 +24,7 @@
 #include "hev/errors.hpp"
 #include "hev/kernel.hpp"
 #include "hev/powertrains/conventional.hpp"
+#include "hev/powertrains/bas.hpp"
 #include "hev/powertrains/parallel.hpp"
 #include "hev/powertrains/series.hpp"
 #include "hev/powertrains/oop.hpp"
@@ -203,6 +204,8 @@ void bind_hybrid_forward(py::module_& m) {
     };
     m.def("compare_forward", [hybrid](const ParallelProblem& p, const py::object& u) { return hybrid(p, u); },
           py::arg("problem"), py::arg("controls"));
+    m.def("compare_forward", [hybrid](const BasProblem& p, const py::object& u) { return hybrid(p, u); },
+          py::arg("problem"), py::arg("controls"));
     m.def("compare_forward", [hybrid](const SeriesProblem& p, const py::object& u) { return hybrid(p, u); },
           py::arg("problem"), py::arg("controls"),
           "The forward mode (virtual driver, CVODE) and the fast kernel over the problem's cycle: for a hybrid\n"
@@ -320,6 +323,8 @@ void bind_workflows(py::module_& m) {
     using optim::GaGeneration;
     m.def("control_genes", [](const ParallelProblem& p, const History& h) { return array(control_genes(p, h)); },
           py::arg("problem"), py::arg("history"));
+    m.def("control_genes", [](const BasProblem& p, const History& h) { return array(control_genes(p, h)); },
+          py::arg("problem"), py::arg("history"));
     m.def("control_genes", [](const SeriesProblem& p, const History& h) { return array(control_genes(p, h)); },
           py::arg("problem"), py::arg("history"),
           "The controls of a run as the problem's genes (each the mean of its steps): a GA seed.");
@@ -336,6 +341,11 @@ void bind_workflows(py::module_& m) {
         return run_benchmark(p, s, std::move(seeds), seed_with_rule, std::move(resume), std::move(progress));
     };
     m.def("benchmark_optimize", [bench](const ParallelProblem& p, const optim::GaSettings& s, py::object seeds,
+                                        bool seed_with_rule, py::object resume, py::object progress) {
+        return bench(p, s, seeds, seed_with_rule, resume, progress);
+    }, py::arg("problem"), py::arg("settings"), py::arg("seeds") = py::none(), py::arg("seed_with_rule") = true,
+       py::arg("resume") = py::none(), py::arg("progress") = py::none());
+    m.def("benchmark_optimize", [bench](const BasProblem& p, const optim::GaSettings& s, py::object seeds,
                                         bool seed_with_rule, py::object resume, py::object progress) {
         return bench(p, s, seeds, seed_with_rule, resume, progress);
     }, py::arg("problem"), py::arg("settings"), py::arg("seeds") = py::none(), py::arg("seed_with_rule") = true,
@@ -363,6 +373,7 @@ void bind_workflows(py::module_& m) {
             return py::array_t<GaGeneration>(static_cast<py::ssize_t>(r.history.size()), r.history.data());
         }, "GA: structured array per generation; otherwise None.");
     def_calibrate<ParallelProblem>(m, "");
+    def_calibrate<BasProblem>(m, "");
     def_calibrate<SeriesProblem>(m, "The calibrate workflow (hev/workflows.hpp): ECMS by the SOC shot alone, the others "
                                     "by the GA or NLopt from the defaults, then steer_soc.");
 }
@@ -532,7 +543,7 @@ PYBIND11_MODULE(_core, m) {
         HEV_FIELD(engine_speed_rad_s) HEV_FIELD(engine_torque_nm) HEV_FIELD(fuel_rate_kg_s) HEV_FIELD(nox_rate_kg_s)
         HEV_FIELD(engine_temperature_k) HEV_FIELD(gearbox_temperature_k) HEV_FIELD(gearbox_efficiency)
         HEV_FIELD(gear) HEV_FIELD(engine_mode) HEV_FIELD(machine_power_w) HEV_FIELD(machine_electric_power_w)
-        HEV_FIELD(battery_power_w) HEV_FIELD(soc) HEV_FIELD(battery_temperature_k)
+        HEV_FIELD(battery_power_w) HEV_FIELD(soc) HEV_FIELD(battery_temperature_k) HEV_FIELD(combustion_noise_delta_db)
 #undef HEV_FIELD
         ;
 
@@ -584,11 +595,12 @@ PYBIND11_MODULE(_core, m) {
     py::enum_<Architecture>(m, "Architecture")
         .value("conventional", Architecture::conventional)
         .value("parallel", Architecture::parallel)
-        .value("series", Architecture::series);
+        .value("series", Architecture::series)
+        .value("bas", Architecture::bas);
     m.def("architecture_of", [](const std::filesystem::path& path) { return architecture_of(path); },
           py::arg("vehicle_file"));
     m.def("load_vehicle", &io::load_vehicle, py::arg("path"),
-          "The car a vehicle file describes (ConventionalCar, ParallelCar or SeriesCar), parsed once.");
+          "The car a vehicle file describes (ConventionalCar, ParallelCar, SeriesCar or BasCar), parsed once.");
 
     py::class_<Run>(m, "Run", "A vehicle over a cycle with its default strategy.")
         .def_readonly("vehicle", &Run::vehicle)
@@ -610,6 +622,7 @@ PYBIND11_MODULE(_core, m) {
     simulate_car(std::type_identity<ConventionalCar>{});
     simulate_car(std::type_identity<ParallelCar>{});
     simulate_car(std::type_identity<SeriesCar>{});
+    simulate_car(std::type_identity<BasCar>{});
     m.def("simulate_default",
           [](const std::filesystem::path& vehicle, const Cycle& cycle, const SimOptions& options, bool with_history) {
               bindings::serial_if_forked();
@@ -625,6 +638,8 @@ PYBIND11_MODULE(_core, m) {
         .def_readwrite("nox_weight", &Objective::nox_weight)
         .def_readwrite("soc_weight", &Objective::soc_weight)
         .def_readwrite("not_supplied_weight", &Objective::not_supplied_weight)
+        .def_readwrite("noise_weight", &Objective::noise_weight,
+                       "w_5 per second at the reference noise: prices the BAS's noise dose sum(10^(0.1*dCN))*dt")
         .def_readwrite("soc_target", &Objective::soc_target)
         .def_readwrite("soc_tolerance", &Objective::soc_tolerance);
 
@@ -689,6 +704,44 @@ PYBIND11_MODULE(_core, m) {
             p.simulate_rule(rule, h);
             return array(control_genes(p, h));
         }, py::arg("rule") = ParallelRule{}, "The default strategy's controls as genes (a GA seed).");
+
+    py::class_<BasRule>(m, "BasRule", "The BAS's default rule (docs/models.md); soc_offset NaN: found per cycle.")
+        .def(py::init<>())
+        .def_readwrite("soc_gain_w", &BasRule::soc_gain_w)
+        .def_readwrite("max_shift_w", &BasRule::max_shift_w)
+        .def_readwrite("regen_credit", &BasRule::regen_credit)
+        .def_readwrite("soc_offset", &BasRule::soc_offset);
+
+    py::class_<BasCar>(m, "BasCar", "BAS mild hybrid: engine with a belt starter-generator, clutch, gearbox, battery.")
+        .def_static("load", &io::load_bas_car, py::arg("path"))
+        .def_property_readonly("name", [](const BasCar& c) { return c.drivetrain.name; })
+        .def_property_readonly("engine", [](const BasCar& c) { return c.drivetrain.engine; })
+        .def_readonly("belt_ratio", &BasCar::belt_ratio)
+        .def_readonly("belt_efficiency", &BasCar::belt_efficiency)
+        .def_readonly("soc_start", &BasCar::soc_start)
+        .def_readonly("plug_in", &BasCar::plug_in)
+        .def_property_readonly("battery_energy_j", [](const BasCar& c) { return c.battery.nominal_energy_j(); })
+        .def_property_readonly("machine_rated_power_w", [](const BasCar& c) { return c.machine.rated_power(); })
+        .def("release_braking_torque", [](const BasCar& c, int gear, double engine_speed) {
+            if (gear < 1 || gear > static_cast<int>(c.release_braking_torque.size()))
+                throw InputError("release_braking_torque", "gear", "must be a gear of the gearbox, from 1");
+            return c.release_braking_torque[static_cast<std::size_t>(gear - 1)](engine_speed);
+        }, py::arg("gear"), py::arg("engine_speed"), "The driveability limit [N*m at the crank] on accelerator release.")
+        .def("brake_share", [](const BasCar& c, double pedal, double speed) { return c.brake_share(pedal, speed); },
+             py::arg("pedal"), py::arg("speed"), "The machine's share of the braking power at a pedal position and speed [m/s].");
+
+    bind_problem<BasProblem>(m, "BasProblem",
+                             "Per-cycle demand of a BAS mild hybrid and its kernel: control vectors of the belt "
+                             "machine's P_EM [W].")
+        .def(py::init<BasCar, Cycle, HybridOptions>(), py::arg("car"), py::arg("cycle"),
+             py::arg("options") = HybridOptions{})
+        .def("evaluate_rule", &BasProblem::evaluate_rule, py::arg("rule") = BasRule{},
+             py::call_guard<py::gil_scoped_release>())
+        .def("rule_genes", [](const BasProblem& p, const BasRule& rule) {
+            History h;
+            p.simulate_rule(rule, h);
+            return array(control_genes(p, h));
+        }, py::arg("rule") = BasRule{}, "The default strategy's controls as genes (a GA seed).");
 
     py::enum_<OopTarget>(m, "OopTarget").value("fuel", OopTarget::fuel).value("nox", OopTarget::nox);
     py::enum_<OopVariant>(m, "OopVariant", "The five OOP map variants of thesis Tab. 4.2.")
@@ -883,6 +936,10 @@ PYBIND11_MODULE(_core, m) {
                              py::object progress) { return run_ga(p, s, seeds, resume, progress); },
           py::arg("problem"), py::arg("settings"), py::arg("seeds") = py::none(), py::arg("resume") = py::none(),
           py::arg("progress") = py::none());
+    m.def("run_ga", [run_ga](const BasProblem& p, const GaSettings& s, py::object seeds, py::object resume,
+                             py::object progress) { return run_ga(p, s, seeds, resume, progress); },
+          py::arg("problem"), py::arg("settings"), py::arg("seeds") = py::none(), py::arg("resume") = py::none(),
+          py::arg("progress") = py::none());
     m.def("run_ga", [run_ga](const SeriesProblem& p, const GaSettings& s, py::object seeds, py::object resume,
                              py::object progress) { return run_ga(p, s, seeds, resume, progress); },
           py::arg("problem"), py::arg("settings"), py::arg("seeds") = py::none(), py::arg("resume") = py::none(),
@@ -913,6 +970,8 @@ PYBIND11_MODULE(_core, m) {
         return solve_dp(problem, s);
     };
     m.def("solve_dp", [dp](const ParallelProblem& p, const DpSettings& s) { return dp(p, s); }, py::arg("problem"),
+          py::arg("settings") = DpSettings{});
+    m.def("solve_dp", [dp](const BasProblem& p, const DpSettings& s) { return dp(p, s); }, py::arg("problem"),
           py::arg("settings") = DpSettings{});
     m.def("solve_dp", [dp](const SeriesProblem& p, const DpSettings& s) { return dp(p, s); }, py::arg("problem"),
           py::arg("settings") = DpSettings{},
@@ -945,6 +1004,8 @@ PYBIND11_MODULE(_core, m) {
         return solve_dp_cold(problem, s);
     };
     m.def("solve_dp_cold", [dp_cold](const ParallelProblem& p, const DpColdSettings& s) { return dp_cold(p, s); },
+          py::arg("problem"), py::arg("settings") = DpColdSettings{});
+    m.def("solve_dp_cold", [dp_cold](const BasProblem& p, const DpColdSettings& s) { return dp_cold(p, s); },
           py::arg("problem"), py::arg("settings") = DpColdSettings{});
     m.def("solve_dp_cold", [dp_cold](const SeriesProblem& p, const DpColdSettings& s) { return dp_cold(p, s); },
           py::arg("problem"), py::arg("settings") = DpColdSettings{},
@@ -985,6 +1046,9 @@ PYBIND11_MODULE(_core, m) {
         return nlopt_minimize(fitness, problem.lower_bounds(), problem.upper_bounds(), x0, settings, &stop);
     };
     m.def("run_nlopt", [run_nlopt](const ParallelProblem& p, const NloptSettings& s, const py::object& x0) {
+        return run_nlopt(p, s, x0);
+    }, py::arg("problem"), py::arg("settings"), py::arg("start"));
+    m.def("run_nlopt", [run_nlopt](const BasProblem& p, const NloptSettings& s, const py::object& x0) {
         return run_nlopt(p, s, x0);
     }, py::arg("problem"), py::arg("settings"), py::arg("start"));
     m.def("run_nlopt", [run_nlopt](const SeriesProblem& p, const NloptSettings& s, const py::object& x0) {

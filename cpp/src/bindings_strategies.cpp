@@ -87,6 +87,7 @@ void bind_strategies(py::module_& m) {
         .def_static("defaults", &StrategyParams::defaults<P2Topology>, py::arg("kind"), py::arg("problem"))
         .def_static("defaults", &StrategyParams::defaults<SeriesTopology>,
                     py::arg("kind"), py::arg("problem"))
+        .def_static("defaults", &StrategyParams::defaults<BasTopology>, py::arg("kind"), py::arg("problem"))
         .def_static("load", &StrategyParams::load, py::arg("path"))
         .def("save", &StrategyParams::save, py::arg("path"))
         .def_readwrite("kind", &StrategyParams::kind)
@@ -114,12 +115,15 @@ void bind_strategies(py::module_& m) {
 
     bind_problem_functions<P2Topology>(m);
     bind_problem_functions<SeriesTopology>(m);
+    bind_problem_functions<BasTopology>(m);
 
     py::class_<Calibration>(m, "Calibration",
                             "A strategy's free parameters as an optimizer's vector (hev/strategies/calibration.hpp).")
         .def(py::init(&make_calibration<ParallelProblem>), py::arg("problem"), py::arg("base"),
              py::arg("free") = py::none(), py::arg("soc_window") = 0.005, py::keep_alive<1, 2>(),
              "`free`: (name, lower, upper) tuples; None: the strategy's defaults.")
+        .def(py::init(&make_calibration<BasProblem>), py::arg("problem"), py::arg("base"),
+             py::arg("free") = py::none(), py::arg("soc_window") = 0.005, py::keep_alive<1, 2>())
         .def(py::init(&make_calibration<SeriesProblem>), py::arg("problem"), py::arg("base"),
              py::arg("free") = py::none(), py::arg("soc_window") = 0.005, py::keep_alive<1, 2>(),
              "A series hybrid's calibration.")

@@ -17,7 +17,9 @@ AnyHybridProblem load_hybrid_problem(const std::filesystem::path& vehicle, const
         return AnyHybridProblem(std::in_place_type<ParallelProblem>, std::move(*parallel), cycle, options);
     if (auto* series = std::get_if<SeriesCar>(&car))
         return AnyHybridProblem(std::in_place_type<SeriesProblem>, std::move(*series), cycle, options);
-    throw InputError(vehicle.string(), "architecture", what + " needs a hybrid (parallel or series)");
+    if (auto* bas = std::get_if<BasCar>(&car))
+        return AnyHybridProblem(std::in_place_type<BasProblem>, std::move(*bas), cycle, options);
+    throw InputError(vehicle.string(), "architecture", what + " needs a hybrid (parallel, series or bas)");
 }
 
 template <class Topology>
@@ -161,6 +163,7 @@ CalibrationResult calibrate(const HybridProblem<Topology>& problem, StrategyKind
                                          const WorkflowHooks&);
 HEV_WORKFLOWS_FOR(P2Topology)
 HEV_WORKFLOWS_FOR(SeriesTopology)
+HEV_WORKFLOWS_FOR(BasTopology)
 #undef HEV_WORKFLOWS_FOR
 
 }  // namespace hev

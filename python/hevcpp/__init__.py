@@ -12,7 +12,7 @@ from __future__ import annotations
 
 # Names re-exported from the compiled core.
 _CORE_NAMES = (
-    "Architecture", "ConventionalCar", "ConventionalProblem", "Cycle", "EnergyAudit", "Engine", "Evaluation",
+    "Architecture", "BasCar", "BasProblem", "BasRule", "ConventionalCar", "ConventionalProblem", "Cycle", "EnergyAudit", "Engine", "Evaluation",
     "GaResult", "GaSettings", "GoldenResult", "History", "HybridOptions", "InputError", "Objective", "ParallelCar",
     "ParallelProblem", "ParallelRule", "OopCube", "OopOptions", "OopTarget", "OopVariant", "Result", "SeriesCar",
     "SeriesProblem", "SeriesRule", "SimOptions", "Calibration", "RecalibrationResult", "RecalibrationSettings",

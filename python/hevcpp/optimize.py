@@ -103,7 +103,7 @@ def time_independence(vehicle, cycle,  holds=(1, 2, 4, 8, 16), *, seconds_each: 
     gene holding the control over ``hold`` traction steps, each run given the same wall time."""
     from .simulation import hybrid_problem, load_cycle, load_vehicle
 
-    car = vehicle if isinstance(vehicle, (_core.ParallelCar, _core.SeriesCar)) else load_vehicle(vehicle)
+    car = vehicle if isinstance(vehicle, (_core.ParallelCar, _core.SeriesCar, _core.BasCar)) else load_vehicle(vehicle)
     cyc = load_cycle(cycle)
     rows = []
     for hold in holds:

@@ -11,7 +11,8 @@ from . import _core
 
 def load_vehicle(name_or_path: str | PathLike):
     """A vehicle preset (see :func:`hevcpp.vehicle_presets`) or a vehicle JSON file, as the
-    object of its architecture (:class:`ConventionalCar`, :class:`ParallelCar` or :class:`SeriesCar`)."""
+    object of its architecture (:class:`ConventionalCar`, :class:`ParallelCar`, :class:`SeriesCar` or
+    :class:`BasCar`)."""
     return _core.load_vehicle(_core.vehicle_path(str(name_or_path)))
 
 
@@ -63,12 +64,12 @@ class Run:
                 f"CO2 {t.co2_wtw_g_per_km:.1f} g/km)")
 
 
-_CARS = (_core.ConventionalCar, _core.ParallelCar, _core.SeriesCar)
+_CARS = (_core.ConventionalCar, _core.ParallelCar, _core.SeriesCar, _core.BasCar)
 
 
 def simulate(vehicle, cycle, *, hot_start: bool = False, ambient_k: float = 298.15, history: bool = True) -> Run:
-    """Simulates ``vehicle`` (preset, path, or a loaded :class:`ConventionalCar`, :class:`ParallelCar`
-    or :class:`SeriesCar`) over ``cycle`` (preset, path, array or :class:`Cycle`) with its default
+    """Simulates ``vehicle`` (preset, path, or a loaded :class:`ConventionalCar`, :class:`ParallelCar`,
+    :class:`SeriesCar` or :class:`BasCar`) over ``cycle`` (preset, path, array or :class:`Cycle`) with its default
     strategy: a conventional car's driving rules, or a hybrid's rule-based strategy. A preset or
     path is loaded once; ``Run.car`` is the car that ran."""
     car = vehicle if isinstance(vehicle, _CARS) else load_vehicle(vehicle)
@@ -92,21 +93,25 @@ def _hybrid_options(hot_start, hold_steps, objective, soc_start, quasi_static=Fa
 
 
 # The one place in Python that maps a car to its problem class.
-_HYBRID_PROBLEMS = {_core.ParallelCar: _core.ParallelProblem, _core.SeriesCar: _core.SeriesProblem}
+_HYBRID_PROBLEMS = {_core.ParallelCar: _core.ParallelProblem, _core.SeriesCar: _core.SeriesProblem,
+                    _core.BasCar: _core.BasProblem}
+_ARCHITECTURES = {_core.ParallelProblem: _core.Architecture.parallel, _core.SeriesProblem: _core.Architecture.series,
+                  _core.BasProblem: _core.Architecture.bas}
 
 
 def hybrid_problem(vehicle, cycle, *, hot_start: bool = False, hold_steps: int = 1,
                    objective: _core.Objective | None = None, soc_start: float | None = None,
                    quasi_static: bool = False, ambient_k: float = 298.15, oop: _core.OopCube | None = None):
     """The optimization problem of any hybrid (a preset, a path or a loaded car), by its
-    architecture: a :class:`ParallelProblem` (controls P_EM [W] per gene) or a
-    :class:`SeriesProblem` (engine speeds ω_ICE [rad/s] per gene; ``oop`` reuses an OOP cube).
+    architecture: a :class:`ParallelProblem` (controls P_EM [W] per gene), a
+    :class:`SeriesProblem` (engine speeds ω_ICE [rad/s] per gene; ``oop`` reuses an OOP cube) or a
+    :class:`BasProblem` (the belt machine's P_EM [W] per gene).
     ``quasi_static`` holds the thermal and RC states (SOC the only state): the model
     :func:`hevcpp.solve_dp` solves, so that DP and the benchmark optimizer are comparable."""
     car = vehicle if isinstance(vehicle, _CARS) else load_vehicle(vehicle)
     problem_class = _HYBRID_PROBLEMS.get(type(car))
     if problem_class is None:
-        raise _core.InputError(f"{vehicle}: architecture: a hybrid (parallel or series) is needed here")
+        raise _core.InputError(f"{vehicle}: architecture: a hybrid (parallel, series or bas) is needed here")
     if oop is not None and problem_class is not _core.SeriesProblem:
         raise _core.InputError(f"{vehicle}: oop: an OOP cube is for series hybrids only")
     options = _hybrid_options(hot_start, hold_steps, objective, soc_start, quasi_static, ambient_k)
@@ -178,7 +183,7 @@ class ForwardRun:
         }
 
 
-_PROBLEMS = (_core.ConventionalProblem, _core.ParallelProblem, _core.SeriesProblem)
+_PROBLEMS = (_core.ConventionalProblem, _core.ParallelProblem, _core.SeriesProblem, _core.BasProblem)
 
 
 def _forward_problem(vehicle, cycle, hot_start: bool, ambient_k: float):
@@ -228,6 +233,6 @@ def simulate_forward(vehicle, cycle=None, *, hot_start: bool = False, ambient_k:
     else:
         c = _core.compare_forward(problem, _forward_controls(problem, controls, strategy))
         detail, genes = c.detail, c.controls
-        arch = _core.Architecture.parallel if isinstance(problem, _core.ParallelProblem) else _core.Architecture.series
+        arch = _ARCHITECTURES[type(problem)]
         name = problem.car.name
     return ForwardRun(name, arch, problem.cycle, c.forward, detail, genes, c.kernel)

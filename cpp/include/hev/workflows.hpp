@@ -16,6 +16,7 @@
 #include "hev/optim/benchmark.hpp"
 #include "hev/optim/ga.hpp"
 #include "hev/optim/nlopt.hpp"
+#include "hev/powertrains/bas.hpp"
 #include "hev/powertrains/parallel.hpp"
 #include "hev/powertrains/series.hpp"
 #include "hev/simulation.hpp"
@@ -26,10 +27,10 @@ namespace hev {
 
 /// A hybrid problem of either architecture: the one place that maps a vehicle file to the
 /// problem class of its architecture; callers std::visit it.
-using AnyHybridProblem = std::variant<ParallelProblem, SeriesProblem>;
+using AnyHybridProblem = std::variant<ParallelProblem, SeriesProblem, BasProblem>;
 
 /// The hybrid problem of the vehicle file over `cycle`. A conventional car throws
-/// InputError(vehicle, "architecture", "<what> needs a hybrid (parallel or series)").
+/// InputError(vehicle, "architecture", "<what> needs a hybrid (parallel, series or bas)").
 AnyHybridProblem load_hybrid_problem(const std::filesystem::path& vehicle, const Cycle& cycle,
                                      const HybridOptions& options, const std::string& what);
 

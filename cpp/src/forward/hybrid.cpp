@@ -642,6 +642,171 @@ Point SeriesModel::evaluate(const Step& s, double t, const Vector& y) const {
 }
 
 // ---------------------------------------------------------------------------------------------
+// BAS mild hybrid: the conventional car's engine and driveline with the belt machine on the crank.
+// ---------------------------------------------------------------------------------------------
+
+class BasModel {
+public:
+    struct Step : StepBase {
+        EngineMode mode = EngineMode::off;
+        int gear = -1;              ///< from 0; −1 at standstill
+        bool cutoff = false;        ///< overrun fuel cut-off allowed (the kernel's choice for the step)
+        double k_ratio = 0;         ///< ω_in/v [1/m]
+        double t_machine = 0;       ///< the machine's torque over the step, the kernel's [N·m]
+        double t_belt = 0;          ///< what it gives the crank through the belt [N·m]
+        double p_fixed = 0;         ///< rises of rotational energy at t_k (a restart's spin-up included) [W]
+    };
+    using Shafts = detail::ForwardShafts;  ///< J = I_in + I_crank while the clutch is closed
+    using Motion = detail::ForwardMotion;
+    struct TorqueRange {
+        double lo = 0, hi = 0;  ///< engine brake torque at APP = 0 and APP = 1 [N·m]
+    };
+
+    BasModel(const BasProblem& p, std::span<const double> controls, const ForwardOptions& o)
+        : p_(p), car_(p.car()), d_(p.car().drivetrain), m_(p.car().machine),
+          c_(d_.body, d_.engine, p.car().battery, d_.auxiliary_power, p.options().sim, o),
+          i_crank_(d_.engine.inertia + car_.belt_ratio * car_.belt_ratio * m_.inertia),
+          line_(d_.gearbox, d_.final_drive_efficiency, c_.m_eq(), d_.gearbox.input_inertia) {
+        detail::check_controls(controls, p.dimension());
+        // The machine's power of each step as the kernel applies it for these controls (its
+        // control, its braking share, a restart), held as a constant torque over the step.
+        History h;
+        p.simulate(controls, h);
+        p_em_ = h.machine_power_w;
+    }
+
+    const Common& common() const { return c_; }
+    Vector initial_state() const {
+        const auto& so = p_.options().sim;
+        return c_.initial_state(p_.cycle().speed.front(), p_.soc_start(), so.hot_start ? d_.gearbox.theta_2 : so.ambient_k,
+                                so.hot_start);
+    }
+    double final_gearbox_temperature(const Vector& y) const { return y[kGearboxTemp]; }
+    int gear(const Step& s) const { return s.gear + 1; }
+    int mode(const Step& s) const { return static_cast<int>(s.mode); }
+
+    Step setup(int k, const Vector& y, const Step* previous) const {
+        const auto i = static_cast<std::size_t>(k);
+        const auto& d = p_.demand()[i];
+        const Cycle& cy = p_.cycle();
+        Step s;
+        s.k = k;
+        s.t0 = k * cy.dt;
+        s.v0 = cy.speed[i];
+        s.accel = cy.step_acceleration(k);
+        s.grade = cy.step_grade(k);
+        s.mode = d.mode;
+        s.standstill = d.mode == EngineMode::off;
+        s.on = !s.standstill;
+        s.cutoff = d.cutoff;
+        c_.limits(s, y);
+        if (s.standstill) return s;
+        s.gear = d.gear - 1;
+        s.k_ratio = d_.overall_ratio(s.gear) / d_.wheel.dynamic_radius;
+        s.t_machine = p_em_[i] * d.inv_w_m;
+        s.t_belt = car_.belt_ratio * (p_em_[i] >= 0 ? s.t_machine * car_.belt_efficiency : s.t_machine / car_.belt_efficiency);
+        const double v = y[kSpeed];
+        s.p_fixed = std::max(0.0, energy(s, v) - (previous ? energy(*previous, v) : energy(s, v))) / cy.dt;
+        return s;
+    }
+
+    Point evaluate(const Step& s, double t, const Vector& y) const {
+        Point p;
+        c_.drive(s, t, y, [&] { return feed_forward(s, t, y); }, p);
+        powertrain(s, y, p);
+        c_.rates(s, y, p);
+        p.rate[kGearboxTemp] = d_.gearbox.temperature_rate(y[kGearboxTemp], y[kEngineTemp], p.gb_loss,
+                                                           std::max(y[kSpeed], 0.0), c_.ambient());
+        return p;
+    }
+
+private:
+    static bool engaged(EngineMode m) { return m == EngineMode::drive || m == EngineMode::slip; }
+
+    /// ω_in = k·v; ω_ICE = ω_in (drive), max(ω_in, ω_engage) (slip), ω_idle with the clutch open.
+    Shafts shafts(const Step& s, double v) const {
+        const auto& e = d_.engine;
+        Shafts sh;
+        sh.k = s.k_ratio;
+        sh.w_in = sh.k * std::max(v, 0.0);
+        if (s.mode == EngineMode::idle) sh.w_e = e.idle_speed;
+        if (engaged(s.mode)) {
+            const bool follows = s.mode == EngineMode::drive || sh.w_in >= d_.clutch_engage_speed;
+            sh.w_e = follows ? sh.w_in : d_.clutch_engage_speed;
+            sh.j_engine = follows ? i_crank_ : 0.0;
+        }
+        sh.j_total = sh.j_engine + d_.gearbox.input_inertia;
+        sh.w_map = std::clamp(sh.w_e, e.min_speed(), e.max_speed());
+        return sh;
+    }
+    double energy(const Step& s, double v) const {
+        if (s.standstill) return 0.0;
+        const Shafts sh = shafts(s, v);
+        return 0.5 * (i_crank_ * sh.w_e * sh.w_e + d_.gearbox.input_inertia * sh.w_in * sh.w_in);
+    }
+    /// Brake torque at APP = 0 (the motoring torque in cut-off, else zero) and APP = 1 (full load).
+    TorqueRange torque_range(const Step& s, const Shafts& sh, double theta_e) const {
+        const auto& e = d_.engine;
+        return {s.cutoff ? e.motoring_torque(sh.w_map) - e.cold_friction(sh.w_map, theta_e) : 0.0, e.max_torque(sh.w_map)};
+    }
+    /// u_ff as the conventional car's, with the machine's torque at the crank.
+    double feed_forward(const Step& s, double t, const Vector& y) const {
+        const double need = c_.need(s, t);
+        if (!engaged(s.mode)) return std::min(need, 0.0) / c_.brake_max();
+        const double theta_gb = y[kGearboxTemp];
+        const Shafts sh = shafts(s, c_.target(s, t));
+        const TorqueRange r = torque_range(s, sh, y[kEngineTemp]);
+        const double t_fixed = s.p_fixed / sh.w_map - s.t_belt + sh.j_total * sh.k * s.accel;
+        const double t_engine = line_.mesh_torque_for(s.gear, sh, need, s.accel, theta_gb) + t_fixed;
+        if (t_engine >= r.lo) return (t_engine - r.lo) / (r.hi - r.lo);
+        const double f_lo = line_.wheel_force(s.gear, sh, r.lo - t_fixed, s.accel, theta_gb);
+        return -std::max(f_lo - need, 0.0) / c_.brake_max();
+    }
+    void powertrain(const Step& s, const Vector& y, Point& p) const {
+        const auto& e = d_.engine;
+        const double v = y[kSpeed], theta_e = y[kEngineTemp];
+        const double f_road = c_.road_force(v, s.grade);
+        p.brake_force = p.pedals.brake * c_.brake_max() * c_.friction_share(v);
+        p.p_batt = c_.aux();
+        if (s.standstill) {
+            p.accel = -(f_road + p.brake_force) / c_.m_eq();
+            c_.hold(v, c_.m_eq(), p);
+            return;
+        }
+        const Shafts sh = shafts(s, v);
+        p.w_e = sh.w_e;
+        if (engaged(s.mode)) {
+            const TorqueRange r = torque_range(s, sh, theta_e);
+            p.torque = r.lo + p.pedals.accelerator * (r.hi - r.lo);
+            const Motion mo = line_.engaged(s.gear, sh, p.torque + s.t_belt - s.p_fixed / sh.w_map, f_road + p.brake_force,
+                                            y[kGearboxTemp]);
+            p.accel = mo.accel;
+            p.gb_loss = mo.loss;
+            c_.hold(v, mo.mass, p);
+        } else {  // clutch open: the engine idles, the car rolls on its brakes
+            p.torque = std::max(0.0, s.p_fixed / sh.w_map - s.t_belt);
+            p.accel = -(f_road + p.brake_force) / c_.m_eq();
+            c_.hold(v, c_.m_eq(), p);
+        }
+        p.fuel = e.fuel_rate(sh.w_map, p.torque, theta_e);
+        p.nox = e.nox_rate(sh.w_map, p.torque, theta_e);
+        const double w_m = std::min(car_.belt_ratio * sh.w_map, m_.max_speed());
+        p.p_machine = s.t_machine * w_m;
+        p.p_machine_el = m_.electric_power(w_m, s.t_machine);  // Eq. 3.1/3.2
+        p.p_batt += p.p_machine_el;
+    }
+
+    const BasProblem& p_;
+    const BasCar& car_;
+    const ConventionalCar& d_;
+    const Machine& m_;
+    Common c_;
+    double i_crank_;  ///< I_ICE + r_belt²·I_EM
+    detail::ForwardDriveline line_;
+    std::vector<double> p_em_;
+};
+
+// ---------------------------------------------------------------------------------------------
 // The cycle loop and the result.
 // ---------------------------------------------------------------------------------------------
 
@@ -758,6 +923,13 @@ ForwardResult simulate_forward(const SeriesProblem& problem, std::span<const dou
     return drive(model, problem, problem.car().engine, problem.car().plug_in, options, detail);
 }
 
+ForwardResult simulate_forward(const BasProblem& problem, std::span<const double> controls, const ForwardOptions& options,
+                               HybridForwardDetail* detail) {
+    validate(options);
+    const BasModel model(problem, controls, options);
+    return drive(model, problem, problem.car().drivetrain.engine, problem.car().plug_in, options, detail);
+}
+
 ForwardComparison compare_forward(const ConventionalProblem& problem, const ForwardOptions& options) {
     ForwardComparison c;
     c.forward = simulate_forward(problem, options);
@@ -779,6 +951,8 @@ ForwardComparison compare_forward(const HybridProblem<Topology>& problem, std::s
 template ForwardComparison compare_forward(const HybridProblem<P2Topology>&, std::span<const double>,
                                            const ForwardOptions&);
 template ForwardComparison compare_forward(const HybridProblem<SeriesTopology>&, std::span<const double>,
+                                           const ForwardOptions&);
+template ForwardComparison compare_forward(const HybridProblem<BasTopology>&, std::span<const double>,
                                            const ForwardOptions&);
 
 }  // namespace hev

@@ -139,7 +139,7 @@ ForwardReport run_forward(const Options& o, const hev::Cycle& cycle) {
     report.vehicle = std::visit([](const auto& c) { return hev::name_of(c); }, car);
     if (auto* conventional = std::get_if<hev::ConventionalCar>(&car)) {
         if (wants_strategy(o))
-            throw hev::InputError(path.string(), "architecture", "--strategy needs a hybrid (parallel or series)");
+            throw hev::InputError(path.string(), "architecture", "--strategy needs a hybrid (parallel, series or bas)");
         hev::SimOptions sim;
         sim.hot_start = o.hot_start;
         report.run = hev::compare_forward(hev::ConventionalProblem(std::move(*conventional), cycle, sim));
@@ -149,6 +149,8 @@ ForwardReport run_forward(const Options& o, const hev::Cycle& cycle) {
     const auto forward = [&](const auto& problem) { return hev::compare_forward(problem, forward_controls(o, problem)); };
     if (auto* parallel = std::get_if<hev::ParallelCar>(&car))
         report.run = forward(hev::ParallelProblem(std::move(*parallel), cycle, hybrid_options(o)));
+    else if (auto* bas = std::get_if<hev::BasCar>(&car))
+        report.run = forward(hev::BasProblem(std::move(*bas), cycle, hybrid_options(o)));
     else
         report.run = forward(hev::SeriesProblem(std::get<hev::SeriesCar>(std::move(car)), cycle, hybrid_options(o)));
     return report;

@@ -52,6 +52,20 @@ void candidates(const ParallelProblem& p, int k, int control_points, std::vector
 }
 int least_control_points(const ParallelProblem&) { return 2; }
 
+/// The BAS's candidates: P_EM over the traction step's bounds, as the parallel hybrid's.
+void candidates(const BasProblem& p, int k, int control_points, std::vector<double>& u) {
+    u.clear();
+    const auto& st = p.demand()[static_cast<std::size_t>(k)];
+    if (p.genome().gene(k) < 0) {
+        u.push_back(st.lo);  // the step's fixed rule ignores it
+        return;
+    }
+    const double hi = std::max(st.hi, st.lo);
+    const int c = hi > st.lo ? control_points : 1;
+    for (int j = 0; j < c; ++j) u.push_back(c == 1 ? st.lo : st.lo + (hi - st.lo) * j / (c - 1));
+}
+int least_control_points(const BasProblem&) { return 2; }
+
 /// The series hybrid's candidates (every step): engine off, then control_points − 1 speeds
 /// evenly over [idle, ω_max].
 void candidates(const SeriesProblem& p, int /*k*/, int control_points, std::vector<double>& u) {
@@ -144,6 +158,7 @@ DpResult solve_dp(const HybridProblem<Topology>& p, const DpSettings& s) {
 
 template DpResult solve_dp(const HybridProblem<P2Topology>&, const DpSettings&);
 template DpResult solve_dp(const HybridProblem<SeriesTopology>&, const DpSettings&);
+template DpResult solve_dp(const HybridProblem<BasTopology>&, const DpSettings&);
 
 // ---- The cold DP: SOC × θ_ICE × the engine's discrete state, in the full model ----
 
@@ -185,6 +200,19 @@ SeriesModes modes_for(const SeriesProblem& p, const std::vector<double>& u) {
     }
     return m;
 }
+
+/// The BAS's: none beyond the demand's (the engine turns whenever the car moves), one mode.
+struct BasModes {
+    const BasProblem* p;
+    int count() const { return 1; }
+    void place(int k, int /*mode*/, BasProblem::State& st) const {
+        const auto* before = k > 0 ? &p->demand()[static_cast<std::size_t>(k - 1)] : nullptr;
+        st.engine_on = before && before->mode != EngineMode::off;
+        st.engine_energy = before ? before->e_end : 0.0;
+    }
+    int after(const BasProblem::State& /*st*/, std::size_t /*candidate*/) const { return 0; }
+};
+BasModes modes_for(const BasProblem& p, const std::vector<double>& /*u*/) { return {&p}; }
 
 /// The slow states the grid leaves out, at each step's start: taken from a reference path.
 struct SlowStates {
@@ -355,5 +383,6 @@ DpColdResult solve_dp_cold(const HybridProblem<Topology>& p, const DpColdSetting
 
 template DpColdResult solve_dp_cold(const HybridProblem<P2Topology>&, const DpColdSettings&);
 template DpColdResult solve_dp_cold(const HybridProblem<SeriesTopology>&, const DpColdSettings&);
+template DpColdResult solve_dp_cold(const HybridProblem<BasTopology>&, const DpColdSettings&);
 
 }  // namespace hev::optim

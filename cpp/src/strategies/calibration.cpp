@@ -17,6 +17,7 @@ bool is_tlm(StrategyKind k) { return k == StrategyKind::tlm_tot || k == Strategy
 std::string soc_parameter(StrategyKind kind, Architecture architecture) {
     if (kind == StrategyKind::ecms || kind == StrategyKind::aecms) return "s";
     if (kind == StrategyKind::tlm_rec && architecture == Architecture::series) return "soc_low";
+    if (kind == StrategyKind::tlst && architecture == Architecture::bas) return "c2";  // the BAS has no electric-only threshold
     return "c1";  // TLM: weight of the engine's losses; TLST: the electric-only threshold
 }
 
@@ -74,6 +75,9 @@ std::vector<Calibration::Parameter> Calibration::default_parameters(StrategyKind
     } else if (kind == StrategyKind::tlst && series) {
         // c3 (the pull towards the best point, Eq. 3.30a/b) matters for either target.
         f = {{"c1", 0.0, 40000.0}, {"c2", 0.0, 2.0e6}, {"c3", 0.0, 1.0}};
+    } else if (kind == StrategyKind::tlst && architecture_of(problem.car()) == Architecture::bas) {
+        f = {{"c2", 0.0, 1.0e6}};  // c1 (electric-only) does not apply
+        if (nox) f.push_back({"c3", 0.0, 1.0});
     } else if (kind == StrategyKind::tlst) {
         f = {{"c1", 0.0, 30000.0}, {"c2", 0.0, 1.0e6}};
         if (nox) f.push_back({"c3", 0.0, 1.0});
@@ -232,6 +236,7 @@ ShootResult steer_soc(const HybridProblem<Topology>& problem, StrategyParams par
                                    double);
 HEV_CALIBRATION_FOR(P2Topology)
 HEV_CALIBRATION_FOR(SeriesTopology)
+HEV_CALIBRATION_FOR(BasTopology)
 #undef HEV_CALIBRATION_FOR
 
 }  // namespace hev

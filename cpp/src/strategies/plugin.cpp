@@ -13,6 +13,8 @@ double electric(const SeriesProblem& problem, const SeriesNow& now) {
     const double short_w = now.p_bus - now.battery.discharge;
     return short_w > 0 ? problem.line_speed(short_w) : 0.0;
 }
+/// Electric driving is no BAS mode (the machine turns with the engine): the most assist the step allows.
+double electric(const BasProblem& problem, const BasNow& now) { return problem.demand()[static_cast<std::size_t>(now.k)].hi; }
 }  // namespace
 
 template <class Law>
@@ -31,5 +33,6 @@ double BasicChargeDepleting<Law>::control(const Problem& problem, const Now& now
 
 template class BasicChargeDepleting<ParallelLaw>;
 template class BasicChargeDepleting<SeriesLaw>;
+template class BasicChargeDepleting<BasLaw>;
 
 }  // namespace hev

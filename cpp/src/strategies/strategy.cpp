@@ -7,6 +7,7 @@
 
 #include "../json_reader.hpp"
 #include "hev/errors.hpp"
+#include "hev/strategies/bas_laws.hpp"
 
 namespace hev {
 
@@ -82,6 +83,17 @@ void tune_defaults(StrategyParams& p, const ParallelProblem& problem) {
         // NOx target: in the units of s·P_chem·w_2/Q_NOx the battery's worth is about 1/40 of the
         // fuel target's (parallel-ci NEDC: ECMS meets the SOC target at s = 0.063); A-ECMS's
         // gains chosen over NEDC, Artemis urban and road on parallel-ci (kp 6, ki 0.002 1/s)
+        p.ecms.s *= 0.025;
+        p.ecms.kp *= 0.24;
+        p.ecms.ki *= 0.2;
+    }
+}
+
+/// The BAS's: the parallel hybrid's ECMS scaling for a NOx target; TLST's c1 (electric-only)
+/// does not apply to it.
+void tune_defaults(StrategyParams& p, const BasProblem& problem) {
+    const auto& obj = problem.options().objective;
+    if (obj.nox_weight > 0 && obj.fuel_weight == 0) {
         p.ecms.s *= 0.025;
         p.ecms.kp *= 0.24;
         p.ecms.ki *= 0.2;
@@ -181,8 +193,8 @@ void StrategyParams::check() const {
         if (n < 2 || n > max_candidates)
             throw InputError("parameters", "candidates", "must be in [2, " + std::to_string(max_candidates) +
                                                             "] (got " + std::to_string(n) + ")");
-    if (architecture != Architecture::parallel && architecture != Architecture::series)
-        throw InputError("parameters", "architecture", "must be parallel or series");
+    if (architecture != Architecture::parallel && architecture != Architecture::series && architecture != Architecture::bas)
+        throw InputError("parameters", "architecture", "must be parallel, series or bas");
 }
 
 StrategyParams StrategyParams::load(const std::filesystem::path& path) {
@@ -193,7 +205,10 @@ StrategyParams StrategyParams::load(const std::filesystem::path& path) {
     p.tlm.basis = p.kind == StrategyKind::tlm_rec ? LossBasis::recoverable : LossBasis::total;
     if (p.kind == StrategyKind::aecms) p.ecms = adaptive_ecms_defaults();
     // the architecture whose laws these parameters steer
-    p.architecture = r.choice("architecture", {"parallel", "series"}) == "series" ? Architecture::series : Architecture::parallel;
+    const auto architecture = r.choice("architecture", {"parallel", "series", "bas"});
+    p.architecture = architecture == "series" ? Architecture::series
+                     : architecture == "bas"  ? Architecture::bas
+                                              : Architecture::parallel;
     auto q = r.object("parameters");
     if (q.has("cs_start_soc")) p.cs_start_soc = q.in_range("cs_start_soc", parameter_range(p.kind, "cs_start_soc"));
     for (const auto& n : p.names())
@@ -254,6 +269,8 @@ template <>
 struct SustainingLaws<P2Topology> : LawClasses<TlmParallel, TlstParallel, EcmsParallel> {};
 template <>
 struct SustainingLaws<SeriesTopology> : LawClasses<TlmSeries, TlstSeries, EcmsSeries> {};
+template <>
+struct SustainingLaws<BasTopology> : LawClasses<TlmBas, TlstBas, EcmsBas> {};
 
 template <class Topology>
 std::unique_ptr<HybridLaw<Topology>> sustaining_law(const StrategyParams& p, const HybridProblem<Topology>& problem,
@@ -317,6 +334,7 @@ Result simulate_strategy(const HybridProblem<Topology>& problem, const StrategyP
     template Result simulate_strategy(const HybridProblem<T>&, const StrategyParams&, History&, Evaluation*);
 HEV_STRATEGIES_FOR(P2Topology)
 HEV_STRATEGIES_FOR(SeriesTopology)
+HEV_STRATEGIES_FOR(BasTopology)
 #undef HEV_STRATEGIES_FOR
 
 }  // namespace hev

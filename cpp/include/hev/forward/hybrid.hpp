@@ -75,6 +75,7 @@
 
 #include "hev/components/battery.hpp"
 #include "hev/forward/cvode.hpp"
+#include "hev/powertrains/bas.hpp"
 #include "hev/powertrains/parallel.hpp"
 #include "hev/powertrains/series.hpp"
 
@@ -147,6 +148,15 @@ ForwardResult simulate_forward(const ParallelProblem& problem, std::span<const d
 /// The series hybrid, the controls being the engine speeds of SeriesProblem (one gene per
 /// `hold_steps` steps). Same errors as above.
 ForwardResult simulate_forward(const SeriesProblem& problem, std::span<const double> controls,
+                               const ForwardOptions& options = {}, HybridForwardDetail* detail = nullptr);
+
+/// The BAS mild hybrid: the conventional car's engine, clutch and driveline (the engine turns
+/// whenever the car moves, off at standstill) with the machine's torque on the crank through the
+/// belt, T_crank = r_belt·ε_belt^±1·T_EM, held over each step at the kernel's P_EM for these
+/// controls (its control, its regeneration, a restart's spin-up): APP moves the engine between
+/// its lowest torque (motoring in cut-off) and full load, BPP the friction brakes; J = I_in +
+/// I_ICE + r_belt²·I_EM with the clutch closed. Same errors as above.
+ForwardResult simulate_forward(const BasProblem& problem, std::span<const double> controls,
                                const ForwardOptions& options = {}, HybridForwardDetail* detail = nullptr);
 
 /// A forward run beside the fast kernel's run of the same car, cycle and controls: the check of

@@ -21,6 +21,7 @@
 // stored cost-to-go, so the path is the kernel's own: evaluate(genes) retraces it exactly.
 #include <vector>
 
+#include "hev/powertrains/bas.hpp"
 #include "hev/powertrains/parallel.hpp"
 #include "hev/powertrains/series.hpp"
 

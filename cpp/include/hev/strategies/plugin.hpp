@@ -11,6 +11,7 @@
 // engine–generator on its optimal operating line for that shortfall.
 #include <memory>
 
+#include "hev/powertrains/bas.hpp"
 #include "hev/powertrains/parallel.hpp"
 #include "hev/powertrains/series.hpp"
 
@@ -27,6 +28,11 @@ template <>
 struct LawTraits<SeriesLaw> {
     using Problem = SeriesProblem;
     using Now = SeriesNow;
+};
+template <>
+struct LawTraits<BasLaw> {
+    using Problem = BasProblem;
+    using Now = BasNow;
 };
 
 template <class Law>
@@ -50,5 +56,6 @@ using ChargeDepleting = BasicChargeDepleting<ParallelLaw>;
 using SeriesChargeDepleting = BasicChargeDepleting<SeriesLaw>;
 extern template class BasicChargeDepleting<ParallelLaw>;
 extern template class BasicChargeDepleting<SeriesLaw>;
+extern template class BasicChargeDepleting<BasLaw>;
 
 }  // namespace hev

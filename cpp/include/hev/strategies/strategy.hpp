@@ -18,6 +18,7 @@
 #include <string>
 #include <vector>
 
+#include "hev/powertrains/bas.hpp"
 #include "hev/powertrains/parallel.hpp"
 #include "hev/powertrains/series.hpp"
 #include "hev/simulation.hpp"

@@ -1,0 +1,79 @@
+#include "hev/strategies/bas_laws.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "hev/errors.hpp"
+
+namespace hev {
+
+namespace {
+/// The engine's part of the crank's demand at a step: what the machine does not give.
+double engine_share(const BasProblem& problem, const BasNow& now) {
+    const auto& s = problem.demand()[static_cast<std::size_t>(now.k)];
+    return now.p_need * s.slip_ratio + s.p_crank_inertia + s.p_start;
+}
+}  // namespace
+
+TlmBas::TlmBas(const TlmParams& params) : p_(params) {
+    p_.soc.check();
+    if (p_.candidates < 2) throw InputError("parameters", "candidates", "must be >= 2");
+}
+
+double TlmBas::loss(const BasProblem& problem, const BasNow& now, const BasCandidate& c) const {
+    const auto& e = problem.car().drivetrain.engine;
+    const auto& w = e.warmup;
+    const bool total = p_.basis == LossBasis::total;
+    const auto& best = problem.best_points(now.k);
+    const double l_ice = (total ? e.lhv_j_per_kg : best.best_efficiency * e.lhv_j_per_kg) * c.fuel - c.p_ice;  // Eq. 3.18a/b
+    const double l_nox = (total ? p_.q_nox : best.best_power_per_nox) * c.nox - c.p_ice;                       // Eq. 3.22a/b
+    const double th = std::clamp(now.engine_temperature, w.cold_temperature_k, w.warm_temperature_k);
+    const double cold = (w.warm_temperature_k - th) / (w.warm_temperature_k - w.cold_temperature_k);
+    const double l_thermal = cold * cold * c.p_batt;                                                           // Eq. 3.20
+    // Eq. 3.19 with the belt's loss: what the crank gets or gives differs from P_EM by it.
+    const double l_electric = std::abs(c.p_el - c.p_em) + std::abs(c.p_em - problem.belt_power(c.p_em)) + (c.p_chem - c.p_batt);
+    const double l_soc = p_.soc.loss(now.soc, c.p_batt);
+    return p_.c1 * l_ice + p_.c2 * l_thermal + p_.c3 * l_electric + p_.c4 * l_soc + p_.c5 * l_nox +
+           p_.not_supplied_cost * c.not_supplied;
+}
+
+double TlmBas::control(const BasProblem& problem, const BasNow& now) {
+    return least(problem, now, p_.candidates, [&](double u) { return loss(problem, now, problem.candidate(now, u)); });
+}
+
+TlstBas::TlstBas(const TlstParams& params, const BasProblem& problem, double soc_target)
+    : p_(params), soc_target_(soc_target),
+      kinetic_soc_(params.regen_credit * 0.5 * problem.car().drivetrain.body.equivalent_mass() /
+                   problem.car().battery.nominal_energy_j()) {}
+
+double TlstBas::control(const BasProblem& problem, const BasNow& now) {
+    const auto& s = problem.demand()[static_cast<std::size_t>(now.k)];
+    const double demand = engine_share(problem, now);
+    const double target = soc_target_ - kinetic_soc_ * s.v * s.v;                 // Eq. 3.28
+    double p_ice = demand - p_.c2 * (now.soc - target);                           // Eq. 3.27
+    const auto& best = problem.best_points(now.k);
+    p_ice += p_.c3 * (best.best_nox_power - demand);                              // Eq. 4.5
+    if (p_ice > demand) p_ice = std::min(p_ice, std::max(demand, best.best_power));  // up to the optimal line
+    return problem.machine_power_for_belt(demand - p_ice);
+}
+
+namespace {
+double per_joule(const Objective& o, double q_hv) { return 1e3 * (o.fuel_weight / q_hv + o.nox_weight / 220e6); }
+}  // namespace
+
+EcmsBas::EcmsBas(const EcmsParams& p, const BasProblem& problem, double soc_target)
+    : params_(p), factor_(p, soc_target, problem.car().drivetrain.body.equivalent_mass(), problem.car().battery.nominal_energy_j()),
+      per_joule_(per_joule(problem.options().objective, problem.car().drivetrain.engine.lhv_j_per_kg)) {}
+
+double EcmsBas::control(const BasProblem& problem, const BasNow& now) {
+    const auto& obj = problem.options().objective;
+    const double v = problem.demand()[static_cast<std::size_t>(now.k)].v;
+    const double s_eq = factor_.at(now.k, now.soc, v, problem.cycle().dt) * per_joule_;
+    return least(problem, now, params_.candidates, [&](double u) {
+        const auto c = problem.candidate(now, u);
+        return obj.fuel_weight * 1e3 * c.fuel + obj.nox_weight * 1e3 * c.nox + s_eq * c.p_chem +
+               params_.not_supplied_cost * c.not_supplied;
+    });
+}
+
+}  // namespace hev
