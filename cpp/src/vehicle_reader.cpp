@@ -1,5 +1,6 @@
 #include "vehicle_reader.hpp"
 
+#include <limits>
 #include <string>
 
 #include "hev/units.hpp"
@@ -11,7 +12,50 @@ void read_body(const JsonReader& r, Body& body) {
     body.cw_a_m2 = r.in_range("cw_a_m2", vehicle_range::cw_a_m2);
     body.rolling_resistance = r.in_range("rolling_resistance", vehicle_range::rolling_resistance);
     body.air_density = r.in_range("air_density_kg_per_m3", vehicle_range::air_density_kg_per_m3);
+    // Optional: another convention's g (FASTSim uses 9.8 m/s²) reproduces its road load exactly.
+    if (r.has("gravity_m_per_s2")) body.gravity = r.in_range("gravity_m_per_s2", Range::closed(9.7, 9.9));
 }
+
+namespace {
+
+// `auxiliary_load`: "mechanical" (the default, a load on the crankshaft) or "electrical", drawn
+// through an alternator of `alternator_efficiency`, so that the engine carries P/η_alt.
+void read_accessory_load(const JsonReader& r, ConventionalCar& c) {
+    const bool electrical = r.has("auxiliary_load") && r.choice("auxiliary_load", {"mechanical", "electrical"}) == "electrical";
+    if (!electrical) {
+        if (r.has("alternator_efficiency"))
+            r.fail("alternator_efficiency", "goes with \"auxiliary_load\": \"electrical\" only");
+        return;
+    }
+    c.auxiliary_power /= r.in_range("alternator_efficiency", Range::left_open(0, 1));
+}
+
+// A gearless box has no gears to shift and no launch clutch to slip: both objects would be ignored.
+void read_gearless_driver(const JsonReader& r, ConventionalCar& c) {
+    for (const char* key : {"shift_schedule", "launch"})
+        if (r.has(key)) r.fail(key, "has no meaning with a gearless gearbox; remove it");
+    const double w = c.gearbox.fixed_input_speed;
+    if (w < c.engine.min_speed() || w > c.engine.max_speed())
+        r.fail("gearbox", "fixed_input_speed_rpm (" + show(units::rad_s_to_rpm(w)) +
+                              " rpm) must lie within the engine's speed range");
+    c.clutch_engage_speed = 0;
+}
+
+// `fuel_cutoff` (default true): overrun fuel cut-off above `fuel_cutoff_min_speed_rpm`; false
+// keeps the engine fuelled in overrun (it then delivers no less than zero brake torque).
+void read_fuel_cutoff(const JsonReader& r, ConventionalCar& c) {
+    const bool on = r.has("fuel_cutoff") ? r.boolean("fuel_cutoff") : true;
+    if (!on) {
+        if (r.has("fuel_cutoff_min_speed_rpm"))
+            r.fail("fuel_cutoff_min_speed_rpm", "goes with \"fuel_cutoff\": true only; remove it");
+        c.fuel_cutoff_min_speed = std::numeric_limits<double>::infinity();
+        return;
+    }
+    c.fuel_cutoff_min_speed =
+        units::rpm_to_rad_s(r.in_range("fuel_cutoff_min_speed_rpm", vehicle_range::engine_speed_rpm));
+}
+
+}  // namespace
 
 ConventionalCar read_drivetrain(const JsonReader& r, const std::filesystem::path& path) {
     ConventionalCar c;
@@ -24,18 +68,22 @@ ConventionalCar read_drivetrain(const JsonReader& r, const std::filesystem::path
     c.final_drive_ratio = r.in_range("final_drive_ratio", vehicle_range::final_drive_ratio);
     c.final_drive_efficiency = r.in_range("final_drive_efficiency", vehicle_range::final_drive_efficiency);
     c.auxiliary_power = r.in_range("auxiliary_power_w", vehicle_range::auxiliary_power_w);
+    read_accessory_load(r, c);
     c.stop_start = r.has("stop_start") ? r.boolean("stop_start") : false;
-    const auto s = r.object("shift_schedule");
-    c.shift.min_engine_speed = units::rpm_to_rad_s(s.in_range("min_engine_speed_rpm", vehicle_range::engine_speed_rpm));
-    c.shift.max_load_fraction = s.in_range("max_load_fraction", Range::left_open(0, 1));
-    s.finish();
-    const auto l = r.object("launch");
-    c.clutch_engage_speed = units::rpm_to_rad_s(l.in_range("clutch_engage_speed_rpm", vehicle_range::engine_speed_rpm));
-    if (c.clutch_engage_speed < c.engine.idle_speed || c.clutch_engage_speed > c.engine.max_speed())
-        l.fail("clutch_engage_speed_rpm", "must lie within the engine's speed range, from its idle speed up");
-    l.finish();
-    c.fuel_cutoff_min_speed =
-        units::rpm_to_rad_s(r.in_range("fuel_cutoff_min_speed_rpm", vehicle_range::engine_speed_rpm));
+    if (c.gearbox.gearless()) {
+        read_gearless_driver(r, c);
+    } else {
+        const auto s = r.object("shift_schedule");
+        c.shift.min_engine_speed = units::rpm_to_rad_s(s.in_range("min_engine_speed_rpm", vehicle_range::engine_speed_rpm));
+        c.shift.max_load_fraction = s.in_range("max_load_fraction", Range::left_open(0, 1));
+        s.finish();
+        const auto l = r.object("launch");
+        c.clutch_engage_speed = units::rpm_to_rad_s(l.in_range("clutch_engage_speed_rpm", vehicle_range::engine_speed_rpm));
+        if (c.clutch_engage_speed < c.engine.idle_speed || c.clutch_engage_speed > c.engine.max_speed())
+            l.fail("clutch_engage_speed_rpm", "must lie within the engine's speed range, from its idle speed up");
+        l.finish();
+    }
+    read_fuel_cutoff(r, c);
     // Gearbox output and final drive always turn with the wheels: lumped into M_eq.
     const double radius = c.wheel.dynamic_radius;
     c.body.wheel_inertia_mass =

@@ -3,7 +3,7 @@ add_library(hev_test_main OBJECT test_main.cpp)
 target_link_libraries(hev_test_main PUBLIC doctest::doctest)
 
 # One program per suite; every doctest case becomes its own ctest test.
-foreach(suite table cycle engine machine battery gearbox vehicle conventional parallel series bas oop forward forward_hybrid loaders loaders_cache fit ga dp nlopt golden strategies series_strategies)
+foreach(suite table cycle engine machine battery gearbox vehicle conventional parallel series bas oop forward forward_hybrid loaders loaders_cache fit fastsim ga dp nlopt golden strategies series_strategies)
   add_executable(test_${suite} test_${suite}.cpp)
   target_compile_options(test_${suite} PRIVATE ${HEV_WARNINGS})
   target_compile_definitions(test_${suite} PRIVATE

@@ -1,8 +1,9 @@
 """Console entry point: runs the compiled `hevsim` shipped inside the package.
 
 It imports nothing but os, sys and signal (not numpy, not the compiled core), so that a call
-costs the interpreter's start and one exec. The one exception is `hevsim study ...`: the study
-runner is Python (hevcpp.study), so that subcommand runs it here instead of the C++ program.
+costs the interpreter's start and one exec. The exceptions are `hevsim study ...` (the study
+runner is Python, hevcpp.study) and `hevsim import fastsim ...` (hevcpp.io reads FASTSim's YAML):
+they run here instead of the C++ program.
 """
 import os
 import signal
@@ -16,6 +17,11 @@ def main() -> None:
         from .study.__main__ import main as study_main
 
         sys.exit(study_main(sys.argv[2:]))
+    if sys.argv[1:3] == ["import", "fastsim"]:
+        # The FASTSim import reads YAML in Python (PyYAML): see hevcpp.io.
+        from .io import main as import_main
+
+        sys.exit(import_main(sys.argv[3:]))
     # A Ctrl-C before the exec ends the launcher quietly with the signal's own status, as it
     # would end the program itself (no KeyboardInterrupt traceback).
     signal.signal(signal.SIGINT, signal.SIG_DFL)

@@ -34,18 +34,53 @@ std::vector<double> torque_values(const io::JsonReader& r, const std::string& nm
 }
 }  // namespace
 
-Engine Engine::load(const std::filesystem::path& path) {
+namespace {
+
+// The efficiency-curve form's generated tables (docs/file-formats.md, "Engine described by
+// efficiency versus output power"): the kernels read one speed x torque map for every engine, so
+// the curve becomes that map. Fuel depends on P = T·ω only, so a row is exact at every node; the
+// torque axis is uniform (the kernels locate torque every step, in O(1) on a uniform axis) with
+// zero torque on a node, and the speed axis keeps the file's nodes, subdivided so that neighbouring
+// rows differ by at most 3 % in speed (the kernels locate speed once per step, outside the hot loop).
+constexpr int curve_torque_cells = 4096;       // over (0, highest full-load torque]
+constexpr double curve_speed_ratio = 1.03;      // neighbouring rows at most 3 % apart
+
+// The displacement only converts BMEP: the efficiency-curve form may leave it out.
+void read_fuel_properties(const io::JsonReader& r, Engine& e, const std::filesystem::path& path, bool needs_displacement) {
     using io::Range;
-    auto r = io::JsonReader::open(path);
-    r.expect_format("hevcpp-engine", 1);
-    Engine e;
     e.name = r.has("name") ? r.text("name") : path.stem().string();
     e.fuel_type = r.choice("fuel_type", {"diesel", "gasoline"}) == "diesel" ? FuelType::diesel : FuelType::gasoline;
     e.lhv_j_per_kg = units::mj_to_j(r.in_range("fuel_lhv_mj_per_kg", Range::closed(10, 150)));
     e.density_kg_per_m3 = r.in_range("fuel_density_kg_per_l", Range::closed(0.01, 1.5)) * 1e3;
-    e.displacement_m3 = units::litre_to_m3(r.in_range("displacement_l", Range::closed(0.01, 30)));
+    if (needs_displacement || r.has("displacement_l"))
+        e.displacement_m3 = units::litre_to_m3(r.in_range("displacement_l", Range::closed(0.01, 30)));
     e.inertia = r.in_range("inertia_kg_m2", Range::closed(0, 50));
+}
 
+void read_warmup(const io::JsonReader& r, Engine& e, const Axis& speed) {
+    using io::Range;
+    const auto w = r.object("warmup");
+    auto& wu = e.warmup;
+    wu.thermal_capacity_j_per_k = w.in_range("thermal_capacity_j_per_k", Range::closed(1000, 1e7));
+    wu.heat_fraction = w.in_range("heat_fraction", Range::left_open(0, 1));
+    wu.heat_loss_w_per_k = w.in_range("heat_loss_w_per_k", Range::closed(0, 10000));
+    wu.warm_temperature_k = w.in_range("warm_temperature_k", temperature_range);
+    wu.cold_temperature_k = w.in_range("cold_temperature_k", temperature_range);
+    if (!(wu.cold_temperature_k < wu.warm_temperature_k))
+        w.fail("cold_temperature_k", "must be below warm_temperature_k");
+    wu.cold_friction_exponent = w.in_range("cold_friction_exponent", Range::left_open(0, 10));
+    auto extra = w.vector_in("cold_friction_torque_nm", static_cast<std::size_t>(speed.size()), Range::closed(0, 10000));
+    wu.cold_friction_torque = Table1D(speed, std::move(extra), r.file() + ": warmup.cold_friction_torque_nm");
+    w.finish();
+}
+
+void read_idle_speed(const io::JsonReader& r, Engine& e, const Axis& speed) {
+    e.idle_speed = units::rpm_to_rad_s(r.in_range("idle_speed_rpm", io::Range::closed(100, 5000)));
+    if (!speed.contains(e.idle_speed)) r.fail("idle_speed_rpm", "must lie inside speed_rpm");
+}
+
+void read_map(const io::JsonReader& r, Engine& e) {
+    using io::Range;
     const Axis speed = r.axis_in("speed_rpm", speed_range, units::rpm_to_rad_s(1.0));
     const auto ns = static_cast<std::size_t>(speed.size());
     Axis torque;
@@ -67,7 +102,6 @@ Engine Engine::load(const std::filesystem::path& path) {
     }
     e.fuel = Table2D(speed, torque, std::move(fuel), where + ": fuel_g_per_s");
     e.nox = Table2D(speed, torque, std::move(nox), where + ": nox_mg_per_s");
-    e.fuel_nox = Table2DSet<2>({&e.fuel, &e.nox});
     if (r.has("combustion_noise_db"))
         e.combustion_noise = Table2D(speed, torque, r.matrix_in("combustion_noise_db", ns, nt, combustion_noise_range),
                                      where + ": combustion_noise_db");
@@ -82,23 +116,112 @@ Engine Engine::load(const std::filesystem::path& path) {
                "must reach from the lowest motoring torque to the highest full-load torque");
     e.full_load = Table1D(speed, std::move(tmax), where + ": full_load_torque_nm");
     e.motoring = Table1D(speed, std::move(tmot), where + ": motoring_torque_nm");
+    read_idle_speed(r, e, speed);
+    read_warmup(r, e, speed);
+}
 
-    e.idle_speed = units::rpm_to_rad_s(r.in_range("idle_speed_rpm", Range::closed(100, 5000)));
-    if (!speed.contains(e.idle_speed)) r.fail("idle_speed_rpm", "must lie inside speed_rpm");
+/// The file's speed nodes with every interval cut into parts whose speeds differ by at most the
+/// ratio `ratio` (equal ratios: the power at one torque then changes by the same share across
+/// every part, and so does the interpolation error); an interval from 0 is cut into equal parts
+/// of at most (ratio − 1) times its end.
+Axis refined_speed_axis(const Axis& speed, double ratio) {
+    std::vector<double> x{speed.front()};
+    for (int i = 1; i < speed.size(); ++i) {
+        const double a = speed[i - 1], b = speed[i];
+        if (a > 0) {
+            const int parts = std::max(1, static_cast<int>(std::ceil(std::log(b / a) / std::log(ratio) - 1e-9)));
+            for (int k = 1; k < parts; ++k) x.push_back(a * std::pow(b / a, static_cast<double>(k) / parts));
+        } else {
+            const int parts = std::max(1, static_cast<int>(std::ceil(1.0 / (ratio - 1.0) - 1e-9)));
+            for (int k = 1; k < parts; ++k) x.push_back(b * k / parts);
+        }
+        x.push_back(b);
+    }
+    return Axis(std::move(x));
+}
 
-    const auto w = r.object("warmup");
-    auto& wu = e.warmup;
-    wu.thermal_capacity_j_per_k = w.in_range("thermal_capacity_j_per_k", Range::closed(1000, 1e7));
-    wu.heat_fraction = w.in_range("heat_fraction", Range::left_open(0, 1));
-    wu.heat_loss_w_per_k = w.in_range("heat_loss_w_per_k", Range::closed(0, 10000));
-    wu.warm_temperature_k = w.in_range("warm_temperature_k", temperature_range);
-    wu.cold_temperature_k = w.in_range("cold_temperature_k", temperature_range);
-    if (!(wu.cold_temperature_k < wu.warm_temperature_k))
-        w.fail("cold_temperature_k", "must be below warm_temperature_k");
-    wu.cold_friction_exponent = w.in_range("cold_friction_exponent", Range::left_open(0, 10));
-    auto extra = w.vector_in("cold_friction_torque_nm", ns, Range::closed(0, 10000));
-    wu.cold_friction_torque = Table1D(speed, std::move(extra), where + ": warmup.cold_friction_torque_nm");
-    w.finish();
+/// Uniform torque axis from at most `lowest` (< 0) to `highest` (> 0) with zero on a node.
+Axis curve_torque_axis(double lowest, double highest) {
+    const double step = highest / curve_torque_cells;
+    const int below = static_cast<int>(std::ceil(-lowest / step - 1e-9));
+    std::vector<double> t(static_cast<std::size_t>(below + curve_torque_cells + 1));
+    for (std::size_t i = 0; i < t.size(); ++i) t[i] = step * (static_cast<double>(i) - below);
+    return Axis(std::move(t));
+}
+
+void read_efficiency_curve(const io::JsonReader& r, Engine& e) {
+    using io::Range;
+    const Axis speed = r.axis_in("speed_rpm", speed_range, units::rpm_to_rad_s(1.0));
+    const auto ns = static_cast<std::size_t>(speed.size());
+    EngineEfficiencyCurve c;
+    c.rated_power_w = units::kw_to_w(r.in_range("rated_power_kw", Range::left_open(0, 5000)));
+    const Axis fraction = r.axis_in("power_fraction", Range::closed(0, 1));
+    if (fraction.front() != 0.0 || fraction.back() != 1.0)
+        r.fail("power_fraction", "must run from 0 to 1 (output power over rated_power_kw)");
+    c.efficiency = Table1D(fraction, r.vector_in("efficiency", static_cast<std::size_t>(fraction.size()), Range::closed(0.01, 1)),
+                           r.file() + ": efficiency");
+    c.idle_fuel_power_w = r.has("idle_fuel_power_kw") ? units::kw_to_w(r.in_range("idle_fuel_power_kw", Range::closed(0, 1000))) : 0.0;
+
+    if (e.displacement_m3 == 0 && (r.has("full_load_bmep_bar") || r.has("motoring_bmep_bar")))
+        r.fail("displacement_l", "is needed to convert BMEP to torque");
+    std::vector<double> tmax(ns);
+    if (r.has("full_load_torque_nm") || r.has("full_load_bmep_bar")) {
+        tmax = torque_values(r, "full_load_torque_nm", Range::left_open(0, 10000), "full_load_bmep_bar",
+                             Range::left_open(0, 50), ns, e.displacement_m3);
+    } else {
+        // Absent: the rated power at every speed, T_max = P_rated/ω.
+        if (!(speed.front() > 0)) r.fail("speed_rpm", "must start above 0 rpm when full_load_torque_nm is absent (T_max = P/ω)");
+        for (std::size_t i = 0; i < ns; ++i) tmax[i] = std::min(10000.0, c.rated_power_w / speed[static_cast<int>(i)]);
+    }
+    for (std::size_t i = 0; i < ns; ++i)
+        if (tmax[i] * speed[static_cast<int>(i)] > c.rated_power_w * (1 + 1e-9))
+            r.fail("full_load_torque_nm[" + std::to_string(i) + "]", "must not exceed rated_power_kw at its speed (got " +
+                                                                   io::show(tmax[i] * speed[static_cast<int>(i)] / 1e3) + " kW)");
+    auto tmot = torque_values(r, "motoring_torque_nm", Range::right_open(-10000, 0), "motoring_bmep_bar",
+                              Range::right_open(-50, 0), ns, e.displacement_m3);
+
+    const Axis rows = refined_speed_axis(speed, curve_speed_ratio);
+    const Axis torque = curve_torque_axis(*std::min_element(tmot.begin(), tmot.end()), *std::max_element(tmax.begin(), tmax.end()));
+    const Table1D motoring(speed, tmot);
+    const auto nt = static_cast<std::size_t>(torque.size());
+    std::vector<double> fuel(static_cast<std::size_t>(rows.size()) * nt);
+    for (int i = 0; i < rows.size(); ++i) {
+        const double t_mot = motoring(rows[i]);
+        for (std::size_t j = 0; j < nt; ++j) {
+            const double t = torque[static_cast<int>(j)];
+            // Below zero torque the map convention: fuel falls linearly to zero at the motoring torque.
+            const double p_fuel = t > 0 ? c.fuel_power(t * rows[i])
+                                        : c.idle_fuel_power_w * std::max(0.0, (t - t_mot) / -t_mot);
+            fuel[static_cast<std::size_t>(i) * nt + j] = p_fuel / e.lhv_j_per_kg;
+        }
+    }
+    const std::string where = r.file();
+    e.fuel = Table2D(rows, torque, std::move(fuel), where + ": efficiency");
+    e.nox = Table2D(rows, torque, std::vector<double>(static_cast<std::size_t>(rows.size()) * nt, 0.0), where + ": nox");
+    e.full_load = Table1D(speed, std::move(tmax), where + ": full_load_torque_nm");
+    e.motoring = Table1D(speed, std::move(tmot), where + ": motoring_torque_nm");
+    e.efficiency_curve = std::move(c);
+    read_idle_speed(r, e, speed);
+    read_warmup(r, e, speed);
+}
+
+}  // namespace
+
+double EngineEfficiencyCurve::fuel_power(double p_out) const {
+    if (!(p_out > 0)) return idle_fuel_power_w;
+    const double eta = efficiency(p_out / rated_power_w, OutOfRange::clamp);
+    return std::max(p_out / eta, idle_fuel_power_w);
+}
+
+Engine Engine::load(const std::filesystem::path& path) {
+    auto r = io::JsonReader::open(path);
+    r.expect_format("hevcpp-engine", 1);
+    Engine e;
+    const std::string form = r.has("form") ? r.choice("form", {"map", "efficiency_curve"}) : "map";
+    read_fuel_properties(r, e, path, form == "map");
+    if (form == "map") read_map(r, e);
+    else read_efficiency_curve(r, e);
+    e.fuel_nox = Table2DSet<2>({&e.fuel, &e.nox});
     r.finish();
     return e;
 }

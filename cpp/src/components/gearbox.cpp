@@ -12,15 +12,21 @@ namespace {
 // More than any truck's range-and-splitter box (18 forward gears); the cycle files' gear column
 // has the same bound.
 constexpr std::size_t max_gears = 30;
-}  // namespace
 
-Gearbox Gearbox::load(const std::filesystem::path& path) {
-    // Physical ranges: docs/file-formats.md lists the same numbers.
+void read_thermal(const io::JsonReader& r, Gearbox& g) {
     using io::Range;
-    auto r = io::JsonReader::open(path);
-    r.expect_format("hevcpp-gearbox", 1);
-    Gearbox g;
-    g.name = r.has("name") ? r.text("name") : path.stem().string();
+    const auto th = r.object("thermal");
+    g.thermal.thermal_capacity_j_per_k = th.in_range("thermal_capacity_j_per_k", Range::closed(100, 1e7));
+    g.thermal.engine_conductance_w_per_k = th.in_range("engine_conductance_w_per_k", Range::closed(0, 10000));
+    g.thermal.body_conductance_w_per_k = th.in_range("body_conductance_w_per_k", Range::closed(0, 10000));
+    g.thermal.air_conductance_w_per_k = th.in_range("air_conductance_w_per_k", Range::left_open(0, 10000));
+    g.thermal.air_conductance_per_speed =
+        th.in_range("air_conductance_per_speed_w_s_per_m_k", Range::closed(0, 1000));
+    th.finish();
+}
+
+void read_geared(const io::JsonReader& r, Gearbox& g) {
+    using io::Range;
     g.ratios = r.vector_in("ratios", Range::closed(0.2, 50));
     if (g.ratios.empty()) r.fail("ratios", "needs at least one gear");
     if (g.ratios.size() > max_gears) r.fail("ratios", "holds at most " + std::to_string(max_gears) + " gears");
@@ -53,14 +59,56 @@ Gearbox Gearbox::load(const std::filesystem::path& path) {
             (t == 0 ? g.efficiency_1 : g.efficiency_2).emplace_back(speed, torque, std::move(v), r.file() + ": " + key);
         }
     }
-    const auto th = r.object("thermal");
-    g.thermal.thermal_capacity_j_per_k = th.in_range("thermal_capacity_j_per_k", Range::closed(100, 1e7));
-    g.thermal.engine_conductance_w_per_k = th.in_range("engine_conductance_w_per_k", Range::closed(0, 10000));
-    g.thermal.body_conductance_w_per_k = th.in_range("body_conductance_w_per_k", Range::closed(0, 10000));
-    g.thermal.air_conductance_w_per_k = th.in_range("air_conductance_w_per_k", Range::left_open(0, 10000));
-    g.thermal.air_conductance_per_speed =
-        th.in_range("air_conductance_per_speed_w_s_per_m_k", Range::closed(0, 1000));
-    th.finish();
+    read_thermal(r, g);
+}
+
+// The gearless form (docs/file-formats.md): one "gear" whose input shaft turns at a fixed speed
+// while the car moves, with an efficiency that is constant or a curve over input torque and does
+// not depend on temperature. Both reference maps are the same, so Eq. 3.9 leaves it unchanged and
+// the kernels read it as they read a one-gear box.
+void read_gearless(const io::JsonReader& r, Gearbox& g) {
+    using io::Range;
+    const double w_fixed = units::rpm_to_rad_s(r.in_range("fixed_input_speed_rpm", Range::left_open(0, 30000)));
+    g.fixed_input_speed = w_fixed;
+    g.ratios = {1.0};
+    g.input_inertia = r.in_range("input_inertia_kg_m2", Range::closed(0, 50));
+    g.output_inertia = r.in_range("output_inertia_kg_m2", Range::closed(0, 50));
+    // The speed axis only spans the fixed speed: the map is read there and nowhere else.
+    const Axis speed(std::vector<double>{0.0, 2.0 * w_fixed});
+    Axis torque;
+    std::vector<double> eps;
+    if (r.node("efficiency").is_number()) {
+        if (r.has("input_torque_nm")) r.fail("input_torque_nm", "goes with an efficiency curve, not a constant efficiency");
+        torque = Axis(std::vector<double>{0.0, 10000.0});
+        eps.assign(2, r.in_range("efficiency", Range::closed(0.01, 1)));
+    } else {
+        torque = r.axis_in("input_torque_nm", Range::closed(0, 10000));
+        eps = r.vector_in("efficiency", static_cast<std::size_t>(torque.size()), Range::closed(0.01, 1));
+    }
+    std::vector<double> map(eps);
+    map.insert(map.end(), eps.begin(), eps.end());
+    g.efficiency_1 = {Table2D(speed, torque, std::move(map), r.file() + ": efficiency")};
+    g.efficiency_2 = g.efficiency_1;
+    if (r.has("thermal")) {
+        read_thermal(r, g);
+    } else {
+        // No thermal data: the oil temperature is only reported (the efficiency ignores it); it
+        // follows the air with a time constant of 10 s.
+        g.thermal = GearboxThermal{1000.0, 0.0, 0.0, 100.0, 0.0};
+    }
+}
+
+}  // namespace
+
+Gearbox Gearbox::load(const std::filesystem::path& path) {
+    // Physical ranges: docs/file-formats.md lists the same numbers.
+    auto r = io::JsonReader::open(path);
+    r.expect_format("hevcpp-gearbox", 1);
+    Gearbox g;
+    g.name = r.has("name") ? r.text("name") : path.stem().string();
+    const std::string form = r.has("form") ? r.choice("form", {"geared", "gearless"}) : "geared";
+    if (form == "geared") read_geared(r, g);
+    else read_gearless(r, g);
     r.finish();
     return g;
 }

@@ -21,7 +21,7 @@ Wheel Wheel::load(const std::filesystem::path& path) {
 
 RoadLoad Body::road_load(double v, double a, double alpha) const {
     RoadLoad f;
-    const double weight = mass_kg * units::g;
+    const double weight = mass_kg * gravity;
     f.rolling = v > 0 ? rolling_resistance * weight * std::cos(alpha) : 0.0;
     f.aero = 0.5 * air_density * cw_a_m2 * v * v;
     f.grade = weight * std::sin(alpha);

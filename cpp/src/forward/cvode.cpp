@@ -2,6 +2,7 @@
 
 #include "driveline.hpp"
 #include "integrator.hpp"
+#include "hev/errors.hpp"
 
 #include <cvode/cvode.h>
 #include <nvector/nvector_serial.h>
@@ -77,7 +78,11 @@ public:
     ForwardModel(const ConventionalProblem& p, const ForwardOptions& o)
         : p_(p), car_(p.car()), o_(o), driver_(o.driver), m_eq_(car_.body.equivalent_mass()),
           brake_max_(o.max_brake_deceleration * car_.body.mass_kg), road_(car_.body, o.standstill_speed_m_s),
-          line_(car_.gearbox, car_.final_drive_efficiency, m_eq_, car_.gearbox.input_inertia) {}
+          line_(car_.gearbox, car_.final_drive_efficiency, m_eq_, car_.gearbox.input_inertia) {
+        // Its driver and shaft dynamics follow the wheels through gear ratios.
+        if (car_.gearbox.gearless())
+            throw InputError(car_.name, "gearbox", "the forward mode models geared gearboxes only (this one is gearless)");
+    }
 
     StepSetup setup(int k, double v, const StepSetup* previous) const;
     Point evaluate(const StepSetup& s, double t, const Vector& y) const;

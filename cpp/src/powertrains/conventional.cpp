@@ -34,7 +34,6 @@ void ConventionalProblem::build() {
     const auto& e = car_.engine;
     const auto& gb = car_.gearbox;
     const double dt = cycle_.dt;
-    const double radius = car_.wheel.dynamic_radius;
     const double eps_fd = car_.final_drive_efficiency;
     const int n = cycle_.steps();
     steps_.assign(static_cast<std::size_t>(n), Step{});
@@ -44,7 +43,7 @@ void ConventionalProblem::build() {
     gearbox_weight_ = detail::gearbox_weight_table(gb);
     engine_thermal_ = ThermalStep::exact(wu.heat_loss_w_per_k, wu.thermal_capacity_j_per_k, options_.ambient_k, dt);
 
-    auto w_in_at = [&](int g, double v) { return v / radius * car_.overall_ratio(g); };
+    auto w_in_at = [&](int g, double v) { return detail::input_speed(car_, g, v); };
     auto schedule = [&](double v, double p_wheel, double v_top) { return detail::schedule_gear(car_, v, p_wheel, v_top); };
 
     // The gearbox efficiencies: the map is over input torque, which itself depends on the
@@ -113,7 +112,8 @@ void ConventionalProblem::build() {
                 // the clutch opens and the traction demand counts as not supplied.
                 s.mode = EngineMode::idle;
             } else if (s.p_wheel < 0) {
-                s.mode = std::min(wi0, wi1) >= e.idle_speed ? EngineMode::drive : EngineMode::idle;
+                // A gearless box passes no braking power back: the engine idles (docs/file-formats.md).
+                s.mode = std::min(wi0, wi1) >= e.idle_speed && !gb.gearless() ? EngineMode::drive : EngineMode::idle;
             } else {
                 s.mode = std::min(wi0, wi1) >= car_.clutch_engage_speed ? EngineMode::drive : EngineMode::slip;
             }

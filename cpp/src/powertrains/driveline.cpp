@@ -25,6 +25,7 @@ void check_cycle(const Cycle& c) {
 int schedule_gear(const ConventionalCar& car, double v, double p_wheel, double v_top) {
     const auto& e = car.engine;
     const auto& gb = car.gearbox;
+    if (gb.gearless()) return 0;  // one "gear"
     const double radius = car.wheel.dynamic_radius;
     auto w_in = [&](int g) { return v / radius * car.overall_ratio(g); };
     auto overspeeds = [&](int g) { return v_top / radius * car.overall_ratio(g) > e.max_speed(); };

@@ -14,6 +14,12 @@ namespace hev::detail {
 /// may turn the engine beyond its limit anywhere in the step.
 int schedule_gear(const ConventionalCar& car, double v, double p_wheel, double v_top);
 
+/// Gearbox input-shaft speed [rad/s] in gear g (from 0) at vehicle speed v [m/s]: through the
+/// ratios, or the fixed speed of a gearless box.
+inline double input_speed(const ConventionalCar& car, int g, double v) {
+    return car.gearbox.gearless() ? car.gearbox.fixed_input_speed : v / car.wheel.dynamic_radius * car.overall_ratio(g);
+}
+
 /// Gearbox efficiency at one reference map for mesh power flowing out at p_gear (reverse when
 /// negative), with `extra_power` on the input shaft: the fixed point of the map over input
 /// torque T_in = |p_mesh(ε) + extra|/ω_in.

@@ -90,7 +90,6 @@ void P2Topology::build() {
     const auto& gb = d.gearbox;
     const auto& m = car_.machine;
     const double dt = cycle_.dt;
-    const double radius = d.wheel.dynamic_radius;
     const double eps_fd = d.final_drive_efficiency;
     const int n = cycle_.steps();
     steps_.assign(static_cast<std::size_t>(n), Step{});
@@ -112,8 +111,8 @@ void P2Topology::build() {
             s.kind = s.p_wheel >= 0 ? Kind::traction : Kind::braking;
             const int g = detail::schedule_gear(d, s.v, s.p_wheel, std::max(v0, v1));
             s.gear = g + 1;
-            wi0 = v0 / radius * d.overall_ratio(g);
-            wi1 = v1 / radius * d.overall_ratio(g);
+            wi0 = detail::input_speed(d, g, v0);
+            wi1 = detail::input_speed(d, g, v1);
         }
         // Input shaft and machine: ½·I·ω² at the step's ends; a rise at a gear change is drawn
         // from the shaft in this step, a drop is dissipated.

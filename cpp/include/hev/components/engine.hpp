@@ -8,9 +8,16 @@
 // Combustion noise (CI engines, optional): CN(ω, T) [dB] on the fuel map's grid, hot engine, looked up at
 // the brake torque; ΔCN = CN − CN_ref with CN_ref the noise at idle speed and zero torque (docs/models.md).
 //
+// Two forms of the file (docs/file-formats.md): a speed × torque fuel map, or FASTSim's efficiency
+// versus output power η(P/P_rated) with an optional idle fuel power,
+//   fuel power = max(P/η(P/P_rated), P_idle)   for P > 0,
+// which the loader turns into the same speed × torque map (exact at the map's nodes), so that every
+// kernel reads one kind of engine.
+//
 // Maps span from the motoring torque (zero fuel) to beyond full load; the speed range of the
 // maps is the engine's speed range. Operating points outside it are infeasible for the callers.
 #include <filesystem>
+#include <optional>
 #include <string>
 
 #include "hev/table.hpp"
@@ -27,6 +34,15 @@ struct EngineWarmup {
     double cold_temperature_k = 298.15;   ///< θ_cold: where the penalty equals T_fr,extra
     double cold_friction_exponent = 1;    ///< n
     Table1D cold_friction_torque;         ///< T_fr,extra(ω) [N·m]
+};
+
+/// The efficiency-versus-power description an `"efficiency_curve"` file gives (kept for reports and tests).
+struct EngineEfficiencyCurve {
+    double rated_power_w = 0;      ///< P_rated
+    Table1D efficiency;            ///< η over P/P_rated, from 0 to 1 (linear, clamped beyond)
+    double idle_fuel_power_w = 0;  ///< fuel power floor of the running engine [W]
+    /// Fuel power [W] at output power p_out [W]: max(P/η(P/P_rated), P_idle); P_idle at p_out ≤ 0.
+    double fuel_power(double p_out) const;
 };
 
 class Engine {
@@ -48,6 +64,7 @@ public:
     Table1D full_load;               ///< T_max(ω) [N·m]
     Table1D motoring;                ///< T_mot(ω) < 0 [N·m]
     EngineWarmup warmup;
+    std::optional<EngineEfficiencyCurve> efficiency_curve;  ///< set for the `"efficiency_curve"` form
 
     double min_speed() const { return fuel.x().front(); }
     double max_speed() const { return fuel.x().back(); }

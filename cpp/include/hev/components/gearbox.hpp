@@ -6,6 +6,10 @@
 //   C_gb·dθ/dt = k_1·(θ_ICE − θ) + (1 − ε)·|P_in| − k_3·(θ − θ_air) − k_4(v)·(θ − θ_air)   (Fig. 3.6)
 // Power flowing backwards (overrun, braking through the engine) uses the map at |T_in|.
 // Log interpolation also extrapolates; the result is held within [0.05, 1].
+//
+// The gearless form (FASTSim's transmission): one input shaft turning at `fixed_input_speed` while
+// the car moves, whatever its speed, with an efficiency independent of temperature; in braking steps
+// it passes no power back to the engine (no engine braking: the engine idles with the accessories).
 #include <algorithm>
 #include <filesystem>
 #include <string>
@@ -35,7 +39,9 @@ public:
     std::vector<Table2D> efficiency_1;       ///< per gear, at θ_1, over input speed [rad/s] × |T_in| [N·m]
     std::vector<Table2D> efficiency_2;       ///< per gear, at θ_2
     GearboxThermal thermal;
+    double fixed_input_speed = 0;            ///< gearless form: input speed while moving [rad/s]; 0 = geared
 
+    bool gearless() const { return fixed_input_speed > 0; }
     int gears() const { return static_cast<int>(ratios.size()); }
     /// ln(θ/θ_1)/ln(θ_2/θ_1): the weight of the θ_2 map (Eq. 3.9).
     double temperature_weight(double theta) const;

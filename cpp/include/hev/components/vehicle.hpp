@@ -29,6 +29,7 @@ struct Body {
     double rolling_resistance = 0;      ///< k_R
     double air_density = 1.2;           ///< ρ_air [kg/m³]
     double wheel_inertia_mass = 0;      ///< Σ I_wheel / r² [kg]
+    double gravity = 9.80665;           ///< g [m/s²]: standard gravity unless a file follows another convention
 
     double equivalent_mass() const { return mass_kg + wheel_inertia_mass; }
     /// Eq. 3.10 at mean speed v [m/s], acceleration a [m/s²], grade angle α [rad].
