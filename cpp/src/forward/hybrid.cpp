@@ -268,6 +268,8 @@ public:
           c_(d_.body, d_.engine, p.car().battery, d_.auxiliary_power, p.options().sim, o),
           j_map_(d_.gearbox.input_inertia + p.car().machine.inertia),
           line_(d_.gearbox, d_.final_drive_efficiency, c_.m_eq(), j_map_) {
+        if (d_.gearbox.gearless())  // its shaft dynamics follow the wheels through gear ratios
+            throw InputError(d_.name, "gearbox", "the forward mode models geared gearboxes only (this one is gearless)");
         detail::check_controls(controls, p.dimension());
         u_ = p.genome().expand(controls);
         // The engine's on/off decisions: the kernel's, for the same controls.
