@@ -64,6 +64,18 @@ def conventional(vehicle: str, cycle: str, repeats: int, rounds: int) -> dict:
     return {**single.figures(), "setup_ms": setup_ms}
 
 
+def fastsim_fusion() -> str:
+    """FASTSim's 2012 Ford Fusion imported (hevcpp.io.from_fastsim): the efficiency-curve engine on
+    a gearless gearbox, against the map engines of the presets."""
+    import pathlib
+    import tempfile
+
+    import hevcpp.io
+
+    yaml = pathlib.Path(__file__).resolve().parent.parent / "tests" / "data" / "fastsim" / "2012_Ford_Fusion.yaml"
+    return str(hevcpp.io.from_fastsim(yaml, tempfile.mkdtemp(prefix="kernel-fusion-")))
+
+
 def hybrid(vehicle: str, cycle: str, repeats: int, population: int, rounds: int) -> dict:
     t0 = time.perf_counter()
     make = hevcpp.series_problem if vehicle.startswith("series") else hevcpp.parallel_problem
@@ -105,6 +117,7 @@ def main() -> None:
     for cycle in args.cycles.split(","):
         for vehicle in ("conventional-ci", "conventional-si", "conventional-ci-ss", "conventional-si-ss"):
             out[f"{vehicle}/{cycle}"] = conventional(vehicle, cycle, args.repeats, args.rounds)
+        out[f"fastsim-fusion/{cycle}"] = conventional(fastsim_fusion(), cycle, args.repeats, args.rounds)
         for vehicle in ("parallel-ci", "parallel-si", "series-ci", "series-si"):
             out[f"{vehicle}/{cycle}"] = hybrid(vehicle, cycle, args.repeats, args.population, args.rounds)
     print(json.dumps(out, indent=2))
