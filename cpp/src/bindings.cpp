@@ -41,6 +41,7 @@
 #include "hev/workflows.hpp"
 
 #include "bindings_common.hpp"
+#include "bindings_pickle.hpp"
 
 namespace py = pybind11;
 using namespace hev;
@@ -389,6 +390,8 @@ PYBIND11_MODULE(_core, m) {
     m.def("set_data_root", &data::set_root, py::arg("root"), "Folder holding the shipped maps/ and cycles/.");
     pthread_atfork(nullptr, nullptr, &after_fork_in_child);
     m.def("_forked", [] { return bindings::forked.load(); }, "True in a forked child (loops run on one thread).");
+    m.def("_pickle_coverage", &bindings::pickling::coverage,
+          "{type: (members of the C++ struct, members its pickled state carries)}: equal when none is missing.");
     use_packaged_data();
     m.def("data_root", &data::root);
     m.def("vehicle_presets", &data::vehicle_presets);
@@ -460,7 +463,8 @@ PYBIND11_MODULE(_core, m) {
         .def_property_readonly("samples", &Cycle::samples)
         .def_property_readonly("steps", &Cycle::steps)
         .def_property_readonly("duration_s", &Cycle::duration)
-        .def_property_readonly("distance_m", &Cycle::distance);
+        .def_property_readonly("distance_m", &Cycle::distance)
+        .def(bindings::pickling::value_pickle<Cycle>("Cycle"));
 
     py::class_<ConventionalCar>(m, "ConventionalCar", "Conventional car: engine, gearbox, final drive, body.")
         .def_static("load", &io::load_conventional_car, py::arg("path"))
@@ -472,13 +476,15 @@ PYBIND11_MODULE(_core, m) {
         .def_property_readonly("equivalent_mass_kg", [](const ConventionalCar& c) { return c.body.equivalent_mass(); })
         .def_property_readonly("gear_ratios", [](const ConventionalCar& c) { return c.gearbox.ratios; })
         .def_readonly("final_drive_ratio", &ConventionalCar::final_drive_ratio)
-        .def_property_readonly("wheel_radius_m", [](const ConventionalCar& c) { return c.wheel.dynamic_radius; });
+        .def_property_readonly("wheel_radius_m", [](const ConventionalCar& c) { return c.wheel.dynamic_radius; })
+        .def(bindings::pickling::value_pickle<ConventionalCar>("ConventionalCar"));
 
     py::class_<SimOptions>(m, "SimOptions")
         .def(py::init([](bool hot_start, double ambient_k) { return SimOptions{hot_start, ambient_k}; }),
              py::arg("hot_start") = false, py::arg("ambient_k") = 298.15)
         .def_readwrite("hot_start", &SimOptions::hot_start)
-        .def_readwrite("ambient_k", &SimOptions::ambient_k);
+        .def_readwrite("ambient_k", &SimOptions::ambient_k)
+        .def(bindings::pickling::value_pickle<SimOptions>("SimOptions"));
 
 // The fields of the result structs, listed once for their attributes and their to_dict().
 #define HEV_AUDIT_FIELDS(X)                                                                                      \
@@ -590,7 +596,16 @@ PYBIND11_MODULE(_core, m) {
         .def_property_readonly("steps", &ConventionalProblem::steps)
         .def_property_readonly("car", &ConventionalProblem::car)
         .def_property_readonly("cycle", &ConventionalProblem::cycle)
-        .def_property_readonly("gears", &ConventionalProblem::gears);
+        .def_property_readonly("gears", &ConventionalProblem::gears)
+        .def(py::pickle(
+            [](const ConventionalProblem& p) { return py::make_tuple(p.car(), p.cycle(), p.options()); },
+            [](const py::tuple& t) {
+                using bindings::pickling::element;
+                constexpr const char* type = "ConventionalProblem";
+                bindings::pickling::expect_size(t, 3, type);
+                return ConventionalProblem(element<ConventionalCar>(t, 0, type, "car"), element<Cycle>(t, 1, type, "cycle"),
+                                           element<SimOptions>(t, 2, type, "options"));
+            }));
 
     py::enum_<Architecture>(m, "Architecture")
         .value("conventional", Architecture::conventional)
@@ -641,7 +656,8 @@ PYBIND11_MODULE(_core, m) {
         .def_readwrite("noise_weight", &Objective::noise_weight,
                        "w_5 per second at the reference noise: prices the BAS's noise dose sum(10^(0.1*dCN))*dt")
         .def_readwrite("soc_target", &Objective::soc_target)
-        .def_readwrite("soc_tolerance", &Objective::soc_tolerance);
+        .def_readwrite("soc_tolerance", &Objective::soc_tolerance)
+        .def(bindings::pickling::value_pickle<Objective>("Objective"));
 
     py::class_<HybridOptions>(m, "HybridOptions")
         .def(py::init<>())
@@ -649,7 +665,8 @@ PYBIND11_MODULE(_core, m) {
         .def_readwrite("objective", &HybridOptions::objective)
         .def_readwrite("soc_start", &HybridOptions::soc_start)
         .def_readwrite("hold_steps", &HybridOptions::hold_steps)
-        .def_readwrite("quasi_static", &HybridOptions::quasi_static);
+        .def_readwrite("quasi_static", &HybridOptions::quasi_static)
+        .def(bindings::pickling::value_pickle<HybridOptions>("HybridOptions"));
 
     PYBIND11_NUMPY_DTYPE(Evaluation, objective, fuel_kg, nox_kg, final_soc, not_supplied_share, saturated_j);
     py::class_<Evaluation>(m, "Evaluation", "J and its parts for one control vector.")
@@ -691,7 +708,8 @@ PYBIND11_MODULE(_core, m) {
         .def_property_readonly("engine", [](const ParallelCar& c) { return c.drivetrain.engine; })
         .def_readonly("soc_start", &ParallelCar::soc_start)
         .def_readonly("plug_in", &ParallelCar::plug_in)
-        .def_property_readonly("battery_energy_j", [](const ParallelCar& c) { return c.battery.nominal_energy_j(); });
+        .def_property_readonly("battery_energy_j", [](const ParallelCar& c) { return c.battery.nominal_energy_j(); })
+        .def(bindings::pickling::value_pickle<ParallelCar>("ParallelCar"));
 
     bind_problem<ParallelProblem>(m, "ParallelProblem",
                                   "Per-cycle demand of a parallel hybrid and its kernel: control vectors of P_EM [W].")
@@ -703,7 +721,16 @@ PYBIND11_MODULE(_core, m) {
             History h;
             p.simulate_rule(rule, h);
             return array(control_genes(p, h));
-        }, py::arg("rule") = ParallelRule{}, "The default strategy's controls as genes (a GA seed).");
+        }, py::arg("rule") = ParallelRule{}, "The default strategy's controls as genes (a GA seed).")
+        .def(py::pickle(
+            [](const ParallelProblem& p) { return py::make_tuple(p.car(), p.cycle(), p.options()); },
+            [](const py::tuple& t) {
+                using bindings::pickling::element;
+                constexpr const char* type = "ParallelProblem";
+                bindings::pickling::expect_size(t, 3, type);
+                return ParallelProblem(element<ParallelCar>(t, 0, type, "car"), element<Cycle>(t, 1, type, "cycle"),
+                                       element<HybridOptions>(t, 2, type, "options"));
+            }));
 
     py::class_<BasRule>(m, "BasRule", "The BAS's default rule (docs/models.md); soc_offset NaN: found per cycle.")
         .def(py::init<>())
@@ -755,7 +782,8 @@ PYBIND11_MODULE(_core, m) {
         .def_readwrite("target", &OopOptions::target)
         .def_readwrite("system", &OopOptions::system)
         .def_readwrite("warmup", &OopOptions::warmup)
-        .def_readwrite("transient", &OopOptions::transient);
+        .def_readwrite("transient", &OopOptions::transient)
+        .def(bindings::pickling::value_pickle<OopOptions>("OopOptions"));
     m.def("oop_variant", &oop_variant, py::arg("variant"), py::arg("base") = OopOptions{});
     py::class_<OopCube, std::shared_ptr<OopCube>>(m, "OopCube",
                                                    "Series engine-generator optimal operating points over (ω, dω/dt, θ).")
@@ -776,20 +804,25 @@ PYBIND11_MODULE(_core, m) {
         .def("torque", &OopCube::torque, py::arg("speed"), py::arg("acceleration"), py::arg("temperature"))
         .def_property_readonly("line", [](const OopCube& c) {
             const auto& l = c.line();
-            std::vector<double> w, pe, pel, eff;
-            for (const auto& pt : l) {
-                w.push_back(pt.speed);
-                pe.push_back(pt.engine_power);
-                pel.push_back(pt.electric_power);
-                eff.push_back(pt.system_efficiency);
-            }
+            auto column = [&l](double OopPoint::*field) {
+                std::vector<double> v;
+                v.reserve(l.size());
+                for (const auto& pt : l) v.push_back(pt.*field);
+                return array(v);
+            };
             py::dict d;
-            d["speed_rad_s"] = array(w);
-            d["engine_power_w"] = array(pe);
-            d["electric_power_w"] = array(pel);
-            d["system_efficiency"] = array(eff);
+            d["speed_rad_s"] = column(&OopPoint::speed);
+            d["torque_nm"] = column(&OopPoint::torque);
+            d["engine_power_w"] = column(&OopPoint::engine_power);
+            d["electric_power_w"] = column(&OopPoint::electric_power);
+            d["fuel_rate_kg_s"] = column(&OopPoint::fuel_rate);
+            d["nox_rate_kg_s"] = column(&OopPoint::nox_rate);
+            d["engine_efficiency"] = column(&OopPoint::engine_efficiency);
+            d["generator_efficiency"] = column(&OopPoint::generator_efficiency);
+            d["system_efficiency"] = column(&OopPoint::system_efficiency);
             return d;
-        }, "The optimal operating line at dω/dt = 0 and θ_warm (thesis Fig. 3.11) as numpy arrays.")
+        }, "The optimal operating line at dω/dt = 0 and θ_warm (thesis Fig. 3.11) as numpy arrays; the "
+           "efficiencies are of the cube's target (fuel: Q_HV·ṁ_fuel, NOx: Q_NOx·ṁ_NOx, Eq. 4.7).")
         .def_property_readonly("best_point", [](const OopCube& c) {
             const auto& b = c.best_point();
             py::dict d;
@@ -815,7 +848,8 @@ PYBIND11_MODULE(_core, m) {
         .def_readonly("generator", &SeriesCar::generator)
         .def_readonly("soc_start", &SeriesCar::soc_start)
         .def_readonly("plug_in", &SeriesCar::plug_in)
-        .def("oop_options", [](const SeriesCar& c, OopTarget t) { return oop_options(c, t); }, py::arg("target"));
+        .def("oop_options", [](const SeriesCar& c, OopTarget t) { return oop_options(c, t); }, py::arg("target"))
+        .def(bindings::pickling::value_pickle<SeriesCar>("SeriesCar"));
     bind_problem<SeriesProblem>(m, "SeriesProblem",
                                 "Per-cycle demand of a series hybrid and its kernel: control vectors of ω_ICE [rad/s].")
         .def(py::init([](SeriesCar car, Cycle cycle, HybridOptions o, std::shared_ptr<OopCube> oop) {
@@ -829,7 +863,23 @@ PYBIND11_MODULE(_core, m) {
             History h;
             p.simulate_rule(rule, h);
             return array(control_genes(p, h));
-        }, py::arg("rule") = SeriesRule{}, "The default strategy's controls as genes (a GA seed).");
+        }, py::arg("rule") = SeriesRule{}, "The default strategy's controls as genes (a GA seed).")
+        .def(py::pickle(
+            // The OOP cube travels as the options it was generated with (defaults resolved) and
+            // is generated again where it lands: the same engine, generator and options give
+            // the same cube.
+            [](const SeriesProblem& p) { return py::make_tuple(p.car(), p.cycle(), p.options(), p.oop().options()); },
+            [](const py::tuple& t) {
+                using bindings::pickling::element;
+                constexpr const char* type = "SeriesProblem";
+                bindings::pickling::expect_size(t, 4, type);
+                auto car = element<SeriesCar>(t, 0, type, "car");
+                const auto oop = element<OopOptions>(t, 3, type, "oop_options");
+                bindings::serial_if_forked();  // generating the cube runs an OpenMP loop
+                auto cube = OopCube::cached(car.engine, car.generator, oop);
+                return SeriesProblem(std::move(car), element<Cycle>(t, 1, type, "cycle"),
+                                     element<HybridOptions>(t, 2, type, "options"), std::move(cube));
+            }));
 
     py::class_<ForwardHistory>(m, "ForwardHistory", "Per-sample history of the forward mode; numpy views.")
 #define HEV_FIELD(f) \
