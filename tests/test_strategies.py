@@ -140,3 +140,27 @@ def test_recalibration_study_table(tmp_path):
                                       out=tmp_path / "recal")
     assert len(rows) == 1 and rows[0]["searches"] > 50
     assert "| ecms | 1 |" in (tmp_path / "recal.md").read_text()
+
+
+@pytest.mark.parametrize("vehicle", ["parallel-ci", "series-ci"])
+def test_tlm_tot_calibrated_for_nox_cuts_nox_against_the_conventional_car(vehicle):
+    # Q_NOx is a calibrated parameter of TLM-TOT's NOx loss (Eq. 3.22a/3.25a): it prices the
+    # battery's energy in NOx. With it fixed at the best point's P/ṁ_NOx the charge-sustaining runs
+    # emitted 1.5-2.4x the conventional car's NOx on cold NEDC.
+    objective = hevcpp.Objective()
+    objective.fuel_weight, objective.nox_weight = 0.0, 1.0
+    problem = hevcpp.hybrid_problem(vehicle, "nedc", objective=objective)
+    run = hevcpp.calibrate(problem, "tlm-tot", progress=False)
+    assert "q_nox" in hevcpp.Calibration(problem, run.params).names
+    conventional = hevcpp.simulate("conventional-ci", "nedc", history=False).totals.nox_kg
+    assert abs(run.evaluation.final_soc - problem.soc_target) <= 0.001
+    assert run.evaluation.nox_kg < 0.95 * conventional
+
+
+def test_calibration_values_are_parameters_not_controls(problem):
+    # a free Q_NOx in J/kg lies far beyond any control magnitude; only non-finite values are refused
+    base = hevcpp.strategy_params(problem, "tlm-tot")
+    cal = hevcpp.Calibration(problem, base, free=[("q_nox", 1e9, 5e9)])
+    assert cal.params([3e9])["q_nox"] == 3e9
+    with pytest.raises(hevcpp.InputError, match=r"calibration: x\[0\]: must be finite"):
+        cal.params([float("nan")])

@@ -64,13 +64,16 @@ std::vector<Calibration::Parameter> Calibration::default_parameters(StrategyKind
         f = {{"c1", 0.1, 3.0}, {"c4", 0.0, 5.0}, {"soc_low", d.tlm.soc.bottom + 0.005, mid + 0.05},
              {"soc_high", mid - 0.05, d.tlm.soc.top - 0.005}, {"shift_bottom_w", -30000, 0}, {"shift_top_w", 0, 30000}};
         if (cold) f.push_back({"c2", 0.0, 3.0});
-        if (nox) f.push_back({"c5", 0.0, 5.0});
-        if (nox && series) {
-            // NOx target: the fuel loss may vanish, and the NOx and SOC terms need room to balance
-            // (calibrated on series-ci NEDC: the best runs lie near c1 = 0, c4 and c5 above 5).
+        if (nox) {
+            // NOx target: the fuel loss may vanish; the NOx and SOC terms need room to balance
+            // (series-ci NEDC: the best runs lie near c1 = 0, c4 and c5 above 5).
             f[0].lower = 0.0;
-            f[1].upper = 20.0;
-            f.back().upper = 20.0;
+            f.push_back({"c5", 0.0, series ? 20.0 : 5.0});
+            if (series) f[1].upper = 20.0;
+            // TOT: Q_NOx (Eq. 3.22a/3.25a) is what a unit of battery energy is worth in NOx, as
+            // ECMS's s is; the default, the best point's P/ṁ_NOx, makes engine-off always as cheap
+            // as the best point, so the battery drains and the SOC term then charges at high load.
+            if (kind == StrategyKind::tlm_tot) f.push_back({"q_nox", 0.3 * d.tlm.q_nox, 1.5 * d.tlm.q_nox});
         }
     } else if (kind == StrategyKind::tlst && series) {
         // c3 (the pull towards the best point, Eq. 3.30a/b) matters for either target.
@@ -96,8 +99,22 @@ std::vector<Calibration::Parameter> Calibration::default_parameters(StrategyKind
     return f;
 }
 
+namespace {
+// A calibration's values are strategy parameters, not controls: each has its own range
+// (StrategyParams::set, or the worst fitness in evaluate), so only NaN and infinity are refused.
+bool finite(double v) { return std::isfinite(v); }
+
+[[noreturn]] void refuse_value(std::span<const double> x, const std::string& where) {
+    const auto j = static_cast<std::size_t>(std::find_if_not(x.begin(), x.end(), finite) - x.begin());
+    throw InputError("calibration", where + "[" + std::to_string(j) + "]", "must be finite");
+}
+}  // namespace
+
 StrategyParams Calibration::params(std::span<const double> x) const {
-    detail::check_controls(x, dimension());
+    if (static_cast<int>(x.size()) != dimension())
+        throw InputError("calibration", "length", "expected " + std::to_string(dimension()) +
+                                                      " values (one per free parameter), got " + std::to_string(x.size()));
+    if (!std::all_of(x.begin(), x.end(), finite)) refuse_value(x, "x");
     StrategyParams p = base_;
     for (std::size_t i = 0; i < free_.size(); ++i) p.set(free_[i].name, x[i]);
     return p;
@@ -126,8 +143,10 @@ Evaluation Calibration::evaluate(std::span<const double> x) const {
 }
 
 void Calibration::evaluate_batch(std::span<const double> population, std::span<Evaluation> out, int threads) const {
-    detail::evaluate_rows(population, out, dimension(), threads,
-                          [&](const double* x) { return evaluate({x, static_cast<std::size_t>(dimension())}); });
+    detail::evaluate_rows(
+        population, out, dimension(), threads,
+        [&](const double* x) { return evaluate({x, static_cast<std::size_t>(dimension())}); }, finite,
+        [](std::span<const double> row, std::size_t index) { refuse_value(row, "population[" + std::to_string(index) + "]"); });
 }
 
 namespace {

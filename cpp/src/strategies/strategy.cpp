@@ -86,6 +86,12 @@ void tune_defaults(StrategyParams& p, const ParallelProblem& problem) {
         p.ecms.s *= 0.025;
         p.ecms.kp *= 0.24;
         p.ecms.ki *= 0.2;
+        // TLM-TOT, Eq. 3.22a: Q_NOx from the engine's highest P_ICE/ṁ_NOx at the cycle's speeds, so
+        // that the NOx loss is zero at the minimum-BSNOx point and positive elsewhere, as the fuel
+        // loss is at the best fuel point (220 MJ/kg would make it a reward for any engine power).
+        double best = 0;
+        for (int k = 0; k < problem.steps(); ++k) best = std::max(best, problem.best_points(k).best_power_per_nox);
+        if (best > 0) p.tlm.q_nox = best;
     }
 }
 

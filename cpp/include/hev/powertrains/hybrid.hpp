@@ -109,6 +109,11 @@ std::size_t check_population(std::span<const double> population, std::size_t out
 template <class Evaluate>
 void evaluate_rows(std::span<const double> population, std::span<Evaluation> out, int dimension, int threads,
                    const Evaluate& evaluate);
+/// The same with the caller's own check of each value (`valid(v)`; `refuse(row, index)` throws
+/// for the first row that fails it): a calibration's parameters are no controls.
+template <class Evaluate, class Valid, class Refuse>
+void evaluate_rows(std::span<const double> population, std::span<Evaluation> out, int dimension, int threads,
+                   const Evaluate& evaluate, const Valid& valid, const Refuse& refuse);
 }  // namespace detail
 
 }  // namespace hev
@@ -118,6 +123,13 @@ void evaluate_rows(std::span<const double> population, std::span<Evaluation> out
 template <class Evaluate>
 void hev::detail::evaluate_rows(std::span<const double> population, std::span<Evaluation> out, int dimension,
                                 int threads, const Evaluate& evaluate) {
+    evaluate_rows(population, out, dimension, threads, evaluate, [](double u) { return control_in_range(u); },
+                  [](std::span<const double> row, std::size_t index) { refuse_row(row, index); });
+}
+
+template <class Evaluate, class Valid, class Refuse>
+void hev::detail::evaluate_rows(std::span<const double> population, std::span<Evaluation> out, int dimension,
+                                int threads, const Evaluate& evaluate, const Valid& valid, const Refuse& refuse) {
     const auto rows = static_cast<long long>(check_population(population, out.size(), dimension));
     const auto dim = static_cast<std::size_t>(dimension);
     const int nt = thread_count(threads);
@@ -128,7 +140,7 @@ void hev::detail::evaluate_rows(std::span<const double> population, std::span<Ev
     for (long long i = 0; i < rows; ++i) {
         const double* row = population.data() + static_cast<std::size_t>(i) * dim;
         bool finite = true;
-        for (std::size_t j = 0; j < dim; ++j) finite &= control_in_range(row[j]);
+        for (std::size_t j = 0; j < dim; ++j) finite &= valid(row[j]);
         if (!finite) {
             first_bad = std::min(first_bad, i);
             continue;
@@ -136,5 +148,5 @@ void hev::detail::evaluate_rows(std::span<const double> population, std::span<Ev
         out[static_cast<std::size_t>(i)] = evaluate(row);
     }
     if (first_bad < rows)
-        refuse_row(population.subspan(static_cast<std::size_t>(first_bad) * dim, dim), static_cast<std::size_t>(first_bad));
+        refuse(population.subspan(static_cast<std::size_t>(first_bad) * dim, dim), static_cast<std::size_t>(first_bad));
 }

@@ -28,10 +28,10 @@ public:
     template <class Topology>
     Calibration(const HybridProblem<Topology>& problem, StrategyParams base, std::vector<Parameter> free,
                 double soc_window = 0.005);
-    /// Free parameters and bounds the users start from, per strategy. Series: TLST frees
-    /// c1 ∈ [0, 40 kW], c2 ∈ [0, 2·10⁶ W], c3 ∈ [0, 1] for either target; ECMS s ∈ [s0/3, 2·s0]
-    /// around the defaults' exchange rate s0 (A-ECMS kp to 4·kp0, ki to 20·ki0); TLM as the
-    /// parallel, and for a NOx target c1 from 0, c4 and c5 up to 20.
+    /// Free parameters and bounds per strategy. Series: TLST frees c1 ∈ [0, 40 kW],
+    /// c2 ∈ [0, 2·10⁶ W], c3 ∈ [0, 1] for either target; ECMS s ∈ [s0/3, 2·s0] around the
+    /// defaults' exchange rate s0 (A-ECMS kp to 4·kp0, ki to 20·ki0). TLM, NOx target: c1 from 0,
+    /// c5 (series: c4 and c5 up to 20), and TLM-TOT's Q_NOx within [0.3, 1.5] of its default.
     template <class Topology>
     static std::vector<Parameter> default_parameters(StrategyKind kind, const HybridProblem<Topology>& problem);
 
