@@ -1,8 +1,17 @@
 """Plot helpers draw what they claim: the trace and the operating points on the map."""
+import matplotlib.pyplot as plt
 import numpy as np
+import pytest
 
 import hevcpp
 from hevcpp import plots
+
+
+@pytest.fixture(autouse=True)
+def _close_figures():
+    """Every plot returns its figure to the caller, who closes it: here, after each test."""
+    yield
+    plt.close("all")
 
 
 def test_speed_trace_draws_the_cycle(tmp_path):
@@ -37,7 +46,12 @@ def test_convergence_hybrid_trace_and_time_independence_plots(tmp_path):
     assert [row["hold"] for row in table] == [4, 16]
     assert table[0]["genes"] > table[1]["genes"]
     fig = plots.time_independence(table)
-    assert list(fig.axes[0].lines[0].get_xdata()) == [row["genes"] for row in table]
+    fuel, objective = fig.axes
+    assert list(fuel.lines[0].get_xdata()) == [4.0, 16.0]  # the time step: hold x the cycle's 1 s
+    assert list(fuel.lines[0].get_ydata()) == [row["fuel_g"] for row in table]
+    assert list(objective.lines[0].get_ydata()) == [row["objective"] for row in table]
+    assert [t.get_text() for t in fuel.texts] == [f"{row['genes']} genes" for row in table]
+    _assert_units_on_every_axis(fig)
     fig.savefig(tmp_path / "ti.png")
     assert all((tmp_path / f).stat().st_size > 10_000 for f in ("conv.png", "trace.png", "ti.png"))
 
@@ -55,6 +69,16 @@ def test_strategy_gap_bars_and_recalibration_plot(tmp_path):
     r = hevcpp.recalibrate_on_road(problem, achieved, params)
     fig = plots.recalibration(r)
     np.testing.assert_allclose(fig.axes[0].lines[0].get_ydata(), r.coefficient)
+    fig = plots.recalibration(r, problem, achieved)
+    axes = {ax.get_ylabel(): ax for ax in fig.axes}
+    assert set(axes) == {"speed [km/h]", "SOC-steering coefficient [-]", "final SOC [-]"}
+    np.testing.assert_allclose(axes["speed [km/h]"].lines[1].get_ydata(), achieved.cycle.speed_m_s * 3.6)
+    np.testing.assert_allclose(axes["SOC-steering coefficient [-]"].lines[0].get_ydata(), r.coefficient)
+    bars = axes["final SOC [-]"].patches
+    assert [b.get_height() for b in bars] == [r.without_recalibration.final_soc, r.with_recalibration.final_soc]
+    assert axes["final SOC [-]"].lines[0].get_ydata()[0] == pytest.approx(problem.soc_target)
+    _assert_units_on_every_axis(fig)
+    _assert_no_overlap(fig, axes["final SOC [-]"].texts)
     fig.savefig(tmp_path / "recal.png")
     assert (tmp_path / "recal.png").stat().st_size > 10_000
 
@@ -62,7 +86,6 @@ def test_strategy_gap_bars_and_recalibration_plot(tmp_path):
 # ------------------------------------------------------------------ the study figures, on a real store
 
 import matplotlib.text
-import pytest
 
 import hevcpp.study as hs
 
@@ -125,8 +148,9 @@ def _assert_units_on_every_axis(fig):
     axis (vehicles, modes) is named."""
     fig.canvas.draw()
     for ax in fig.axes:
-        for labels, name in ((ax.get_xticklabels(), ax.get_xlabel()), (ax.get_yticklabels(), ax.get_ylabel())):
-            if _numeric(labels):
+        for axis, labels, name in ((ax.xaxis, ax.get_xticklabels(), ax.get_xlabel()),
+                                   (ax.yaxis, ax.get_yticklabels(), ax.get_ylabel())):
+            if axis.get_visible() and _numeric(labels):  # a twin's shared axis is hidden
                 assert "[" in name and "]" in name, f"a numeric axis without a unit: {name!r}"
     assert any(ax.get_xlabel() for ax in fig.axes), "no x axis is labelled"
 
@@ -253,3 +277,151 @@ def test_strategy_gap_labels_never_overlap(store):
         inside = fig.bbox
         assert all(inside.contains(b.x0, b.y0) for b in _boxes(fig, ax.get_xticklabels())), "labels cut off"
         _assert_units_on_every_axis(fig)
+
+
+# ------------------------------------------------------------------ GA convergence and time steps from a store
+
+GA_STUDY = """
+[study]
+name = "ga"
+
+[settings.bo]
+population = 6
+generations = 4
+
+[settings.tlst]
+population = 4
+generations = 2
+
+[[cases]]
+vehicles = ["parallel-ci"]
+cycles = ["artemis-urban"]
+methods = ["bo", "tlst", "ecms"]
+starts = ["hot"]
+settings = { ecms = { calibration = "none" } }
+
+[[cases]]
+vehicles = ["parallel-ci"]
+cycles = ["artemis-urban"]
+methods = ["bo"]
+starts = ["hot"]
+hold_steps = 8
+"""
+
+
+@pytest.fixture(scope="module")
+def ga_store(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("ga")
+    (folder / "ga.toml").write_text(GA_STUDY)
+    assert hs.run(folder / "ga.toml", folder / "out", executor="inline", progress=False).failed == 0
+    return folder / "out"
+
+
+def _ga_case(store, method, hold=1):
+    frame = hs.load(store)
+    rows = frame[(frame.method == method) & (frame.definition.map(lambda d: d["hold_steps"]) == hold)]
+    return rows["case_id"].iloc[0]
+
+
+def test_the_store_keeps_the_ga_convergence_and_convergence_draws_it_from_a_case(ga_store):
+    cid = _ga_case(ga_store, "bo")
+    stored = hs.load_convergence(ga_store, cid)
+    assert list(stored["generation"]) == list(range(5))  # the first generation and 4 more
+    # the very same GA as the case's, run here: the store holds its history, generation by generation
+    problem = hevcpp.parallel_problem("parallel-ci", "artemis-urban", hot_start=True)
+    settings = hevcpp.benchmark_settings(problem.dimension)
+    settings.population, settings.generations, settings.seed = 6, 4, 0
+    direct = hevcpp.benchmark_optimize(problem, settings=settings, progress=False).convergence
+    for field in ("best", "best_so_far", "mean", "worst", "evaluations"):
+        assert stored[field].tolist() == direct[field].tolist(), field
+    fig = plots.convergence(plots.case(ga_store, cid))
+    lines = {line.get_label(): line for line in fig.axes[0].lines}
+    np.testing.assert_array_equal(lines["worst of the generation"].get_ydata(), stored["worst"])
+    np.testing.assert_array_equal(lines["best of the generation"].get_ydata(), stored["best"])
+    assert np.all(stored["worst"] >= stored["best"]) and np.all(np.diff(stored["best_so_far"]) <= 0)
+    assert "evaluations" in fig.axes[0].get_title()
+    _assert_units_on_every_axis(fig)
+    # a GA-calibrated strategy keeps its GA's too; a strategy run with its defaults has none
+    assert len(hs.load_convergence(ga_store, _ga_case(ga_store, "tlst"))["generation"]) == 3
+    assert hs.load_convergence(ga_store, _ga_case(ga_store, "ecms")) is None
+    with pytest.raises(ValueError, match="ran no GA"):
+        plots.convergence(plots.case(ga_store, _ga_case(ga_store, "ecms")))
+
+
+def test_a_case_recorded_again_replaces_its_convergence(ga_store, tmp_path):
+    from hevcpp.study.store import Store
+
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(ga_store, copy)
+    cid = _ga_case(copy, "bo")
+    case = next(c for c in hs.load_study(ga_store.parent / "ga.toml").cases if c.id == cid)
+    convergence = {k: v[:2] for k, v in hs.load_convergence(copy, cid).items()}
+    with Store(copy) as store:
+        store.record(case, {"status": "ok", "convergence": convergence})
+    assert hs.load_convergence(copy, cid)["generation"].tolist() == [0, 1]
+    with Store(copy) as store:
+        store.record(case, {"status": "failed", "error": "x"})
+    assert hs.load_convergence(copy, cid) is None
+
+
+def test_time_independence_from_the_store_of_cases_over_several_time_steps(ga_store):
+    rows = plots.time_independence_rows(ga_store)
+    assert list(rows) == ["parallel-ci · artemis-urban · BO · fuel · hot · seed 0"]
+    frame = hs.load(ga_store)
+    bo = frame[frame.method == "bo"].sort_values("fuel_g")
+    fig = plots.time_independence(ga_store)
+    fuel = fig.axes[0]
+    line = fuel.lines[0]
+    assert list(line.get_xdata()) == [1.0, 8.0]
+    by_step = {r["definition"]["hold_steps"]: r["fuel_g"] for r in bo.to_dict("records")}
+    assert list(line.get_ydata()) == [by_step[1], by_step[8]]
+    genes = [t.get_text() for t in fuel.texts]
+    assert len(genes) == 2 and all(t.endswith(" genes") for t in genes)
+    assert int(genes[0].split()[0]) > int(genes[1].split()[0])
+    _assert_units_on_every_axis(fig)
+    _assert_no_overlap(fig, fuel.texts)
+    with pytest.raises(ValueError, match="no results over several time steps"):
+        plots.time_independence(hs.load(ga_store).query("method != 'bo'"))
+
+
+@pytest.mark.parametrize("vehicle", ["series-ci", "series-si"])
+def test_oop_efficiencies_along_the_line_for_both_targets(vehicle, tmp_path):
+    car = hevcpp.load_vehicle(vehicle)
+    fig = plots.oop_efficiencies(car)
+    lines = plots.oop_lines(car)
+    panels = [ax for ax in fig.axes if ax.get_xlabel()]
+    assert [ax.get_title().split(":")[0] for ax in panels] == (["fuel target", "nox target"] if vehicle == "series-ci"
+                                                               else ["fuel target"])
+    fuel_ax = panels[0]
+    drawn = {line.get_label(): line for line in fuel_ax.lines}
+    line = lines["fuel"]
+    running = line["engine_power_w"] > 0
+    np.testing.assert_allclose(drawn["generator EM2: P_el / P_ICE"].get_ydata(), line["generator_efficiency"][running])
+    np.testing.assert_allclose(drawn["combined: P_el / (ṁ_fuel·Q_HV)"].get_ydata(), line["system_efficiency"][running],
+                               rtol=1e-12)
+    np.testing.assert_allclose(drawn["engine: P_ICE / (ṁ_fuel·Q_HV)"].get_ydata(), line["engine_efficiency"][running],
+                               rtol=1e-12)
+    np.testing.assert_allclose(drawn["combined: P_el / (ṁ_fuel·Q_HV)"].get_xdata(),
+                               line["electric_power_w"][running] / 1e3)
+    assert all(0 < v < 1 for v in drawn["combined: P_el / (ṁ_fuel·Q_HV)"].get_ydata())
+    if vehicle == "series-ci":
+        nox_twin = next(ax for ax in fig.axes if ax.get_ylabel().startswith("NOx-equivalent"))
+        np.testing.assert_allclose(nox_twin.lines[1].get_ydata(), lines["nox"]["system_efficiency"][
+            lines["nox"]["engine_power_w"] > 0], rtol=1e-12)
+    _assert_units_on_every_axis(fig)
+    # each legend sits clear of the curves it explains
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    for ax in panels:
+        box = ax.get_legend().get_window_extent(renderer)
+        for a in fig.axes:
+            if a.get_position().overlaps(ax.get_position()):
+                for drawn_line in a.lines:
+                    xy = a.transData.transform(np.column_stack([drawn_line.get_xdata(), drawn_line.get_ydata()]))
+                    assert not any(box.contains(x, y) for x, y in xy), f"the legend covers {drawn_line.get_label()}"
+    fig.savefig(tmp_path / "oop.png")
+    assert (tmp_path / "oop.png").stat().st_size > 10_000
+    with pytest.raises(ValueError, match="needs a series car"):
+        plots.oop_efficiencies("parallel-ci")

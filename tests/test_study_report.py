@@ -25,6 +25,10 @@ description = "one hybrid against both baselines"
 soc_points = 41
 control_points = 11
 
+[settings.bo]
+population = 4
+generations = 2
+
 [baselines.conventional]
 vehicles = { "parallel-ci" = "conventional-ci", "series-ci" = "conventional-ci" }
 
@@ -39,21 +43,29 @@ methods = ["rule"]
 [[cases]]
 vehicles = ["parallel-ci", "series-ci"]
 cycles = ["nedc"]
-methods = ["rule", "dp"]
+methods = ["rule", "dp", "bo"]
 baselines = ["conventional", "stop-start"]
+
+[[cases]]
+name = "a coarser control time step"
+vehicles = ["parallel-ci"]
+cycles = ["nedc"]
+methods = ["bo"]
+hold_steps = 10
 """
 
 
 class _Page(html.parser.HTMLParser):
     def __init__(self):
         super().__init__()
-        self.images, self.tables, self.links, self.scripts, self.pre = [], 0, [], 0, []
+        self.images, self.alts, self.tables, self.links, self.scripts, self.pre = [], [], 0, [], 0, []
         self._in_pre = False
 
     def handle_starttag(self, tag, attrs):
         attrs = dict(attrs)
         if tag == "img":
             self.images.append(attrs.get("src", ""))
+            self.alts.append(attrs.get("alt", ""))
         elif tag == "table":
             self.tables += 1
         elif tag in ("link", "script", "iframe"):
@@ -90,8 +102,12 @@ def report(tmp_path_factory):
 def test_the_report_is_one_file_whose_images_are_embedded_pngs(report):
     page = _Page()
     page.feed(report.read_text(encoding="utf-8"))
-    # WTW bars, gaps to DP, and per vehicle (4) its time history, operating points and energy flow
-    assert len(page.images) == 2 + 4 * 3
+    # WTW bars, gaps to DP, time-step independence; per vehicle (4) its time history, operating points
+    # and energy flow; the GA convergence of the hybrids' BO cases (2); the series car's OOP line (1)
+    assert len(page.images) == 3 + 4 * 3 + 2 + 1
+    alts = page.alts
+    assert sum("GA convergence" in a for a in alts) == 2 and sum("optimal operating line" in a for a in alts) == 1
+    assert sum("differ only in the control's time step" in a for a in alts) == 1
     for src in page.images:
         assert src.startswith("data:image/png;base64,"), src[:40]
         data = base64.b64decode(src.split(",", 1)[1], validate=True)
@@ -113,7 +129,7 @@ def test_the_report_holds_the_tables_the_study_file_and_the_versions(report):
     import numpy
 
     assert f"<td>numpy</td><td>{numpy.__version__}</td>" in text
-    assert "6 cases stored: 6 finished, 0 failed" in text
+    assert "9 cases stored: 9 finished, 0 failed" in text
 
 
 def test_report_of_a_folder_without_results_is_an_input_error(tmp_path):
@@ -148,6 +164,6 @@ def test_headless_chromium_loads_every_image_without_console_errors(report, tmp_
                            "--enable-logging=stderr", "--v=0", "--virtual-time-budget=10000", "--dump-dom",
                            page.as_uri()], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-2000:]
-    assert 'id="check">images=14 broken=0 errors=0<' in done.stdout, done.stdout[-500:]
+    assert 'id="check">images=18 broken=0 errors=0<' in done.stdout, done.stdout[-500:]
     console = [line for line in done.stderr.splitlines() if "CONSOLE" in line and ("rror" in line or "Uncaught" in line)]
     assert console == []

@@ -78,8 +78,12 @@ def operating_points(run: Run, levels: int = 12):
 def convergence(result):
     """Best individual of each generation, the best so far, the population mean and the worst
     individual of each generation, J per generation of a benchmark-optimizer run (thesis Fig. 4.2).
-    ``result``: a :class:`BenchmarkResult` or its GA history (``result.convergence``)."""
+    ``result``: a :class:`BenchmarkResult`, its GA history (``result.convergence``), a stored
+    case of a GA method (:func:`case`: BO or a GA-calibrated strategy) or
+    :func:`hevcpp.study.load_convergence`'s dict."""
     h = getattr(result, "convergence", result)
+    if h is None:
+        raise ValueError("convergence: this case ran no GA (only BO and GA-calibrated strategies have a convergence)")
     fig = _figure(figsize=(8, 4.5))
     ax = fig.add_subplot()
     ax.plot(h["generation"], h["best_so_far"], color="tab:green", lw=1.5, label="best so far")
@@ -93,6 +97,11 @@ def convergence(result):
     ga = getattr(result, "ga", None)
     if ga is not None:
         ax.set_title(f"benchmark optimizer: {ga.evaluations} evaluations in {ga.wall_seconds:.1f} s")
+    elif isinstance(result, StoredCase):
+        info = result.method_info
+        seconds = info.get("optimizer_s")
+        ax.set_title(f"{result.label}: {int(h['evaluations'][-1])} evaluations"
+                     + (f" in {seconds:.1f} s" if _number(seconds) else ""))
     fig.tight_layout()
     return fig
 
@@ -116,19 +125,70 @@ def hybrid_trace(history, title: str = ""):
     return fig
 
 
-def time_independence(table):
-    """Objective and fuel against the number of genes (thesis Fig. 3.17) from
-    :func:`hevcpp.time_independence`."""
-    fig = _figure(figsize=(7, 4.5))
-    ax = fig.add_subplot()
-    genes = [row["genes"] for row in table]
-    ax.plot(genes, [row["fuel_g"] for row in table], marker="o", color="tab:red", label="fuel [g]")
-    ax.set_xscale("log")
-    ax.set_xlabel("genes (control held over `hold` steps) [-]")
-    ax.set_ylabel("fuel [g]")
-    ax.legend()
+def time_independence(source, *, dt_s: float = 1.0):
+    """The result against the control's time step (thesis Fig. 3.17): fuel [g] and J (Eq. 3.16)
+    of the optimized controls when each gene holds the control over ``hold`` steps, i.e. a time
+    step of hold·dt; each point is labelled with its number of genes. ``source``: the rows of
+    :func:`hevcpp.time_independence` (``dt_s``: the cycle's step), or a study's store (a folder
+    or :func:`hevcpp.study.load`'s frame) whose cases differ only in ``hold_steps`` (one line per
+    vehicle, cycle, method, target, start and seed; see :func:`time_independence_rows`)."""
+    if isinstance(source, (list, tuple)):
+        groups = {"": [dict(r, control_step_s=r.get("control_step_s", r["hold"] * dt_s)) for r in source]}
+    else:
+        groups = time_independence_rows(source)
+    if not groups or not any(groups.values()):
+        raise ValueError("time_independence: no results over several time steps (hold_steps) to draw")
+    fig = _figure(figsize=(8, 6))
+    ax_f, ax_j = fig.subplots(2, 1, sharex=True)
+    steps = sorted({r["control_step_s"] for rows in groups.values() for r in rows})
+    for i, (label, rows) in enumerate(groups.items()):
+        rows = sorted(rows, key=lambda r: r["control_step_s"])
+        x = [r["control_step_s"] for r in rows]
+        colour = f"C{i % 10}"
+        ax_f.plot(x, [r["fuel_g"] for r in rows], marker="o", color=colour, label=label or None)
+        ax_j.plot(x, [r["objective"] for r in rows], marker="s", color=colour, label=label or None)
+        for r in rows:
+            if r.get("genes"):
+                ax_f.annotate(f"{int(r['genes'])} genes", (r["control_step_s"], r["fuel_g"]), textcoords="offset points",
+                              xytext=(0, 6), ha="center", fontsize=7)
+    ax_f.set_xscale("log", base=2)
+    ax_j.set_xticks(steps, [f"{v:g}" for v in steps])
+    ax_j.minorticks_off()
+    ax_f.set_ylabel("fuel [g]")
+    ax_j.set_ylabel("objective J (Eq. 3.16) [-]")
+    ax_j.set_xlabel("control time step: gene hold × cycle step [s]")
+    ax_f.set_title("time-step independence of the optimized result")
+    if any(groups):
+        ax_f.legend(fontsize=7)
+    ax_f.margins(y=0.2)
     fig.tight_layout()
     return fig
+
+
+def time_independence_rows(source) -> dict[str, list[dict]]:
+    """From a study's store: the finished cases that differ only in ``hold_steps`` (same vehicle,
+    cycle, method, target, start, model and seed; two or more time steps), grouped by what they
+    share: {label: [{"hold", "genes", "control_step_s", "fuel_g", "objective", "final_soc"}]}."""
+    frame = _finished(_frame_of(source))
+    groups: dict[tuple, list[dict]] = {}
+    for r in frame.to_dict("records"):
+        d, info = r["definition"], r["method_info"] or {}
+        if d["architecture"] == "conventional" or not _number(r["objective"]):
+            continue
+        key = (d["vehicle"], d["cycle"], d["method"], _target(r), d["start"], d["model"], d.get("seed"))
+        hold = d["hold_steps"]
+        groups.setdefault(key, []).append({
+            "hold": hold, "genes": info.get("genes"), "control_step_s": info.get("control_step_s", float(hold)),
+            "fuel_g": r["fuel_g"], "objective": r["objective"], "final_soc": r["final_soc"]})
+    out = {}
+    for (vehicle, cycle, method, target, start, model, seed), rows in groups.items():
+        if len({r["hold"] for r in rows}) < 2:
+            continue
+        parts = [vehicle, cycle, _METHOD_LABEL.get(method, method), target, start]
+        parts += [model] if model != "full" else []
+        parts += [f"seed {seed}"] if seed is not None else []
+        out[" · ".join(parts)] = rows
+    return out
 
 
 def strategy_gaps(rows):
@@ -155,16 +215,50 @@ def strategy_gaps(rows):
     return fig
 
 
-def recalibration(result):
-    """On-road recalibration (:func:`hevcpp.recalibrate_on_road`): the SOC-steering coefficient
-    chosen at each search."""
-    fig = _figure(figsize=(9, 3.5))
-    ax = fig.subplots()
-    ax.step(result.time_s, result.coefficient, where="post", color="tab:blue")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("SOC-steering coefficient [-]")
+def recalibration(result, reference=None, achieved=None):
+    """On-road recalibration (thesis Fig. 4.19/4.20, :func:`hevcpp.recalibrate_on_road`): the
+    SOC-steering coefficient chosen at each search over time; the final SOC and the fuel on the
+    achieved cycle with and without recalibration, against the SOC target; and, given the
+    ``reference`` and ``achieved`` problems, the speed of the cycle the strategy was calibrated on
+    beside the one driven."""
     w, wo = result.with_recalibration, result.without_recalibration
-    ax.set_title(f"final SOC {wo.final_soc:.3f} without, {w.final_soc:.3f} with recalibration")
+    has_cycles = reference is not None and achieved is not None
+    fig = _figure(figsize=(11, 7.5 if has_cycles else 4.2))
+    grid = fig.add_gridspec(2 if has_cycles else 1, 3, height_ratios=[1, 1] if has_cycles else [1])
+    row = 0
+    if has_cycles:
+        ax_v = fig.add_subplot(grid[0, :])
+        for problem, label, colour in ((reference, "reference (calibrated on)", "0.5"),
+                                       (achieved, "achieved (driven)", "black")):
+            cycle = problem.cycle
+            ax_v.plot(np.arange(cycle.samples) * cycle.dt, cycle.speed_m_s * 3.6, color=colour, lw=0.9, label=label)
+        ax_v.set_xlabel("time [s]")
+        ax_v.set_ylabel("speed [km/h]")
+        ax_v.legend(fontsize=8, loc="upper left")
+        ax_v.set_title("the cycle the strategy was calibrated on and the one driven")
+        row = 1
+    ax_c = fig.add_subplot(grid[row, :2])
+    ax_c.step(result.time_s, result.coefficient, where="post", color="tab:blue", marker=".", label="chosen")
+    ax_c.set_xlabel("time on the achieved cycle [s]")
+    ax_c.set_ylabel("SOC-steering coefficient [-]")
+    ax_c.set_title(f"the coefficient each search chose ({len(result.coefficient)} searches, "
+                   f"{result.strategy_runs} strategy runs)")
+    ax_s = fig.add_subplot(grid[row, 2])
+    labels = ["without", "with"]
+    bars = ax_s.bar(labels, [wo.final_soc, w.final_soc], color=["0.65", "tab:blue"], width=0.6)
+    for bar, e in zip(bars, (wo, w)):
+        ax_s.annotate(f"{e.fuel_kg * 1e3:.0f} g fuel", (bar.get_x() + bar.get_width() / 2, bar.get_height()),
+                      ha="center", va="bottom", fontsize=7)
+    target = getattr(reference, "soc_target", None)
+    if target is not None and _number(target):
+        ax_s.axhline(target, color="tab:green", lw=1.2, ls="--", label=f"target {target:.3f}")
+        ax_s.legend(fontsize=7, loc="lower right")
+    values = [wo.final_soc, w.final_soc] + ([target] if target is not None and _number(target) else [])
+    spread = max(max(values) - min(values), 0.01)
+    ax_s.set_ylim(min(values) - 0.6 * spread, max(values) + 0.6 * spread)
+    ax_s.set_xlabel("recalibration")
+    ax_s.set_ylabel("final SOC [-]")
+    ax_s.set_title("final SOC (and fuel)")
     fig.tight_layout()
     return fig
 
@@ -189,11 +283,12 @@ class _HistoryView:
 
 class StoredCase:
     """One finished case of a study's store, read like a :class:`Run` by the plots: ``history``,
-    ``audit`` (a dict), ``totals`` (a dict), ``car`` (loaded again from the case's vehicle; None
+    ``audit`` (a dict), ``totals`` (a dict), ``method_info`` (a dict), ``convergence`` (the GA's,
+    {field: array}; None without a GA), ``car`` (loaded again from the case's vehicle; None
     where it cannot be) and ``label``."""
 
     def __init__(self, folder, case_id: str):
-        from .study.store import load, load_history
+        from .study.store import load, load_convergence, load_history
 
         frame = load(folder)
         rows = frame[frame["case_id"] == case_id]
@@ -204,8 +299,10 @@ class StoredCase:
         row = rows.iloc[0]
         self.case_id, self.label, self.definition = case_id, row["label"] or case_id, row["definition"]
         self.audit, self.totals = row["audit"] or {}, row["totals"] or {}
+        self.method_info = row["method_info"] or {}
         has_history = isinstance(row["history_file"], str)
         self.history = _HistoryView(load_history(folder, case_id)) if has_history else None
+        self.convergence = load_convergence(folder, case_id)
         self.car = self._car(folder)
 
     def _car(self, folder):
@@ -227,7 +324,8 @@ class StoredCase:
 
 def case(folder, case_id: str) -> StoredCase:
     """A finished case of the store in ``folder``, for :func:`time_history`,
-    :func:`operating_density` and :func:`energy_sankey`."""
+    :func:`operating_density`, :func:`energy_sankey`, :func:`convergence` (BO, GA calibrations)
+    and :func:`oop_efficiencies` (series cars)."""
     return StoredCase(folder, case_id)
 
 
@@ -393,6 +491,92 @@ def operating_density(source, engine=None, *, bins=(36, 28), title: str = ""):
     bar.set_label("time while running [s per cell]")
     for ax, texts in label_sets:
         _declutter(fig, ax, texts)
+    return fig
+
+
+# ------------------------------------------------------------------ the series car's optimal operating line
+
+OOP_NOX_HEATING_VALUE = 220e6  # Q_NOx [J/kg] of the NOx-equivalent efficiency (Eq. 4.7; OopOptions' default)
+
+
+def _series_car(source):
+    from . import _core
+
+    car = getattr(source, "car", source)
+    if isinstance(car, str):
+        from .simulation import load_vehicle
+
+        car = load_vehicle(car)
+    if not isinstance(car, _core.SeriesCar):
+        raise ValueError("oop_efficiencies needs a series car (a SeriesCar, its preset or file, a run or a stored case "
+                         f"of one; got {type(car).__name__})")
+    return car
+
+
+def oop_lines(source) -> dict:
+    """The optimal operating lines (dω/dt = 0, hot engine) of a series car for the fuel and the
+    NOx target (where the engine has a NOx map), from the OOP cubes the car's problems use:
+    {target: the cube's ``line``}."""
+    from . import _core
+
+    car = _series_car(source)
+    lines = {}
+    for target in (_core.OopTarget.fuel, _core.OopTarget.nox):
+        if target == _core.OopTarget.nox and not np.any(np.asarray(car.engine.nox_map_kg_s) > 0):
+            continue  # an engine without a NOx map (the SI engines) has no NOx line
+        lines[target.name] = _core.OopCube.cached(car.engine, car.generator, car.oop_options(target)).line
+    return lines
+
+
+def oop_efficiencies(source, title: str = ""):
+    """Efficiencies along the series car's optimal operating line against the electric power
+    delivered (thesis Fig. 4.24), for the fuel target (left) and the NOx target (right): the
+    engine's (P_ICE over the fuel's, or the NOx-equivalent, power), the generator's
+    (P_EM2,el/P_ICE) and the two combined (P_EM2,el over the fuel's or the NOx-equivalent power,
+    Eq. 4.7 with Q_NOx = 220 MJ/kg). The NOx line's fuel efficiency combined is drawn dashed: what
+    the NOx target costs in fuel. An engine without a NOx map has the fuel panel only. ``source``: a SeriesCar, its preset or file, a run or a stored
+    case of one."""
+    car = _series_car(source)
+    lines = oop_lines(car)
+    lhv = car.engine.lhv_j_per_kg
+    fig = _figure(figsize=(6.5 * len(lines), 4.8))
+    axes = np.atleast_1d(fig.subplots(1, len(lines)))
+    for ax, (target, line) in zip(axes, lines.items()):
+        run = np.asarray(line["engine_power_w"]) > 0  # the idle end of the line delivers nothing
+        p_el = np.asarray(line["electric_power_w"])[run] / 1e3
+        p_ice = np.asarray(line["engine_power_w"])[run]
+        fuel = np.asarray(line["fuel_rate_kg_s"])[run]
+        generator = np.asarray(line["generator_efficiency"])[run]
+        if target == "fuel":
+            source_power, kind = fuel * lhv, "fuel"
+        else:
+            source_power, kind = np.asarray(line["nox_rate_kg_s"])[run] * OOP_NOX_HEATING_VALUE, "NOx-equivalent"
+        with np.errstate(divide="ignore", invalid="ignore"):
+            engine = p_ice / source_power
+            combined = p_el * 1e3 / source_power
+            combined_fuel = p_el * 1e3 / (fuel * lhv)
+        ax.plot(p_el, generator, color="tab:orange", lw=1.4, label="generator EM2: P_el / P_ICE")
+        if target == "fuel":
+            ax.plot(p_el, engine, color="tab:red", lw=1.4, label="engine: P_ICE / (ṁ_fuel·Q_HV)")
+            ax.plot(p_el, combined, color="black", lw=1.8, label="combined: P_el / (ṁ_fuel·Q_HV)")
+            ax.set_ylabel("efficiency [-]")
+        else:
+            ax2 = ax.twinx()
+            ax2.plot(p_el, engine, color="tab:red", lw=1.4, label="engine: P_ICE / (ṁ_NOx·Q_NOx)")
+            ax2.plot(p_el, combined, color="black", lw=1.8, label="combined: P_el / (ṁ_NOx·Q_NOx)")
+            ax2.set_ylabel("NOx-equivalent efficiency (Eq. 4.7) [-]")
+            ax2.set_ylim(0, 1.4 * float(np.nanmax(engine[np.isfinite(engine)], initial=1.0)))
+            ax.plot(p_el, combined_fuel, color="0.4", lw=1.2, ls="--", label="combined fuel: P_el / (ṁ_fuel·Q_HV)")
+            ax.set_ylabel("efficiency [-] (generator, fuel)")
+        # one legend for both scales, in the room above the curves (the efficiencies stay below 1)
+        entries = [a.get_legend_handles_labels() for a in ([ax] if target == "fuel" else [ax, ax2])]
+        ax.legend([h for e in entries for h in e[0]], [t for e in entries for t in e[1]], fontsize=7,
+                  loc="upper center", ncol=2)
+        ax.set_ylim(0, 1.35)
+        ax.set_xlabel("electric power delivered P_EM2,el [kW]")
+        ax.set_title(f"{target} target: {kind} efficiency along the OOP line")
+    fig.suptitle(title or f"{car.name}: efficiencies on the optimal operating line (hot, dω/dt = 0)")
+    fig.tight_layout()
     return fig
 
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 from .runner import RunSummary, run
 from .spec import METHODS, Case, Study, case_id, parse
 from .spec import load as load_study
-from .store import load, load_history
+from .store import load, load_convergence, load_history
 from .tables import tables, write_tables
 
 
@@ -26,5 +26,5 @@ def write_report(folder, out=None, *, max_cases: int = 12):
     return write(folder, out, max_cases=max_cases)
 
 
-__all__ = ["METHODS", "Case", "RunSummary", "Study", "case_id", "load", "load_history", "load_study", "parse",
-           "run", "tables", "write_report", "write_tables"]
+__all__ = ["METHODS", "Case", "RunSummary", "Study", "case_id", "load", "load_convergence", "load_history",
+           "load_study", "parse", "run", "tables", "write_report", "write_tables"]

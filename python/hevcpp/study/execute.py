@@ -15,12 +15,14 @@ HISTORY_FIELDS = ("time_s", "speed_m_s", "wheel_power_w", "brake_power_w", "engi
                   "engine_torque_nm", "fuel_rate_kg_s", "nox_rate_kg_s", "engine_temperature_k",
                   "gearbox_temperature_k", "gearbox_efficiency", "gear", "engine_mode", "machine_power_w",
                   "machine_electric_power_w", "battery_power_w", "soc", "battery_temperature_k")
+CONVERGENCE_FIELDS = ("generation", "evaluations", "best", "best_so_far", "mean", "worst", "seconds")
 _HOST = socket.gethostname()
 
 
 def execute(task: dict) -> dict:
-    """The outcome of one case: status ``ok`` with totals, audit, evaluation, method details and
-    the time history, or status ``failed`` with the error. KeyboardInterrupt is not caught."""
+    """The outcome of one case: status ``ok`` with totals, audit, evaluation, method details, the
+    time history and (GA methods: BO, a GA-calibrated strategy) the GA's convergence, or status
+    ``failed`` with the error. KeyboardInterrupt is not caught."""
     started = time.time()
     t0 = time.perf_counter()
     outcome = {"id": task["id"], "worker": f"{_HOST}:{os.getpid()}", "started_at": started}
@@ -42,6 +44,16 @@ def _history(h) -> dict:
     arrays = [getattr(h, name) for name in HISTORY_FIELDS]
     return {"fields": np.array(HISTORY_FIELDS), "dtypes": np.array([a.dtype.str for a in arrays]),
             "values": np.stack(arrays).astype(np.float64, copy=False)}
+
+
+def _convergence(history) -> dict | None:
+    """A GA's history (structured array, one record a generation) as {field: array}: the best,
+    the worst and the mean of each generation, the best so far, evaluations and seconds."""
+    if history is None or len(history) == 0:
+        return None
+    import numpy as np
+
+    return {name: np.ascontiguousarray(history[name]) for name in CONVERGENCE_FIELDS}
 
 
 def _objective(target: str | None):
@@ -114,6 +126,7 @@ def _run(task: dict) -> dict:
     cycle = _input("cycle", task["cycle_file"], d["cycle_sha256"])
     method, s = d["method"], d["settings"]
     info: dict = {}
+    convergence = None
     t0 = time.perf_counter()
     if method == "rule" and d["model"] == "full" and d["hold_steps"] == 1:
         # The car's own default strategy: the one-shot path, one simulation.
@@ -125,18 +138,21 @@ def _run(task: dict) -> dict:
         if method == "rule":
             genes = problem.rule_genes()
         elif method == "bo":
-            genes, info = _bo(problem, d, s)
+            genes, info, convergence = _bo(problem, d, s)
         elif method == "dp":
             genes, info = _dp(car, cycle, d, s, problem)
         if genes is not None:
             result, h, evaluation = problem.simulate(genes)
+            # the genome's resolution: a study over hold_steps reads the time-step independence
+            info.update(genes=problem.dimension, control_step_s=d["hold_steps"] * cycle.dt)
         else:
-            result, h, evaluation, info = _strategy(problem, d, s)
+            result, h, evaluation, info, convergence = _strategy(problem, d, s)
         result_totals, audit, history = result.totals, result.audit, h
     compute_s = time.perf_counter() - t0
     return {"totals": result_totals.to_dict(), "audit": audit.to_dict(),
             "evaluation": None if evaluation is None else evaluation.to_dict(),
             "method_info": info, "history": _history(history) if task.get("history", True) else None,
+            "convergence": convergence,
             "compute_s": compute_s,
             "version": _core.__version__}
 
@@ -150,8 +166,9 @@ def _bo(problem, d: dict, s: dict):
         settings.max_seconds = s["max_seconds"]
     r = benchmark_optimize(problem, settings=settings, seed_with_rule=s["seed_with_rule"], progress=False)
     _interrupted_if(r.ga.status)
-    return r.controls, {"objective": r.objective, "generations": r.ga.generations, "evaluations": r.ga.evaluations,
-                        "status": r.ga.status.name, "optimizer_s": r.ga.wall_seconds}
+    info = {"objective": r.objective, "generations": r.ga.generations, "evaluations": r.ga.evaluations,
+            "status": r.ga.status.name, "optimizer_s": r.ga.wall_seconds}
+    return r.controls, info, _convergence(r.convergence)
 
 
 def _dp(car, cycle, d: dict, s: dict, problem):
@@ -178,6 +195,7 @@ def _strategy(problem, d: dict, s: dict):
 
     method = d["method"]
     info: dict = {"calibration": s["calibration"]}
+    convergence = None
     if s["calibration"] == "none":
         params = strategy_params(problem, method)
     else:
@@ -186,9 +204,10 @@ def _strategy(problem, d: dict, s: dict):
                       max_evaluations=s["max_evaluations"], soc_window=s["soc_window"], progress=False)
         params = r.params
         info.update(evaluations=r.evaluations, optimizer_s=r.wall_seconds, soc_converged=r.soc_converged)
+        convergence = _convergence(r.history)
     info["params"] = params.to_dict()
     result, history, evaluation = run_strategy(problem, params)
-    return result, history, evaluation, info
+    return result, history, evaluation, info, convergence
 
 
 def worker_init() -> None:

@@ -105,20 +105,27 @@ def _case_figures(folder, row: dict) -> str:
     except Exception as e:  # noqa: BLE001
         return f'<p class="error">{html.escape(label)}: {html.escape(str(e))}</p>'
     parts = [f"<h3>{html.escape(label)}</h3>",
-             _figure(f"{label}: speed, powers, SOC, engine mode and gear over time", lambda: plots.time_history(case)),
-             _figure(f"{label}: energy flow from fuel and battery to the wheel",
-                     lambda: plots.energy_sankey(case))]
+             _figure(f"{label}: speed, powers, SOC, engine mode and gear over time", lambda: plots.time_history(case))]
     if case.car is not None:  # the engine's maps come from the vehicle file
-        parts.insert(2, _figure(f"{label}: time spent at each engine operating point over BSFC and BSNOx",
-                                lambda: plots.operating_density(case)))
+        parts.append(_figure(f"{label}: time spent at each engine operating point over BSFC and BSNOx",
+                             lambda: plots.operating_density(case)))
+    parts.append(_figure(f"{label}: energy flow from fuel and battery to the wheel", lambda: plots.energy_sankey(case)))
+    if case.convergence is not None:  # BO, a GA-calibrated strategy
+        parts.append(_figure(f"{label}: GA convergence, the best, mean and worst individual of each generation",
+                             lambda: plots.convergence(case)))
+    if case.car is not None and type(case.car).__name__ == "SeriesCar":
+        parts.append(_figure(f"{case.car.name}: engine, generator and combined efficiency along the optimal "
+                             "operating line, fuel and NOx targets", lambda: plots.oop_efficiencies(case)))
     return "".join(parts)
 
 
 def write_report(folder: str | PathLike, out: str | PathLike | None = None, *, max_cases: int = 12) -> Path:
     """Writes the report of the study in ``folder`` to ``out`` (default ``folder``/report.html):
     a summary of the cases, the tables, WTW CO2 and NOx against the baselines, the gaps to DP,
-    and for one case per vehicle (at most ``max_cases``) its time history, operating points and
-    energy flow; the study file and the versions. Returns the path."""
+    the time-step independence where cases differ only in ``hold_steps``, and for one case per
+    vehicle (at most ``max_cases``) its time history, operating points and energy flow, the GA's
+    convergence (BO, GA calibrations) and a series car's efficiencies along its optimal
+    operating line; the study file and the versions. Returns the path."""
     import matplotlib
 
     matplotlib.use("Agg")  # no display needed; only PNGs are made
@@ -150,6 +157,10 @@ def write_report(folder: str | PathLike, out: str | PathLike | None = None, *, m
     gaps = plots.gaps_to_dp(frame)
     if gaps:
         body.append(_figure("Each method's gap to DP of the target's quantity", lambda: plots.strategy_gaps(gaps)))
+    if plots.time_independence_rows(frame):
+        body.append("<h2>Time-step independence</h2>")
+        body.append(_figure("Fuel and J of the cases that differ only in the control's time step (hold_steps)",
+                            lambda: plots.time_independence(frame)))
 
     body.append("<h2>Cases</h2>")
     for row in _showcase_cases(frame, max_cases):

@@ -4,9 +4,13 @@
 finishes (a killed runner leaves whole rows or none); ``DIR/histories/<case id>.npz`` holds the
 case's time history (``fields``: names, ``dtypes``, ``values``: one row a field; read it with
 :func:`load_history`), written (atomically, by rename) before its row, so that a row's history
-always exists. NPZ and not Parquet: numpy is already a dependency and a case's history is a
-handful of equal-length arrays read back whole; Parquet would add pyarrow (~100 MB) for
-columnar scans the study does not make.
+always exists. A GA method's convergence (BO's, a GA calibration's: the best, worst and mean
+individual of each generation) goes to the table ``convergence``, in the transaction of its
+case's row, so that it is there exactly when the row is (:func:`load_convergence`).
+
+NPZ and not Parquet: numpy is already a dependency and a case's history is a handful of
+equal-length arrays read back whole; Parquet would add pyarrow (~100 MB) for columnar scans the
+study does not make.
 """
 from __future__ import annotations
 
@@ -37,7 +41,11 @@ CREATE TABLE IF NOT EXISTS results (
     definition TEXT NOT NULL, settings TEXT, totals TEXT, audit TEXT, evaluation TEXT, method_info TEXT,
     history_file TEXT, wall_s REAL, compute_s REAL, version TEXT, worker TEXT,
     started_at REAL, finished_at REAL);
+CREATE TABLE IF NOT EXISTS convergence (
+    case_id TEXT NOT NULL, generation INTEGER NOT NULL, evaluations INTEGER, best REAL, best_so_far REAL,
+    mean REAL, worst REAL, seconds REAL, PRIMARY KEY (case_id, generation)) WITHOUT ROWID;
 """
+_CONVERGENCE_COLUMNS = ("generation", "evaluations", "best", "best_so_far", "mean", "worst", "seconds")
 
 
 def _json(value) -> str | None:
@@ -146,8 +154,14 @@ class Store:
         }
         names = ", ".join(row)
         marks = ", ".join("?" * len(row))
+        convergence = outcome.get("convergence") if outcome.get("status") == "ok" else None
         with self._transaction():
             self.db.execute(f"INSERT OR REPLACE INTO results ({names}) VALUES ({marks})", tuple(row.values()))
+            self.db.execute("DELETE FROM convergence WHERE case_id = ?", (case.id,))
+            if convergence:
+                self.db.executemany(
+                    f"INSERT INTO convergence VALUES (?, {', '.join('?' * len(_CONVERGENCE_COLUMNS))})",
+                    _convergence_rows(case.id, convergence))
 
     @staticmethod
     def _write_history(path: Path, arrays: dict) -> None:
@@ -180,6 +194,12 @@ class Store:
                 db.execute("COMMIT" if kind is None else "ROLLBACK")
 
         return _Tx()
+
+
+def _convergence_rows(case_id: str, convergence: dict):
+    columns = [convergence[c].tolist() for c in _CONVERGENCE_COLUMNS]
+    return [(case_id, *(None if isinstance(v, float) and not math.isfinite(v) else v for v in values))
+            for values in zip(*columns)]
 
 
 def _finite(value):
@@ -218,3 +238,22 @@ def load_history(folder: str | os.PathLike, case_id: str) -> dict:
     with np.load(path) as data:
         values = data["values"]
         return {str(name): values[i].astype(dtype) for i, (name, dtype) in enumerate(zip(data["fields"], data["dtypes"]))}
+
+
+def load_convergence(folder: str | os.PathLike, case_id: str) -> dict | None:
+    """The GA convergence of one case (BO, a GA-calibrated strategy): {field: numpy array} with
+    ``generation``, ``evaluations``, ``best``, ``best_so_far``, ``mean``, ``worst`` (J of each
+    generation) and ``seconds``; None for a case without a GA."""
+    import numpy as np
+
+    store = Store(folder, create=False)
+    try:
+        rows = store.db.execute(f"SELECT {', '.join(_CONVERGENCE_COLUMNS)} FROM convergence WHERE case_id = ? "
+                                "ORDER BY generation", (case_id,)).fetchall()
+    finally:
+        store.close()
+    if not rows:
+        return None
+    columns = list(zip(*rows))
+    return {name: np.array(values, dtype=np.int64 if name in ("generation", "evaluations") else np.float64)
+            for name, values in zip(_CONVERGENCE_COLUMNS, columns)}
