@@ -330,3 +330,27 @@ def test_results_pickle_to_equal_values():
         assert type(back) is type(value) and back.to_dict() == value.to_dict()
     back = pickle.loads(pickle.dumps(result))
     assert back.totals.to_dict() == result.totals.to_dict() and back.audit.to_dict() == result.audit.to_dict()
+
+
+def test_a_store_write_that_fails_stops_the_study_with_its_error_and_keeps_what_was_stored(tmp_path, monkeypatch):
+    """The store writes on a thread of its own: its error still reaches the caller, and the cases
+    stored before it stay (the next run resumes from them)."""
+    from hevcpp.study.store import Store
+
+    original, calls = Store.record, []
+
+    def record(self, case, outcome):
+        calls.append(case.id)
+        if len(calls) == 3:
+            raise OSError(28, "No space left on device")
+        original(self, case, outcome)
+
+    monkeypatch.setattr(Store, "record", record)
+    path = tiny(tmp_path, RESUMABLE, "many.toml")
+    with pytest.raises(OSError, match="No space left on device"):
+        hs.run(path, tmp_path / "r", executor="inline", progress=False)
+    assert len(calls) == 3, "the study stopped at the failed write, not at its end"
+    assert sorted(_rows(tmp_path / "r" / "results.sqlite")) == sorted(calls[:2])
+    monkeypatch.setattr(Store, "record", original)
+    summary = hs.run(path, tmp_path / "r", executor="inline", progress=False)
+    assert (summary.skipped, summary.finished, summary.failed) == (2, 142, 0)

@@ -5,12 +5,15 @@ method: a forked child of a process that has run OpenMP loops may hang in anothe
 spawned worker starts clean with one OpenMP thread), Dask distributed (``"dask"``: a
 ``LocalCluster`` of ``workers`` processes, or ``dask="tcp://host:8786"`` for a running scheduler),
 or any ``concurrent.futures.Executor`` or ``distributed.Client`` given as is. Only this process
-writes the store; workers return plain data.
+writes the store; workers return plain data. The store's writes run on a thread of their own
+(:class:`_Writer`), so that they overlap the next cases instead of adding to them.
 """
 from __future__ import annotations
 
 import os
+import queue
 import signal
+import threading
 import time
 from dataclasses import dataclass
 from os import PathLike
@@ -67,8 +70,7 @@ def run(spec_or_path, out: str | PathLike, *, executor="process", workers: int |
         counts = {"finished": 0, "failed": 0}
         bar = _bar(progress, study, len(todo))
 
-        def record(case, outcome):
-            store.record(case, outcome)
+        def stored(case, outcome):  # on the writer's thread, once the case is in the store
             counts["finished"] += 1
             counts["failed"] += outcome["status"] != "ok"
             if bar is not None:
@@ -77,14 +79,18 @@ def run(spec_or_path, out: str | PathLike, *, executor="process", workers: int |
                     bar.set_postfix(failed=counts["failed"], refresh=False)
 
         interrupted = False
+        writer = _Writer(store, stored)
         try:
             if todo:
-                _executor(executor, workers, dask).run(todo, record, study.histories)
+                _executor(executor, workers, dask).run(todo, writer.put, study.histories)
         except KeyboardInterrupt:
             interrupted = True
         finally:
-            if bar is not None:
-                bar.close()
+            try:
+                interrupted |= writer.close()  # every case handed over is stored first
+            finally:
+                if bar is not None:
+                    bar.close()
         summary = RunSummary(str(out), len(study.cases), len(study.cases) - len(todo), counts["finished"],
                              counts["failed"], interrupted, time.perf_counter() - t0)
     finally:
@@ -92,6 +98,57 @@ def run(spec_or_path, out: str | PathLike, *, executor="process", workers: int |
     if summary.interrupted:
         raise KeyboardInterrupt(str(summary))
     return summary
+
+
+class _Writer:
+    """Stores the finished cases in the order they come, on a thread of its own: the compiled
+    core releases the GIL while it runs a case, so the store's writes (history file, SQLite row)
+    overlap the next case instead of adding to it. Only this thread uses the store's connection
+    until :meth:`close`, which stores every case handed over before it returns. A write that
+    fails stops the study with its error (raised by the next :meth:`put` or by :meth:`close`)."""
+
+    def __init__(self, store, stored):
+        self.store, self.stored = store, stored
+        self.queue: queue.Queue = queue.Queue(maxsize=64)  # a bound: a slow disk slows the cases
+        self.error: BaseException | None = None
+        self.dropping = False
+        self.thread = threading.Thread(target=self._loop, name="hevcpp-study-store", daemon=True)
+        self.thread.start()
+
+    def put(self, case, outcome) -> None:
+        if self.error is not None:
+            raise self.error
+        self.queue.put((case, outcome))
+
+    def _loop(self) -> None:
+        while (item := self.queue.get()) is not None:
+            if self.error is not None or self.dropping:
+                continue
+            try:
+                self.store.record(*item)
+                self.stored(*item)
+            except BaseException as e:  # noqa: BLE001 - handed to the runner's thread
+                self.error = e
+
+    def close(self) -> bool:
+        """Waits until every case handed over is stored (a Ctrl-C meanwhile: the cases not yet
+        stored are dropped, they run again next time); True if a Ctrl-C came. Raises the error
+        of a write that failed."""
+        interrupted = False
+        while True:  # the end mark must get in, or the thread would wait for more cases forever
+            try:
+                self.queue.put(None)
+                break
+            except KeyboardInterrupt:  # a full queue and Ctrl-C: drop what waits, and it soon has room
+                interrupted = self.dropping = True
+        while self.thread.is_alive():
+            try:
+                self.thread.join()
+            except KeyboardInterrupt:  # stop after the case being written: the store stays whole
+                interrupted = self.dropping = True
+        if self.error is not None:
+            raise self.error
+        return interrupted
 
 
 def _bar(progress: bool, study, total: int):

@@ -52,6 +52,9 @@ def _json(value) -> str | None:
     """JSON with NaN as null (a conventional car's final SOC is NaN; JSON has no NaN)."""
     if value is None:
         return None
+    if isinstance(value, dict) and all(type(v) is float for v in value.values()):
+        # totals, audit, evaluation: flat dicts of floats, cleaned in one pass (no failed first try)
+        value = {k: v if math.isfinite(v) else None for k, v in value.items()}
     try:
         return json.dumps(value, sort_keys=True, allow_nan=False)
     except ValueError:
@@ -81,7 +84,10 @@ class Store:
             raise _core.InputError(f"{self.folder}: no study results here ({DB_NAME} is missing)")
         (self.folder / HISTORY_DIR).mkdir(parents=True, exist_ok=True)
         self._remove_stale_files()
-        self.db = sqlite3.connect(db, timeout=60, isolation_level=None)  # transactions are explicit
+        # transactions are explicit; the runner hands the connection to its writer thread and back
+        # (one thread uses it at a time)
+        self.db = sqlite3.connect(db, timeout=60, isolation_level=None, check_same_thread=False)
+        self._plan_json: dict[str, tuple[str, str]] = {}
         self.db.execute("PRAGMA journal_mode=WAL")
         self.db.execute("PRAGMA synchronous=NORMAL")  # WAL: a commit survives a killed process
         self.db.executescript(_SCHEMA)
@@ -109,11 +115,13 @@ class Store:
 
     # -- the plan: the study's cases as last run, in order, with their baselines
     def save_plan(self, study) -> None:
+        # each case's definition and settings as JSON once: its row repeats them
+        self._plan_json = {c.id: (_json(c.definition), _json(c.definition.get("settings"))) for c in study.cases}
         with self._transaction():
             self.db.execute("DELETE FROM plan")
             self.db.executemany(
                 "INSERT INTO plan VALUES (?, ?, ?, ?, ?, ?)",
-                [(c.id, i, c.block, c.label, _json(c.definition), _json(c.baselines))
+                [(c.id, i, c.block, c.label, self._plan_json[c.id][0], _json(c.baselines))
                  for i, c in enumerate(study.cases)])
             for key, value in (("study_name", study.name), ("study_description", study.description),
                                ("study_source", study.source), ("study_path", study.path)):
@@ -136,6 +144,7 @@ class Store:
             history_file = f"{HISTORY_DIR}/{case.id}.npz"
             self._write_history(self.folder / history_file, outcome["history"])
         d = case.definition
+        definition_json, settings_json = self._plan_json.get(case.id) or (_json(d), _json(d.get("settings")))
         totals = outcome.get("totals") or {}
         audit = outcome.get("audit") or {}
         evaluation = outcome.get("evaluation") or {}
@@ -145,7 +154,7 @@ class Store:
             **{c: d.get(c) for c in _CASE_COLUMNS},
             **{c: _finite(totals.get(c)) for c in TOTAL_COLUMNS},
             "closure_rel": _finite(audit.get("closure_rel")), "objective": _finite(evaluation.get("objective")),
-            "definition": _json(d), "settings": _json(d.get("settings")), "totals": _json(outcome.get("totals")),
+            "definition": definition_json, "settings": settings_json, "totals": _json(outcome.get("totals")),
             "audit": _json(outcome.get("audit")), "evaluation": _json(outcome.get("evaluation")),
             "method_info": _json(outcome.get("method_info")), "history_file": history_file,
             "wall_s": outcome.get("wall_s"), "compute_s": outcome.get("compute_s"),
@@ -156,12 +165,12 @@ class Store:
         marks = ", ".join("?" * len(row))
         convergence = outcome.get("convergence") if outcome.get("status") == "ok" else None
         with self._transaction():
-            self.db.execute(f"INSERT OR REPLACE INTO results ({names}) VALUES ({marks})", tuple(row.values()))
             self.db.execute("DELETE FROM convergence WHERE case_id = ?", (case.id,))
             if convergence:
                 self.db.executemany(
                     f"INSERT INTO convergence VALUES (?, {', '.join('?' * len(_CONVERGENCE_COLUMNS))})",
                     _convergence_rows(case.id, convergence))
+            self.db.execute(f"INSERT OR REPLACE INTO results ({names}) VALUES ({marks})", tuple(row.values()))
 
     @staticmethod
     def _write_history(path: Path, arrays: dict) -> None:
