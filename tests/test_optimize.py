@@ -70,11 +70,15 @@ def test_ctrl_c_returns_the_best_so_far_and_leaves_a_checkpoint(tmp_path):
         p = hevcpp.parallel_problem("parallel-ci", "nedc", hot_start=True, hold_steps=4)
         s = hevcpp.GaSettings(); s.population = 50; s.generations = 10**7; s.stall_generations = 0
         r = hevcpp.benchmark_optimize(p, settings=s, progress=False, checkpoint=r"{tmp_path / 'run.ckpt'}",
-                                      checkpoint_every=10**6)
+                                      checkpoint_every=5)
         print(r.ga.status.name, r.ga.generations, r.objective)
     """)
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
-    time.sleep(3.0)
+    # The seeds (two DPs, their refinement) come first: signal once the GA has written a checkpoint.
+    deadline = time.monotonic() + 120
+    while not (tmp_path / "run.ckpt").exists() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+    time.sleep(0.5)
     proc.send_signal(signal.SIGINT)
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode == 0
@@ -83,7 +87,7 @@ def test_ctrl_c_returns_the_best_so_far_and_leaves_a_checkpoint(tmp_path):
     assert (tmp_path / "run.ckpt").exists()
 
 
-def test_dp_beats_the_optimizer_and_the_rule_on_the_same_problem():
+def test_dp_beats_the_ga_alone_and_the_default_optimizer_reaches_dp():
     problem = hevcpp.parallel_problem("parallel-ci", "artemis-urban", hot_start=True, quasi_static=True)
     s = hevcpp.DpSettings()
     s.soc_points, s.control_points = 201, 21
@@ -91,11 +95,47 @@ def test_dp_beats_the_optimizer_and_the_rule_on_the_same_problem():
     ev = problem.evaluate(dp.genes)
     assert dp.soc.shape == (problem.steps + 1,)
     assert abs(ev.final_soc - problem.soc_start) < 0.005
-    bo = hevcpp.benchmark_optimize(problem, population=30, generations=10, progress=False)
-    assert ev.objective < bo.objective
+    ga_alone = hevcpp.benchmark_optimize(problem, population=30, generations=10, seed_with_dp=False, refine=False,
+                                         progress=False)
+    assert ev.objective < ga_alone.objective
     assert ev.objective < problem.evaluate_rule().objective
+    # With its defaults (the quasi-static DP's path on a coarser grid as a seed, the balanced
+    # coordinate search) the optimizer meets this finer DP's optimum within 0.5 %.
+    bo = hevcpp.benchmark_optimize(problem, population=30, generations=10, progress=False)
+    assert bo.objective < ev.objective * 1.005
+    assert [x.origin for x in bo.run.seeds] == ["rule", "dp-quasi-static"]
     with pytest.raises(ValueError, match="quasi_static"):
         hevcpp.solve_dp(hevcpp.parallel_problem("parallel-ci", "artemis-urban"))
+
+
+def test_cold_optimizer_seeds_with_both_dps_and_refines_below_them_and_the_rule():
+    problem = hevcpp.parallel_problem("parallel-ci", "artemis-urban")  # cold start, full model
+    bo = hevcpp.benchmark_optimize(problem, population=20, generations=5, progress=False)
+    seeds = {x.origin: x for x in bo.run.seeds}
+    assert list(seeds) == ["rule", "dp-cold", "dp-quasi-static"]
+    for x in seeds.values():
+        assert x.refined <= x.objective
+        assert bo.objective <= x.refined
+    assert bo.objective < min(x.objective for x in seeds.values())
+    assert bo.objective <= bo.run.ga_best_objective
+    assert bo.evaluation.objective == pytest.approx(bo.objective)
+    assert abs(bo.evaluation.final_soc - problem.soc_target) < 1e-3
+    assert bo.run.refine_evaluations > 0 and bo.run.wall_seconds >= bo.run.seed_seconds
+
+
+def test_without_dp_seeds_and_refinement_the_optimizer_is_the_ga_from_the_rule(problem):
+    plain = hevcpp.benchmark_optimize(problem, population=10, generations=3, seed=2, seed_with_dp=False,
+                                      refine=False, progress=False)
+    assert [x.origin for x in plain.run.seeds] == ["rule"]
+    assert plain.run.refine_evaluations == 0 and plain.run.final_refinement.sweeps == 0
+    ga = hevcpp._core.run_ga(problem, _plain_settings(problem, 10, 3, 2), problem.rule_genes()[None, :])
+    np.testing.assert_array_equal(plain.controls, ga.best)
+
+
+def _plain_settings(problem, population, generations, seed):
+    s = hevcpp.benchmark_settings(problem.dimension)
+    s.population, s.generations, s.seed = population, generations, seed
+    return s
 
 
 @pytest.mark.parametrize("algorithm", ["LN_BOBYQA", "LN_COBYLA"])

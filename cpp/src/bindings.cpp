@@ -259,11 +259,14 @@ WorkflowHooks python_hooks(std::atomic<bool>& stop, const py::object& progress) 
 
 template <class Problem>
 BenchmarkResult run_benchmark(const Problem& problem, const optim::GaSettings& ga, py::object seeds,
-                              bool seed_with_rule, py::object resume, py::object progress) {
+                              bool seed_with_rule, py::object resume, py::object progress, bool seed_with_dp,
+                              bool refine) {
     BenchmarkSettings settings;
     settings.ga = ga;
     settings.ga.threads = threads_for(ga.threads);
     settings.seed_with_rule = seed_with_rule;
+    settings.seed_with_dp = seed_with_dp;
+    settings.refine = refine;
     if (!seeds.is_none()) {
         const auto a = bindings::real_array(seeds, "seeds");
         if (a.ndim() > 2 || (a.ndim() == 2 && a.shape(1) != problem.dimension()) ||
@@ -336,26 +339,52 @@ void bind_workflows(py::module_& m) {
         .def_readonly("ga", &BenchmarkResult::ga)
         .def_readonly("evaluation", &BenchmarkResult::evaluation)
         .def_readonly("result", &BenchmarkResult::result)
-        .def_readonly("history", &BenchmarkResult::history);
+        .def_readonly("history", &BenchmarkResult::history)
+        .def_readonly("ga_best_objective", &BenchmarkResult::ga_best_objective)
+        .def_readonly("seeds", &BenchmarkResult::seeds)
+        .def_readonly("final_refinement", &BenchmarkResult::final_refinement)
+        .def_readonly("refine_evaluations", &BenchmarkResult::refine_evaluations)
+        .def_readonly("seed_seconds", &BenchmarkResult::seed_seconds)
+        .def_readonly("wall_seconds", &BenchmarkResult::wall_seconds);
+    py::class_<BenchmarkSeed>(m, "BenchmarkSeed", "A first individual of the benchmark optimizer and its refinement.")
+        .def_readonly("origin", &BenchmarkSeed::origin)
+        .def_readonly("objective", &BenchmarkSeed::objective)
+        .def_readonly("refined", &BenchmarkSeed::refined)
+        .def_readonly("seconds", &BenchmarkSeed::seconds);
+    py::class_<optim::RefineResult>(m, "RefineResult", "The balanced coordinate search's run (hev/optim/refine.hpp).")
+        .def_readonly("start_objective", &optim::RefineResult::start_objective)
+        .def_property_readonly("objective", [](const optim::RefineResult& r) { return r.value.objective; })
+        .def_readonly("sweeps", &optim::RefineResult::sweeps)
+        .def_readonly("accepted", &optim::RefineResult::accepted)
+        .def_readonly("evaluations", &optim::RefineResult::evaluations)
+        .def_readonly("wall_seconds", &optim::RefineResult::wall_seconds)
+        .def_readonly("stopped", &optim::RefineResult::stopped);
     const auto bench = [](const auto& p, const optim::GaSettings& s, py::object seeds, bool seed_with_rule,
-                          py::object resume, py::object progress) {
-        return run_benchmark(p, s, std::move(seeds), seed_with_rule, std::move(resume), std::move(progress));
+                          py::object resume, py::object progress, bool seed_with_dp, bool refine) {
+        return run_benchmark(p, s, std::move(seeds), seed_with_rule, std::move(resume), std::move(progress),
+                             seed_with_dp, refine);
     };
     m.def("benchmark_optimize", [bench](const ParallelProblem& p, const optim::GaSettings& s, py::object seeds,
-                                        bool seed_with_rule, py::object resume, py::object progress) {
-        return bench(p, s, seeds, seed_with_rule, resume, progress);
+                                        bool seed_with_rule, py::object resume, py::object progress,
+                                        bool seed_with_dp, bool refine) {
+        return bench(p, s, seeds, seed_with_rule, resume, progress, seed_with_dp, refine);
     }, py::arg("problem"), py::arg("settings"), py::arg("seeds") = py::none(), py::arg("seed_with_rule") = true,
-       py::arg("resume") = py::none(), py::arg("progress") = py::none());
+       py::arg("resume") = py::none(), py::arg("progress") = py::none(), py::arg("seed_with_dp") = true,
+       py::arg("refine") = true);
     m.def("benchmark_optimize", [bench](const BasProblem& p, const optim::GaSettings& s, py::object seeds,
-                                        bool seed_with_rule, py::object resume, py::object progress) {
-        return bench(p, s, seeds, seed_with_rule, resume, progress);
+                                        bool seed_with_rule, py::object resume, py::object progress,
+                                        bool seed_with_dp, bool refine) {
+        return bench(p, s, seeds, seed_with_rule, resume, progress, seed_with_dp, refine);
     }, py::arg("problem"), py::arg("settings"), py::arg("seeds") = py::none(), py::arg("seed_with_rule") = true,
-       py::arg("resume") = py::none(), py::arg("progress") = py::none());
+       py::arg("resume") = py::none(), py::arg("progress") = py::none(), py::arg("seed_with_dp") = true,
+       py::arg("refine") = true);
     m.def("benchmark_optimize", [bench](const SeriesProblem& p, const optim::GaSettings& s, py::object seeds,
-                                        bool seed_with_rule, py::object resume, py::object progress) {
-        return bench(p, s, seeds, seed_with_rule, resume, progress);
+                                        bool seed_with_rule, py::object resume, py::object progress,
+                                        bool seed_with_dp, bool refine) {
+        return bench(p, s, seeds, seed_with_rule, resume, progress, seed_with_dp, refine);
     }, py::arg("problem"), py::arg("settings"), py::arg("seeds") = py::none(), py::arg("seed_with_rule") = true,
-       py::arg("resume") = py::none(), py::arg("progress") = py::none(),
+       py::arg("resume") = py::none(), py::arg("progress") = py::none(), py::arg("seed_with_dp") = true,
+       py::arg("refine") = true,
        "The benchmark-optimize workflow (hev/workflows.hpp): the GA over the problem's controls seeded with its "
        "rule and `seeds`, checkpoints, Ctrl-C; then the best controls simulated.");
 

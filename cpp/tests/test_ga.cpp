@@ -18,6 +18,7 @@
 
 #include "hev/errors.hpp"
 #include "hev/optim/ga.hpp"
+#include "hev/optim/refine.hpp"
 #include "test_util.hpp"
 
 using namespace hev;
@@ -598,4 +599,108 @@ TEST_CASE("the time outside the fitness callback is measured") {
     CHECK(r.operator_share() > 0);
     CHECK(r.operator_share() < 0.5);  // 40 × 20 genes of breeding against 2 ms of fitness
     CHECK(r.wall_seconds >= r.fitness_seconds + r.operator_seconds);
+}
+
+// ---------------------------------------------------------------- balanced coordinate search
+
+namespace {
+
+/// A resource allocation with the benchmark optimizer's shape: cost Σ a_j (x_j − m_j)², budget
+/// Σ x_j − B, objective cost + W·|budget| with a steep W. Its optimum (Lagrange):
+/// x_j = m_j + λ/(2 a_j), λ = 2 (B − Σ m) / Σ 1/a_j.
+struct Allocation {
+    int dim = 40;
+    double total = 5.0, weight = 1e4;
+    double a(int j) const { return 1.0 + 0.5 * std::sin(3.0 * j); }
+    double m(int j) const { return 0.3 * std::cos(j + 0.5); }
+    double optimum_cost() const {
+        double sm = 0, inv = 0;
+        for (int j = 0; j < dim; ++j) sm += m(j), inv += 1 / a(j);
+        const double lambda = 2 * (total - sm) / inv;
+        double c = 0;
+        for (int j = 0; j < dim; ++j) c += a(j) * std::pow(lambda / (2 * a(j)), 2);
+        return c;
+    }
+    BudgetedFitness fitness(long long* rows = nullptr) const {
+        return [this, rows](std::span<const double> pop, std::span<BudgetedValue> out) {
+            if (rows) *rows += static_cast<long long>(out.size());
+            for (std::size_t i = 0; i < out.size(); ++i) {
+                double c = 0, b = -total;
+                for (int j = 0; j < dim; ++j) {
+                    const double x = pop[i * static_cast<std::size_t>(dim) + static_cast<std::size_t>(j)];
+                    c += a(j) * (x - m(j)) * (x - m(j));
+                    b += x;
+                }
+                out[i] = {c + weight * std::abs(b), c, b};
+            }
+        };
+    }
+};
+
+}  // namespace
+
+TEST_CASE("refine_balanced trades along a steep budget to the constrained optimum, where single moves stall") {
+    const Allocation p;
+    const auto lo = box(p.dim, -1.0), hi = box(p.dim, 1.0);
+    const auto start = box(p.dim, p.total / p.dim);  // meets the budget: every single move pays W
+    RefineSettings s;
+    s.step_end = 1e-6;
+    s.max_sweeps = 5000;
+    long long rows = 0;
+    const auto r = refine_balanced(p.fitness(&rows), lo, hi, start, s);
+    const double best = p.optimum_cost();
+    CHECK(r.start_objective > best + 0.1);
+    CHECK(r.value.objective == doctest::Approx(best).epsilon(1e-3));
+    CHECK(std::abs(r.value.budget) < 1e-6);
+    CHECK(r.evaluations == rows);
+    CHECK(r.accepted > 0);
+    CHECK_FALSE(r.stopped);
+
+    const auto g = GeneticAlgorithm(small(), lo, hi).run(
+        [&](std::span<const double> pop, std::span<double> f) {
+            std::vector<BudgetedValue> v(f.size());
+            p.fitness()(pop, v);
+            for (std::size_t i = 0; i < f.size(); ++i) f[i] = v[i].objective;
+        },
+        start);
+    CHECK(g.best_fitness > best + 0.1);  // the GA from the same start stays far above it
+}
+
+TEST_CASE("refine_balanced never worsens its start, is deterministic, and stops on the flag") {
+    const Allocation p;
+    const auto lo = box(p.dim, -1.0), hi = box(p.dim, 1.0);
+    std::vector<double> start(static_cast<std::size_t>(p.dim));
+    for (int j = 0; j < p.dim; ++j) start[static_cast<std::size_t>(j)] = 0.2 * std::sin(j);
+    RefineSettings s;
+    s.max_sweeps = 30;
+    const auto a = refine_balanced(p.fitness(), lo, hi, start, s);
+    const auto b = refine_balanced(p.fitness(), lo, hi, start, s);
+    CHECK(a.value.objective <= a.start_objective);
+    CHECK(same_bits(a.best, b.best));
+    CHECK(a.sweeps == b.sweeps);
+    // From its own result a second refinement keeps it or improves on it.
+    const auto c = refine_balanced(p.fitness(), lo, hi, a.best, s);
+    CHECK(c.value.objective <= a.value.objective);
+    std::atomic<bool> stop{true};
+    const auto d = refine_balanced(p.fitness(), lo, hi, start, s, &stop);
+    CHECK(d.stopped);
+    CHECK(d.sweeps == 0);
+    CHECK(same_bits(d.best, start));
+}
+
+TEST_CASE("refine_balanced rejects bad settings and sizes with InputError") {
+    const Allocation p;
+    const auto lo = box(p.dim, -1.0), hi = box(p.dim, 1.0), start = box(p.dim, 0.0);
+    const auto refuse = [&](auto edit, const char* field) {
+        RefineSettings s;
+        edit(s);
+        CHECK_THROWS_WITH_AS(refine_balanced(p.fitness(), lo, hi, start, s), doctest::Contains(field), InputError);
+    };
+    refuse([](RefineSettings& s) { s.step_start = 0; }, "step_start");
+    refuse([](RefineSettings& s) { s.step_ratio = 2; }, "step_ratio");
+    refuse([](RefineSettings& s) { s.step_end = 0; }, "step_end");
+    refuse([](RefineSettings& s) { s.max_sweeps = -1; }, "max_sweeps");
+    refuse([](RefineSettings& s) { s.prices = 0; }, "prices");
+    CHECK_THROWS_AS(refine_balanced(p.fitness(), lo, hi, box(3, 0.0), {}), InputError);
+    CHECK_THROWS_AS(refine_balanced(p.fitness(), lo, box(p.dim - 1, 1.0), start, {}), InputError);
 }

@@ -20,6 +20,7 @@ class BenchmarkResult:
     result: _core.Result
     history: _core.History
     ga: _core.GaResult
+    run: _core.BenchmarkRun | None = None  #: the workflow's own record: seeds, refinements, seconds
 
     @property
     def convergence(self) -> np.ndarray:
@@ -37,6 +38,7 @@ def benchmark_settings(dimension: int) -> _core.GaSettings:
 
 def benchmark_optimize(problem, *, population: int = 200, generations: int = 500, seed: int = 0,
                        seed_with_rule: bool = True, seeds: np.ndarray | None = None,
+                       seed_with_dp: bool = True, refine: bool = True,
                        checkpoint: str | PathLike | None = None,
                        checkpoint_every: int = 25, resume: bool = False, max_seconds: float | None = None,
                        progress: bool = True, settings: _core.GaSettings | None = None) -> BenchmarkResult:
@@ -44,7 +46,14 @@ def benchmark_optimize(problem, *, population: int = 200, generations: int = 500
 
     ``seed_with_rule`` adds the default rule-based strategy as one individual of the first
     generation; ``seeds`` (rows of genes, e.g. :func:`hevcpp.strategy_genes` of a calibrated
-    real-time strategy) adds more. With ``checkpoint`` the state is written every ``checkpoint_every`` generations
+    real-time strategy) adds more. ``seed_with_dp`` adds dynamic programming's paths on coarse
+    grids (in the full model the cold DP's and the quasi-static DP's, each a different basin; in
+    the quasi-static model the latter), and ``refine`` runs the balanced coordinate search
+    (hev/optim/refine.hpp: moves that trade fuel against the final SOC at the price that meets its
+    target) on every first individual before the GA and on the GA's best after it; both are on by
+    default, as in ``hevsim optimize bo``. ``result.ga.best`` is the refined best,
+    ``result.run.ga_best_objective`` the GA's own, ``result.run.seeds`` what each first individual
+    gave. With ``checkpoint`` the state is written every ``checkpoint_every`` generations
     (atomically) and ``resume`` continues from it. The checkpoint records the problem (vehicle,
     cycle, options, objective, and a digest of the problem's response that shows changed vehicle
     data) and the GA settings; resuming another one raises :class:`InputError` naming the first
@@ -76,11 +85,12 @@ def benchmark_optimize(problem, *, population: int = 200, generations: int = 500
             bar.refresh()
 
     try:
-        run = _core.benchmark_optimize(problem, s, seeds, seed_with_rule, str(checkpoint) if resume else None, report)
+        run = _core.benchmark_optimize(problem, s, seeds, seed_with_rule, str(checkpoint) if resume else None, report,
+                                       seed_with_dp, refine)
     finally:
         if bar is not None:
             bar.close()
-    return BenchmarkResult(run.ga.best, run.ga.best_fitness, run.evaluation, run.result, run.history, run.ga)
+    return BenchmarkResult(run.ga.best, run.ga.best_fitness, run.evaluation, run.result, run.history, run.ga, run)
 
 
 def nlopt_optimize(problem, start=None, *, algorithm: str = "LN_BOBYQA", max_evaluations: int = 20000,

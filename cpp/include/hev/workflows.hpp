@@ -16,6 +16,7 @@
 #include "hev/optim/benchmark.hpp"
 #include "hev/optim/ga.hpp"
 #include "hev/optim/nlopt.hpp"
+#include "hev/optim/refine.hpp"
 #include "hev/powertrains/bas.hpp"
 #include "hev/powertrains/parallel.hpp"
 #include "hev/powertrains/series.hpp"
@@ -75,12 +76,39 @@ struct BenchmarkSettings {
     optim::FingerprintExtras extras;
     bool seed_with_rule = true;  ///< the default rule-based strategy as one first individual
     std::vector<double> seeds;   ///< more first individuals, k × dimension genes row-major
-    std::filesystem::path resume;  ///< non-empty: continue from this checkpoint
+    /// Dynamic programming's paths as first individuals, each of them a different basin: in the
+    /// full model the cold DP's (SOC × θ_ICE, coarse grid) and the quasi-static DP's (hot
+    /// engine, SOC alone); in the quasi-static model the latter alone. The optimizer still sees
+    /// only genomes: the workflow solves the DPs and hands it their genes.
+    bool seed_with_dp = true;
+    /// The balanced coordinate search (hev/optim/refine.hpp, the final SOC's deviation from its
+    /// target as the budget) on every first individual before the GA, and on the GA's best
+    /// after it. `refine_settings.max_seconds` bounds each refinement.
+    bool refine = true;
+    optim::RefineSettings refine_settings;
+    std::filesystem::path resume;  ///< non-empty: continue from this checkpoint (no new seeds)
+};
+
+/// One first individual before the GA: where it came from and what the refinement made of it.
+struct BenchmarkSeed {
+    std::string origin;      ///< "rule", "given", "dp-cold", "dp-quasi-static"
+    double objective = 0;    ///< J as given
+    double refined = 0;      ///< J after the refinement (= objective without it): a race of a few
+                             ///< sweeps for every seed, then the leader's to convergence
+    double seconds = 0;      ///< building it (a DP) and refining it
 };
 
 struct BenchmarkResult {
     bool started = false;  ///< false: stopped before the first generation; nothing else is set
+    /// The GA's run; its `best` and `best_fitness` are the workflow's best, the final refinement
+    /// included (ga_best_objective keeps the GA's own).
     optim::GaResult ga;
+    double ga_best_objective = 0;
+    std::vector<BenchmarkSeed> seeds;   ///< the first individuals (none when resumed)
+    optim::RefineResult final_refinement;  ///< of the GA's best (sweeps = 0: not run)
+    long long refine_evaluations = 0;   ///< kernel runs of every refinement
+    double seed_seconds = 0;            ///< DPs and seed refinements
+    double wall_seconds = 0;            ///< the whole workflow
     Evaluation evaluation;  ///< of the best controls
     Result result;          ///< the best controls simulated
     History history;
