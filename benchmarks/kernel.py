@@ -78,8 +78,7 @@ def fastsim_fusion() -> str:
 
 def hybrid(vehicle: str, cycle: str, repeats: int, population: int, rounds: int) -> dict:
     t0 = time.perf_counter()
-    make = hevcpp.series_problem if vehicle.startswith("series") else hevcpp.parallel_problem
-    problem = make(vehicle, cycle)
+    problem = hevcpp.hybrid_problem(vehicle, cycle)
     setup_ms = (time.perf_counter() - t0) * 1e3
     lo, hi = problem.bounds()
     rng = np.random.default_rng(2026)
@@ -118,7 +117,7 @@ def main() -> None:
         for vehicle in ("conventional-ci", "conventional-si", "conventional-ci-ss", "conventional-si-ss"):
             out[f"{vehicle}/{cycle}"] = conventional(vehicle, cycle, args.repeats, args.rounds)
         out[f"fastsim-fusion/{cycle}"] = conventional(fastsim_fusion(), cycle, args.repeats, args.rounds)
-        for vehicle in ("parallel-ci", "parallel-si", "series-ci", "series-si"):
+        for vehicle in ("parallel-ci", "parallel-si", "series-ci", "series-si", "bas-ci"):
             out[f"{vehicle}/{cycle}"] = hybrid(vehicle, cycle, args.repeats, args.population, args.rounds)
     print(json.dumps(out, indent=2))
 

@@ -67,7 +67,10 @@ def test_dp_beats_the_rule_in_its_own_model_and_the_cold_dp_runs():
     settings.soc_points = 301  # a step of 0.002 in SOC: the terminal constraint's rounding stays small
     settings.control_points = 21
     dp = hevcpp.solve_dp(p, settings)
-    assert p.evaluate(dp.genes).objective <= p.evaluate(p.rule_genes()).objective + 1e-9
+    best, rule = p.evaluate(dp.genes), p.evaluate(p.rule_genes())
+    # The optimum burns less than the rule and ends at the target within the SOC grid's step.
+    assert best.fuel_kg < rule.fuel_kg
+    assert best.final_soc == pytest.approx(p.soc_target, abs=0.002)
     cold = hevcpp.hybrid_problem("bas-ci", short_cycle())
     cs = hevcpp.DpColdSettings()
     cs.soc_points = 21

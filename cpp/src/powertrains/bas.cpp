@@ -75,12 +75,30 @@ struct BasTopology::EngineOut {
 };
 
 BasTopology::BasTopology(BasCar car, Cycle cycle, HybridOptions options, Extra)
-    : HybridCore(std::move(car), std::move(cycle), options), best_(std::make_shared<BestTable>()) {
+    : HybridCore(std::move(car), std::move(cycle), options), inv_belt_efficiency_(1.0 / car_.belt_efficiency),
+      best_(std::make_shared<BestTable>()) {
     const auto& e = car_.drivetrain.engine;
     if (options_.objective.noise_weight > 0 && !e.has_combustion_noise())
         throw InputError("options", "objective.noise_weight",
                          "needs an engine with a combustion_noise_db map (" + e.name + " has none)");
     if (e.has_combustion_noise()) cn_ref_ = e.combustion_noise_reference_db();
+    const Axis& theta = friction_factor_.axis();
+    std::vector<double> fuel(static_cast<std::size_t>(theta.size())), nox(fuel.size());
+    const double w_idle = std::clamp(e.idle_speed, e.min_speed(), e.max_speed());
+    for (int i = 0; i < theta.size(); ++i) {
+        const double fr = e.warmup.cold_friction_torque(w_idle) * friction_factor_.at(theta.locate(theta[i], OutOfRange::clamp));
+        fuel[static_cast<std::size_t>(i)] = std::max(0.0, e.fuel(w_idle, fr));
+        nox[static_cast<std::size_t>(i)] = std::max(0.0, e.nox(w_idle, fr));
+    }
+    const Table2D& eta = car_.machine.efficiency;
+    std::vector<double> inverse;
+    inverse.reserve(static_cast<std::size_t>(eta.x().size() * eta.y().size()));
+    for (int i = 0; i < eta.x().size(); ++i)
+        for (int j = 0; j < eta.y().size(); ++j) inverse.push_back(1.0 / eta.value(i, j));
+    const Table2D inverse_eta(eta.x(), eta.y(), std::move(inverse), "1/efficiency");
+    electric_ratio_ = Table2DSet<2>({&inverse_eta, &eta});
+    idle_fuel_ = Table1D(theta, std::move(fuel), "idle fuel");
+    idle_nox_ = Table1D(theta, std::move(nox), "idle NOx");
     if (static_cast<int>(car_.release_braking_torque.size()) != car_.drivetrain.gearbox.gears())
         throw InputError(name_of(car_), "regenerative_braking.release_limit.torque_nm", "needs one row per gear of the gearbox");
     build();
@@ -166,6 +184,7 @@ void BasTopology::build() {
         in_prev_end = in1;
         crank_prev_end = c1;
         s.e_end = c1;
+        s.p_crank_fixed = s.p_crank_inertia + s.p_start;
         if (s.mode == EngineMode::off) continue;
 
         s.w_e = std::clamp(0.5 * (we0 + we1), e.min_speed(), e.max_speed());
@@ -249,10 +268,9 @@ auto BasTopology::make_rule(const BasRule& rule) const -> RuleControl {
 }
 
 [[gnu::always_inline]] inline double BasTopology::machine_electric(const Step& s, double p) const {
-    const auto& m = car_.machine;
     const double t = p * s.inv_w_m;
-    const double eta = m.efficiency.at(s.machine_speed_pos, m.efficiency.y().locate(t, OutOfRange::clamp));
-    return p >= 0 ? p / eta : p * eta;
+    const auto r = electric_ratio_.at(s.machine_speed_pos, electric_ratio_.y().locate(t, OutOfRange::clamp));
+    return p * (p >= 0 ? r[0] : r[1]);  // Eq. 3.1/3.2: P_mech/η motoring, P_mech·η generating
 }
 
 /// Scales the machine's power into the battery's limits (as the parallel hybrid's); returns the power cut [W].
@@ -335,7 +353,7 @@ BasCandidate BasTopology::candidate(const BasNow& now, double p_em) const {
     c.p_el = machine_electric(s, c.p_em);
     fit_battery(s, now.battery, c.p_em, c.p_el);
     const double fr = cold_friction(s, now.engine_temperature);
-    const auto eo = traction(s, now.p_need * s.slip_ratio + s.p_crank_inertia + s.p_start, fr, c.p_em, c.p_el);
+    const auto eo = traction(s, now.p_need * s.slip_ratio + s.p_crank_fixed, fr, c.p_em, c.p_el);
     c.p_ice = eo.p_ice;
     c.fuel = eo.fuel;
     c.nox = eo.nox;
@@ -358,7 +376,6 @@ template <bool Full, class Control>
     Flows f;
     if (s.mode != EngineMode::off) {
         f.on = true;
-        const double fr = cold_friction(s, st.engine_temperature);
         sc.gearbox_pos = gearbox_weight_.axis().locate_near(st.gearbox_temperature, OutOfRange::linear, sc.gearbox_pos.i);
         f.eps = Gearbox::blend(s.eps_1, s.eps_2, gearbox_weight_.at(sc.gearbox_pos));
         const double eps = f.eps;
@@ -373,7 +390,9 @@ template <bool Full, class Control>
             saturated += std::abs(asked - f.p_em) * dt;
             f.p_el = machine_electric(s, f.p_em);
             saturated += fit_battery(s, lim, f.p_em, f.p_el) * dt;
-            const auto eo = traction(s, p_need * s.slip_ratio + s.p_crank_inertia + s.p_start, fr, f.p_em, f.p_el);
+            // Cold friction only now, where the engine needs it (fewer values live across the machine's part).
+            const double fr = cold_friction(s, st.engine_temperature);
+            const auto eo = traction(s, p_need * s.slip_ratio + s.p_crank_fixed, fr, f.p_em, f.p_el);
             saturated += eo.cut * dt;
             f.short_w += eo.short_w;
             f.p_ice = eo.p_ice;
@@ -385,6 +404,7 @@ template <bool Full, class Control>
             // Braking, clutch engaged: the engine drags (fuel cut-off above its speed, else at zero
             // torque); what the braking asks beyond, the machine takes up to the driveability limit
             // on release, or its share once the driver brakes, within its and the battery's limits.
+            const double fr = cold_friction(s, st.engine_temperature);
             const double p_total = p_need + s.p_crank_inertia;
             const double t_floor = s.cutoff ? s.t_mot - fr : 0.0;
             const double p_drag = t_floor * s.w_e;
@@ -416,12 +436,19 @@ template <bool Full, class Control>
                 f.p_el = machine_electric(s, f.p_em);
                 fit_battery(s, lim, f.p_em, f.p_el);
             }
-            f.torque = std::max(0.0, (s.p_crank_inertia + s.p_start - belt_power(f.p_em)) * s.inv_w_e);
-            f.short_w += std::max(0.0, s.p_crank_inertia + s.p_start - belt_power(f.p_em) - f.torque * s.w_e);
-            const auto& e = car_.drivetrain.engine;
-            const auto fn = e.fuel_nox.at(s.engine_speed_pos, e.fuel.y().locate(f.torque + fr, OutOfRange::clamp));
-            f.fuel = std::max(0.0, fn[0]);
-            f.nox = std::max(0.0, fn[1]);
+            f.torque = std::max(0.0, (s.p_crank_fixed - belt_power(f.p_em)) * s.inv_w_e);
+            f.short_w += std::max(0.0, s.p_crank_fixed - belt_power(f.p_em) - f.torque * s.w_e);
+            if (f.torque > 0) [[unlikely]] {  // a restart the battery could not give
+                const auto& e = car_.drivetrain.engine;
+                const double fr = cold_friction(s, st.engine_temperature);
+                const auto fn = e.fuel_nox.at(s.engine_speed_pos, e.fuel.y().locate(f.torque + fr, OutOfRange::clamp));
+                f.fuel = std::max(0.0, fn[0]);
+                f.nox = std::max(0.0, fn[1]);
+            } else {
+                const AxisPos at = friction_factor_.axis().locate(st.engine_temperature, OutOfRange::clamp);
+                f.fuel = idle_fuel_.at(at);
+                f.nox = idle_nox_.at(at);
+            }
             f.p_ice = f.torque * s.w_e;
             if (p_need > 0) f.short_w += p_need;  // the car cannot follow: nothing drives the wheels
             else p_clutch = 0.0;

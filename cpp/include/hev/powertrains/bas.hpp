@@ -110,6 +110,7 @@ public:
         double t_low = 0;                ///< lowest brake torque, hot: t_mot in cut-off, else 0
         double p_crank_inertia = 0;      ///< crank + rotor rotational power, a rise at the step's start included [W]
         double p_start = 0;              ///< a restart's spin-up from rest, which the machine gives [W]
+        double p_crank_fixed = 0;        ///< p_crank_inertia + p_start: what the crank needs besides the gearbox [W]
         double e_end = 0;                ///< crank rotational energy at the step's end [J]
         // machine at r_belt·ω_ICE
         double w_m = 0, inv_w_m = 0, t_motor = 0, t_generator = 0;
@@ -134,10 +135,11 @@ public:
     /// Applying machine power `p_em` (clamped to the step's bounds) at traction step now.k.
     BasCandidate candidate(const BasNow& now, double p_em) const;
 
-    /// Crank-side power of machine power p [W] through the belt, and back.
-    double belt_power(double p) const { return p >= 0 ? p * car_.belt_efficiency : p / car_.belt_efficiency; }
+    /// Crank-side power of machine power p [W] through the belt, and back (multiplications by
+    /// ε_belt or its stored inverse: no division on the kernel's dependency chain).
+    double belt_power(double p) const { return p * (p >= 0 ? car_.belt_efficiency : inv_belt_efficiency_); }
     double machine_power_for_belt(double p_belt) const {
-        return p_belt >= 0 ? p_belt / car_.belt_efficiency : p_belt * car_.belt_efficiency;
+        return p_belt * (p_belt >= 0 ? inv_belt_efficiency_ : car_.belt_efficiency);
     }
 
 protected:
@@ -182,7 +184,14 @@ private:
     EngineOut traction(const Step& s, double p_total, double fr, double& p_em, double& p_el) const;
 
     Table1D gearbox_weight_;
+    /// Fuel and NOx rates of the idling engine at zero torque over θ_ICE (the cold-friction
+    /// table's axis): the clutch-open steps read one 1-D table instead of the 2-D map.
+    Table1D idle_fuel_, idle_nox_;
+    /// The machine's P_el/P_mech on its map's grid: 1/η (motoring) and η (generating) interleaved,
+    /// so that a step multiplies instead of dividing by the efficiency.
+    Table2DSet<2> electric_ratio_;
     double cn_ref_ = 0;                  ///< CN_ref [dB] (0 without a noise map)
+    double inv_belt_efficiency_ = 1;     ///< 1/ε_belt
     std::shared_ptr<BestTable> best_;
 };
 
