@@ -90,13 +90,6 @@ BasTopology::BasTopology(BasCar car, Cycle cycle, HybridOptions options, Extra)
         fuel[static_cast<std::size_t>(i)] = std::max(0.0, e.fuel(w_idle, fr));
         nox[static_cast<std::size_t>(i)] = std::max(0.0, e.nox(w_idle, fr));
     }
-    const Table2D& eta = car_.machine.efficiency;
-    std::vector<double> inverse;
-    inverse.reserve(static_cast<std::size_t>(eta.x().size() * eta.y().size()));
-    for (int i = 0; i < eta.x().size(); ++i)
-        for (int j = 0; j < eta.y().size(); ++j) inverse.push_back(1.0 / eta.value(i, j));
-    const Table2D inverse_eta(eta.x(), eta.y(), std::move(inverse), "1/efficiency");
-    electric_ratio_ = Table2DSet<2>({&inverse_eta, &eta});
     idle_fuel_ = Table1D(theta, std::move(fuel), "idle fuel");
     idle_nox_ = Table1D(theta, std::move(nox), "idle NOx");
     if (static_cast<int>(car_.release_braking_torque.size()) != car_.drivetrain.gearbox.gears())
@@ -268,9 +261,10 @@ auto BasTopology::make_rule(const BasRule& rule) const -> RuleControl {
 }
 
 [[gnu::always_inline]] inline double BasTopology::machine_electric(const Step& s, double p) const {
+    const auto& m = car_.machine;
     const double t = p * s.inv_w_m;
-    const auto r = electric_ratio_.at(s.machine_speed_pos, electric_ratio_.y().locate(t, OutOfRange::clamp));
-    return p * (p >= 0 ? r[0] : r[1]);  // Eq. 3.1/3.2: P_mech/η motoring, P_mech·η generating
+    const double eta = m.efficiency.at(s.machine_speed_pos, m.efficiency.y().locate(t, OutOfRange::clamp));
+    return p >= 0 ? p / eta : p * eta;  // Eq. 3.1/3.2
 }
 
 /// Scales the machine's power into the battery's limits (as the parallel hybrid's); returns the power cut [W].

@@ -187,9 +187,6 @@ private:
     /// Fuel and NOx rates of the idling engine at zero torque over θ_ICE (the cold-friction
     /// table's axis): the clutch-open steps read one 1-D table instead of the 2-D map.
     Table1D idle_fuel_, idle_nox_;
-    /// The machine's P_el/P_mech on its map's grid: 1/η (motoring) and η (generating) interleaved,
-    /// so that a step multiplies instead of dividing by the efficiency.
-    Table2DSet<2> electric_ratio_;
     double cn_ref_ = 0;                  ///< CN_ref [dB] (0 without a noise map)
     double inv_belt_efficiency_ = 1;     ///< 1/ε_belt
     std::shared_ptr<BestTable> best_;
