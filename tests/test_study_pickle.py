@@ -12,9 +12,6 @@ import pytest
 import hevcpp
 from hevcpp import _core
 
-ARCHITECTURES = (_core.ConventionalCar, _core.ParallelCar, _core.SeriesCar)
-
-
 def _bits(value):
     """A result as the bytes of its doubles: NaN equals NaN, and -0.0 differs from 0.0."""
     if hasattr(value, "to_dict"):
@@ -27,17 +24,13 @@ def _bits(value):
 
 
 def _presets():
-    """Every shipped vehicle of the three architectures the problems model."""
-    out = []
-    for name in hevcpp.vehicle_presets():
-        if _core.architecture_of(hevcpp.vehicle_path(name)).name in ("conventional", "parallel", "series"):
-            out.append(name)
-    return out
+    """Every shipped vehicle."""
+    return hevcpp.vehicle_presets()
 
 
 def test_every_member_of_every_car_and_component_is_in_its_pickled_state():
     coverage = _core._pickle_coverage()
-    assert {"Engine", "Gearbox", "Machine", "Cell", "ConventionalCar", "ParallelCar", "SeriesCar", "Cycle",
+    assert {"Engine", "Gearbox", "Machine", "Cell", "ConventionalCar", "ParallelCar", "SeriesCar", "BasCar", "Cycle",
             "HybridOptions", "OopOptions"} <= set(coverage)
     missing = {name: counts for name, counts in coverage.items() if counts[0] != counts[1]}
     assert not missing, ("members without a place in the pickled state (struct members, state fields): "
@@ -96,6 +89,7 @@ def test_problems_sent_to_spawned_workers_evaluate_there_bit_for_bit_as_here():
         hevcpp.hybrid_problem("parallel-si-plugin", achieved, hold_steps=4, soc_start=0.7),
         hevcpp.hybrid_problem("series-ci", "artemis-urban", objective=objective),
         hevcpp.hybrid_problem("series-si", "udds", quasi_static=True, hold_steps=3),
+        hevcpp.hybrid_problem("bas-ci", "artemis-urban", hot_start=True),
     ]
     controls = [None if isinstance(p, _core.ConventionalProblem) else _random_controls(p, i)
                 for i, p in enumerate(problems)]
@@ -173,3 +167,31 @@ def test_a_bad_state_is_an_input_error_naming_the_field():
         _restore(_core.ParallelProblem, problem.__getstate__()[:2])
     with pytest.raises(hevcpp.InputError, match=r"pickle: ParallelProblem.car: has the wrong type \(got SeriesCar\)"):
         _restore(_core.ParallelProblem, (hevcpp.load_vehicle("series-ci"), *problem.__getstate__()[1:]))
+
+
+def test_an_imported_fastsim_car_keeps_its_efficiency_curve_gearless_gearbox_and_gravity(tmp_path):
+    """The FASTSim forms (an engine given as efficiency over power, a gearless transmission, the
+    file's own g) are fields like any other: they travel, and the car runs the same."""
+    import pathlib
+
+    import hevcpp.io
+
+    fixtures = pathlib.Path(__file__).parent / "data" / "fastsim"
+    for name in ("2012_Ford_Fusion.yaml", "2016_TOYOTA_Prius_Two.yaml"):
+        car = hevcpp.load_vehicle(str(hevcpp.io.from_fastsim(fixtures / name, tmp_path / name)))
+        state = car.__getstate__()
+        fields = state[type(car).__name__]
+        drivetrain = fields.get("drivetrain", fields)
+        engine = drivetrain["engine"]
+        assert engine["efficiency_curve"] is not None and engine["efficiency_curve"]["rated_power_w"] > 0
+        assert drivetrain["body"]["gravity"] > 0
+        back = pickle.loads(pickle.dumps(car))
+        assert back.__getstate__()["state_version"] == 1
+        problem = _problem_of(car, "udds")
+        assert _evaluate(pickle.loads(pickle.dumps(problem))) == _evaluate(problem)
+
+
+def _problem_of(car, cycle):
+    if isinstance(car, _core.ConventionalCar):
+        return _core.ConventionalProblem(car, hevcpp.load_cycle(cycle), _core.SimOptions(hot_start=True))
+    return hevcpp.hybrid_problem(car, cycle, hot_start=True)

@@ -784,7 +784,8 @@ PYBIND11_MODULE(_core, m) {
             return c.release_braking_torque[static_cast<std::size_t>(gear - 1)](engine_speed);
         }, py::arg("gear"), py::arg("engine_speed"), "The driveability limit [N*m at the crank] on accelerator release.")
         .def("brake_share", [](const BasCar& c, double pedal, double speed) { return c.brake_share(pedal, speed); },
-             py::arg("pedal"), py::arg("speed"), "The machine's share of the braking power at a pedal position and speed [m/s].");
+             py::arg("pedal"), py::arg("speed"), "The machine's share of the braking power at a pedal position and speed [m/s].")
+        .def(bindings::pickling::value_pickle<BasCar>("BasCar"));
 
     bind_problem<BasProblem>(m, "BasProblem",
                              "Per-cycle demand of a BAS mild hybrid and its kernel: control vectors of the belt "
@@ -797,7 +798,16 @@ PYBIND11_MODULE(_core, m) {
             History h;
             p.simulate_rule(rule, h);
             return array(control_genes(p, h));
-        }, py::arg("rule") = BasRule{}, "The default strategy's controls as genes (a GA seed).");
+        }, py::arg("rule") = BasRule{}, "The default strategy's controls as genes (a GA seed).")
+        .def(py::pickle(
+            [](const BasProblem& p) { return py::make_tuple(p.car(), p.cycle(), p.options()); },
+            [](const py::tuple& t) {
+                using bindings::pickling::element;
+                constexpr const char* type = "BasProblem";
+                bindings::pickling::expect_size(t, 3, type);
+                return BasProblem(element<BasCar>(t, 0, type, "car"), element<Cycle>(t, 1, type, "cycle"),
+                                  element<HybridOptions>(t, 2, type, "options"));
+            }));
 
     py::enum_<OopTarget>(m, "OopTarget").value("fuel", OopTarget::fuel).value("nox", OopTarget::nox);
     py::enum_<OopVariant>(m, "OopVariant", "The five OOP map variants of thesis Tab. 4.2.")

@@ -240,9 +240,10 @@ void take(const In& in, const char* key, std::vector<Table>& tables)
 #define HEV_WARMUP_STATE(X)                                                                          \
     X(thermal_capacity_j_per_k) X(heat_fraction) X(heat_loss_w_per_k) X(warm_temperature_k)        \
     X(cold_temperature_k) X(cold_friction_exponent) X(cold_friction_torque)
+#define HEV_EFFICIENCY_CURVE_STATE(X) X(rated_power_w) X(efficiency) X(idle_fuel_power_w)
 #define HEV_ENGINE_STATE(X)                                                                             \
     X(name) X(fuel_type) X(lhv_j_per_kg) X(density_kg_per_m3) X(displacement_m3) X(idle_speed) X(inertia) \
-    X(fuel) X(nox) X(combustion_noise) X(full_load) X(motoring) X(warmup)
+    X(fuel) X(nox) X(combustion_noise) X(full_load) X(motoring) X(warmup) X(efficiency_curve)
 #define HEV_GEARBOX_THERMAL_STATE(X)                                                                  \
     X(thermal_capacity_j_per_k) X(engine_conductance_w_per_k) X(body_conductance_w_per_k)           \
     X(air_conductance_w_per_k) X(air_conductance_per_speed)
@@ -343,6 +344,31 @@ inline void finish(const In& in, Cycle& c) {
 }
 
 HEV_STATE_OF(EngineWarmup, HEV_WARMUP_STATE)
+HEV_STATE_OF(EngineEfficiencyCurve, HEV_EFFICIENCY_CURVE_STATE)
+
+/// An optional part (an engine's efficiency curve): its state, or None without one.
+template <class T>
+void put(py::dict& d, const char* key, const std::optional<T>& v)
+    requires std::is_class_v<T>
+{
+    if (v)
+        put(d, key, *v);
+    else
+        d[key] = py::none();
+}
+template <class T>
+void take(const In& in, const char* key, std::optional<T>& v)
+    requires std::is_class_v<T>
+{
+    if (in.get(key).is_none()) {
+        v.reset();
+        return;
+    }
+    T value;
+    take(in, key, value);
+    v = std::move(value);
+}
+
 HEV_STATE_OF(Engine, HEV_ENGINE_STATE)
 HEV_STATE_OF(GearboxThermal, HEV_GEARBOX_THERMAL_STATE)
 HEV_STATE_OF(Gearbox, HEV_GEARBOX_STATE)
@@ -434,6 +460,7 @@ consteval std::size_t member_count() {
 inline py::dict coverage() {
     py::dict out;
     HEV_COVERAGE(EngineWarmup, HEV_WARMUP_STATE, 0)
+    HEV_COVERAGE(EngineEfficiencyCurve, HEV_EFFICIENCY_CURVE_STATE, 0)
     HEV_COVERAGE(Engine, HEV_ENGINE_STATE, 1)  // fuel_nox: interleaved from fuel and nox
     HEV_COVERAGE(GearboxThermal, HEV_GEARBOX_THERMAL_STATE, 0)
     HEV_COVERAGE(Gearbox, HEV_GEARBOX_STATE, 0)
