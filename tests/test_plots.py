@@ -288,6 +288,8 @@ name = "ga"
 [settings.bo]
 population = 6
 generations = 4
+seed_with_dp = false
+refine = false
 
 [settings.tlst]
 population = 4
@@ -331,7 +333,9 @@ def test_the_store_keeps_the_ga_convergence_and_convergence_draws_it_from_a_case
     problem = hevcpp.parallel_problem("parallel-ci", "artemis-urban", hot_start=True)
     settings = hevcpp.benchmark_settings(problem.dimension)
     settings.population, settings.generations, settings.seed = 6, 4, 0
-    direct = hevcpp.benchmark_optimize(problem, settings=settings, progress=False).convergence
+    direct = hevcpp.benchmark_optimize(problem, settings=settings, seed_with_dp=False, refine=False,
+                                       progress=False).convergence
+    assert hs.load(ga_store).set_index("case_id").loc[cid, "method_info"]["first_individuals"] == ["rule"]
     for field in ("best", "best_so_far", "mean", "worst", "evaluations"):
         assert stored[field].tolist() == direct[field].tolist(), field
     fig = plots.convergence(plots.case(ga_store, cid))

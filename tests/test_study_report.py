@@ -28,6 +28,8 @@ control_points = 11
 [settings.bo]
 population = 4
 generations = 2
+seed_with_dp = false
+refine = false
 
 [baselines.conventional]
 vehicles = { "parallel-ci" = "conventional-ci", "series-ci" = "conventional-ci" }

@@ -164,10 +164,14 @@ def _bo(problem, d: dict, s: dict):
     settings.population, settings.generations, settings.seed = s["population"], s["generations"], d["seed"]
     if "max_seconds" in s:
         settings.max_seconds = s["max_seconds"]
-    r = benchmark_optimize(problem, settings=settings, seed_with_rule=s["seed_with_rule"], progress=False)
+    r = benchmark_optimize(problem, settings=settings, seed_with_rule=s["seed_with_rule"],
+                           seed_with_dp=s["seed_with_dp"], refine=s["refine"], progress=False)
     _interrupted_if(r.ga.status)
     info = {"objective": r.objective, "generations": r.ga.generations, "evaluations": r.ga.evaluations,
             "status": r.ga.status.name, "optimizer_s": r.ga.wall_seconds}
+    if r.run is not None:  # where the first individuals came from, and the refinement's cost
+        info.update(first_individuals=[seed.origin for seed in r.run.seeds],
+                    refine_evaluations=r.run.refine_evaluations, wall_s=r.run.wall_seconds)
     return r.controls, info, _convergence(r.convergence)
 
 

@@ -63,6 +63,10 @@ METHOD_SETTINGS: dict[str, dict[str, _Field]] = {
         "generations": _Field(int, 500, lambda v: v >= 0, "must be >= 0"),
         "max_seconds": _SEARCH["max_seconds"],
         "seed_with_rule": _Field(bool, True),
+        # DP's paths as first individuals and the balanced coordinate search before and after the
+        # GA (hevcpp.benchmark_optimize's defaults, as hevsim optimize bo)
+        "seed_with_dp": _Field(bool, True),
+        "refine": _Field(bool, True),
     },
     "dp": {
         # the quasi-static model's grid (SOC × controls)
