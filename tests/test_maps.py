@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 MAPS = ROOT / "maps"
 PUBLIC = Path(__file__).resolve().parents[2] / "shared" / "data" / "maps"
 
-SHIPPED = ["engine_si_1p8l.json", "engine_ci_1p7l.json", "engine_ci_1p4l.json", "machine_pm_30kw.json",
+SHIPPED = ["engine_si_1p8l.json", "engine_ci_1p7l.json", "engine_ci_1p4l.json", "machine_pm_15kw.json", "machine_pm_30kw.json",
            "machine_pm_90kw.json", "machine_pm_100kw.json", "cell_liion_4p5ah.json",
            "gearbox_6mt.json", "wheel_205_55r16.json"]
 RPM = math.pi / 30.0
