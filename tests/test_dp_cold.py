@@ -34,3 +34,15 @@ def test_cold_dp_refuses_the_quasi_static_model_and_bad_grids():
     s.temperature_points = 1
     with pytest.raises(hevcpp.InputError, match="temperature_points"):
         hevcpp.solve_dp_cold(_ece("parallel-ci"), s)
+
+
+def test_cold_dp_drives_a_plug_in_electrically_where_the_rule_does():
+    # The top control candidate is the bound itself: where that bound is the demand, a cold
+    # gearbox that asks a little more still reads it as electric-only, as the kernel does.
+    p = _ece("parallel-ci-plugin")
+    s = hevcpp.DpColdSettings()
+    s.soc_points, s.temperature_points, s.control_points = 61, 5, 11
+    r = hevcpp.solve_dp_cold(p, s)
+    rule = p.evaluate_rule()
+    assert rule.fuel_kg == 0.0  # a charged plug-in drives ECE-15 on the battery
+    assert r.kernel_objective <= rule.objective + 1e-9

@@ -48,7 +48,9 @@ void candidates(const ParallelProblem& p, int k, int control_points, std::vector
     }
     const double hi = std::max(st.hi, st.lo);
     const int c = hi > st.lo ? control_points : 1;
-    for (int j = 0; j < c; ++j) u.push_back(c == 1 ? st.lo : st.lo + (hi - st.lo) * j / (c - 1));
+    // The top candidate is the bound itself, not lo + (hi − lo) rounded: where the bound is the
+    // demand the kernel reads "at hi" as electric-only, also when a cold gearbox asks a little more.
+    for (int j = 0; j < c; ++j) u.push_back(c == 1 ? st.lo : j == c - 1 ? hi : st.lo + (hi - st.lo) * j / (c - 1));
 }
 int least_control_points(const ParallelProblem&) { return 2; }
 
