@@ -64,7 +64,7 @@ void candidates(const BasProblem& p, int k, int control_points, std::vector<doub
     }
     const double hi = std::max(st.hi, st.lo);
     const int c = hi > st.lo ? control_points : 1;
-    for (int j = 0; j < c; ++j) u.push_back(c == 1 ? st.lo : st.lo + (hi - st.lo) * j / (c - 1));
+    for (int j = 0; j < c; ++j) u.push_back(c == 1 ? st.lo : j == c - 1 ? hi : st.lo + (hi - st.lo) * j / (c - 1));
 }
 int least_control_points(const BasProblem&) { return 2; }
 
