@@ -432,9 +432,10 @@ int optimize_bo(const Options& o, const Problem& problem) {
     if (o.json) {
         std::cout << to_json(r, problem.soc_start()).dump(2) << '\n';
     } else {
-        std::printf("%s: stopped on %s after %d generations (%lld evaluations, %.1f s)\n",
+        std::printf("%s: GA stopped on %s after %d generations (%lld evaluations); seeds and refinement %lld "
+                    "evaluations; %.1f s in all\n",
                     problem.cycle().name.c_str(), hev::optim::to_string(r.ga.status).c_str(), r.ga.generations,
-                    static_cast<long long>(r.ga.evaluations), r.ga.wall_seconds);
+                    static_cast<long long>(r.ga.evaluations), r.refine_evaluations, r.wall_seconds);
         std::printf("  J %.4f  fuel %.1f g  NOx %.1f mg  SOC %.4f -> %.4f\n", r.ga.best_fitness,
                     r.evaluation.fuel_kg * 1e3, r.evaluation.nox_kg * 1e6, problem.soc_start(),
                     r.evaluation.final_soc);

@@ -114,8 +114,9 @@ void define_list(CLI::App& app) { app.add_subcommand("list", "Lists the vehicle 
 
 void define_optimize(CLI::App& app, Options& o) {
     auto* cmd = app.add_subcommand("optimize", "Finds the best operating strategy of a hybrid on a cycle.");
-    cmd->add_option("method", o.method, "bo: the benchmark optimizer, a genetic algorithm over the hybrid's whole "
-                                        "control vector; dp: dynamic programming over SOC")
+    cmd->add_option("method", o.method, "bo: the benchmark optimizer over the hybrid's whole control vector (DP paths "
+                                        "and the rule as seeds, a local SOC-balanced search, then a genetic "
+                                        "algorithm); dp: dynamic programming over SOC")
         ->check(CLI::Validator(
             [](std::string& m) {
                 return m == "bo" || m == "dp" ? std::string() : "unknown optimizer '" + m + "' (valid: bo, dp)";
