@@ -6,32 +6,13 @@
 #include <numbers>
 
 #include "driveline.hpp"
+#include "gearbox_side.hpp"
 #include "hev/errors.hpp"
 #include "hybrid_problem.ipp"
 
 namespace hev {
 
 namespace {
-
-/// The engine's best hot points at speed w (SPEC §6.2–6.3), the parallel hybrid's search.
-void search_best_points(const Engine& e, double w, BasTopology::BestPoints& s) {
-    const Axis& torque = e.fuel.y();
-    const double t_max = e.max_torque(w);
-    for (int j = 0; j + 1 < torque.size(); ++j)
-        for (int q = 0; q < 4; ++q) {
-            const double t = std::min(torque[j] + 0.25 * q * (torque[j + 1] - torque[j]), t_max);
-            if (t <= 0) continue;
-            const double p = t * w, fuel = e.fuel(w, t), nox = e.nox(w, t);
-            if (fuel > 0 && p / (fuel * e.lhv_j_per_kg) > s.best_efficiency) {
-                s.best_efficiency = p / (fuel * e.lhv_j_per_kg);
-                s.best_power = p;
-            }
-            if (nox > 0 && p / nox > s.best_power_per_nox) {
-                s.best_power_per_nox = p / nox;
-                s.best_nox_power = p;
-            }
-        }
-}
 
 /// 10^(0.1·ΔCN): the noise's power relative to the reference level (Eq. 4.10's form).
 inline double noise_dose(double dcn_db) { return std::exp(dcn_db * (0.1 * std::numbers::ln10)); }
@@ -63,10 +44,7 @@ struct BasTopology::RuleControl {
     }
 };
 
-struct BasTopology::BestTable {
-    std::once_flag once;
-    std::vector<BestPoints> points;
-};
+struct BasTopology::BestTable : detail::BestPointsTable {};
 
 struct BasTopology::EngineOut {
     double p_ice = 0, torque = 0, fuel = 0, nox = 0;
@@ -75,7 +53,7 @@ struct BasTopology::EngineOut {
 };
 
 BasTopology::BasTopology(BasCar car, Cycle cycle, HybridOptions options, Extra)
-    : HybridCore(std::move(car), std::move(cycle), options), inv_belt_efficiency_(1.0 / car_.belt_efficiency),
+    : GearboxSideCore(std::move(car), std::move(cycle), options), inv_belt_efficiency_(1.0 / car_.belt_efficiency),
       best_(std::make_shared<BestTable>()) {
     const auto& e = car_.drivetrain.engine;
     if (options_.objective.noise_weight > 0 && !e.has_combustion_noise())
@@ -98,13 +76,7 @@ BasTopology::BasTopology(BasCar car, Cycle cycle, HybridOptions options, Extra)
 }
 
 const BasTopology::BestPoints& BasTopology::best_points(int k) const {
-    if (k < 0 || k >= steps()) throw InputError("best_points", "k", "must be a step of the cycle");
-    std::call_once(best_->once, [&] {
-        best_->points.resize(steps_.size());
-        for (std::size_t i = 0; i < steps_.size(); ++i)
-            if (steps_[i].mode != EngineMode::off) search_best_points(car_.drivetrain.engine, steps_[i].w_e, best_->points[i]);
-    });
-    return best_->points[static_cast<std::size_t>(k)];
+    return best_->at(car_.drivetrain.engine, steps_, k, [](const Step& s) { return s.mode != EngineMode::off; });
 }
 
 void BasTopology::build() {
@@ -228,13 +200,7 @@ void BasTopology::build() {
 }
 
 BasTopology::State BasTopology::initial_state() const {
-    const auto& d = car_.drivetrain;
-    const bool hot = options_.sim.hot_start || options_.quasi_static;
-    const double amb = options_.sim.ambient_k;
-    State st{hot ? d.engine.warmup.warm_temperature_k : amb, hot ? d.gearbox.theta_2 : amb, {}, false, 0.0};
-    st.battery.soc = soc_start_;
-    st.battery.temperature = amb;
-    return st;
+    return detail::initial_gearbox_side_state(car_.drivetrain, options_, soc_start_);
 }
 
 auto BasTopology::make_rule(const BasRule& rule) const -> RuleControl {
@@ -258,48 +224,6 @@ auto BasTopology::make_rule(const BasRule& rule) const -> RuleControl {
         if (std::abs(f1) < best_miss) best = x1, best_miss = std::abs(f1);
     }
     return RuleControl{rule, soc_target_ + best, kinetic_soc, 1.0 / car_.belt_efficiency};
-}
-
-[[gnu::always_inline]] inline double BasTopology::machine_electric(const Step& s, double p) const {
-    const auto& m = car_.machine;
-    const double t = p * s.inv_w_m;
-    const double eta = m.efficiency.at(s.machine_speed_pos, m.efficiency.y().locate(t, OutOfRange::clamp));
-    return p >= 0 ? p / eta : p * eta;  // Eq. 3.1/3.2
-}
-
-/// Scales the machine's power into the battery's limits (as the parallel hybrid's); returns the power cut [W].
-[[gnu::always_inline]] inline double BasTopology::fit_battery(const Step& s, const PackKernel::Point& lim, double& p_em,
-                                                              double& p_el) const {
-    const double p_aux = car_.drivetrain.auxiliary_power;
-    double cut = 0;
-    for (int it = 0; it < 2; ++it) {
-        const double p_batt = p_el + p_aux;
-        double limit_el;
-        if (p_batt > lim.discharge) limit_el = lim.discharge - p_aux;
-        else if (p_batt < -lim.charge) limit_el = -lim.charge - p_aux;
-        else return cut;
-        if (p_el < 0 && limit_el < p_el) return cut;  // the accessories go short instead (battery_power)
-        const double scaled = (p_el != 0 && limit_el * p_el > 0) ? p_em * (limit_el / p_el) * 0.999 : 0.0;
-        cut += std::abs(p_em - scaled);
-        p_em = scaled;
-        p_el = machine_electric(s, p_em);
-    }
-    if (p_el > std::max(lim.discharge - p_aux, 0.0) || p_el + p_aux < -lim.charge) [[unlikely]] {
-        cut += std::abs(p_em);
-        p_em = 0;
-        p_el = 0;
-    }
-    return cut;
-}
-
-[[gnu::always_inline]] inline double BasTopology::battery_power(const PackKernel::Point& lim, double p_el,
-                                                                double& short_w) const {
-    const double p_batt = p_el + car_.drivetrain.auxiliary_power;
-    if (p_batt > lim.discharge) [[unlikely]] {
-        short_w += p_batt - lim.discharge;
-        return lim.discharge;
-    }
-    return p_batt;
 }
 
 /// ΔT_fr at the engine's temperature (zero once warm).
@@ -343,6 +267,7 @@ BasCandidate BasTopology::candidate(const BasNow& now, double p_em) const {
     const Step& s = steps_[static_cast<std::size_t>(now.k)];
     if (!s.active) throw InputError("candidate", "k", "must be a traction step with the clutch closed or slipping");
     BasCandidate c;
+    c.engine_on = true;
     c.p_em = std::clamp(p_em, s.lo, s.hi);
     c.p_el = machine_electric(s, c.p_em);
     fit_battery(s, now.battery, c.p_em, c.p_el);
@@ -480,21 +405,13 @@ template <bool Full, class Control>
 }
 
 void BasTopology::record(History& h, std::size_t i, const Step& s, const Flows& f, const State& st) const {
-    h.brake_power_w[i] = f.p_brake;
-    h.engine_speed_rad_s[i] = f.on ? s.w_e : 0.0;
-    h.engine_torque_nm[i] = f.torque;
-    h.gearbox_temperature_k[i] = st.gearbox_temperature;
-    h.gearbox_efficiency[i] = f.eps;
-    h.gear[i] = s.gear;
+    detail::record_gearbox_side(h, i, s, f, st);
     h.engine_mode[i] = static_cast<int>(s.mode);
-    h.machine_power_w[i] = f.p_em;
-    h.machine_electric_power_w[i] = f.p_el;
     h.combustion_noise_delta_db[i] = f.dcn_db;
 }
 
 [[gnu::always_inline]] inline void BasTopology::heat(const Step& s, State& st, const Flows& f, const Scratch& sc) const {
-    st.gearbox_temperature =
-        s.gearbox_thermal.next(st.gearbox_temperature, f.p_gb_loss + sc.k_engine_gb * (st.engine_temperature - sc.ambient));
+    detail::heat_gearbox(s, st, f.p_gb_loss, sc.k_engine_gb, sc.ambient);
 }
 
 BasTopology::Scratch BasTopology::scratch() const {

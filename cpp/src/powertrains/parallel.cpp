@@ -5,35 +5,11 @@
 #include <mutex>
 
 #include "driveline.hpp"
+#include "gearbox_side.hpp"
 #include "hev/errors.hpp"
 #include "hybrid_problem.ipp"
 
 namespace hev {
-
-namespace {
-
-/// The engine's best hot points at speed w (SPEC §6.2–6.3): the highest fuel efficiency and the
-/// highest power per NOx rate, searched on the fuel map's torque nodes refined 4× up to full load.
-void search_best_points(const Engine& e, double w, P2Topology::BestPoints& s) {
-    const Axis& torque = e.fuel.y();
-    const double t_max = e.max_torque(w);
-    for (int j = 0; j + 1 < torque.size(); ++j)
-        for (int q = 0; q < 4; ++q) {
-            const double t = std::min(torque[j] + 0.25 * q * (torque[j + 1] - torque[j]), t_max);
-            if (t <= 0) continue;
-            const double p = t * w, fuel = e.fuel(w, t), nox = e.nox(w, t);
-            if (fuel > 0 && p / (fuel * e.lhv_j_per_kg) > s.best_efficiency) {
-                s.best_efficiency = p / (fuel * e.lhv_j_per_kg);
-                s.best_power = p;
-            }
-            if (nox > 0 && p / nox > s.best_power_per_nox) {
-                s.best_power_per_nox = p / nox;
-                s.best_nox_power = p;
-            }
-        }
-}
-
-}  // namespace
 
 struct P2Topology::RuleControl {
     ParallelRule rule;
@@ -64,24 +40,15 @@ struct P2Topology::RuleControl {
     }
 };
 
-struct P2Topology::BestTable {
-    std::once_flag once;
-    std::vector<BestPoints> points;
-};
+struct P2Topology::BestTable : detail::BestPointsTable {};
 
 P2Topology::P2Topology(ParallelCar car, Cycle cycle, HybridOptions options, Extra)
-    : HybridCore(std::move(car), std::move(cycle), options), best_(std::make_shared<BestTable>()) {
+    : GearboxSideCore(std::move(car), std::move(cycle), options), best_(std::make_shared<BestTable>()) {
     build();
 }
 
 const P2Topology::BestPoints& P2Topology::best_points(int k) const {
-    if (k < 0 || k >= steps()) throw InputError("best_points", "k", "must be a step of the cycle");
-    std::call_once(best_->once, [&] {
-        best_->points.resize(steps_.size());
-        for (std::size_t i = 0; i < steps_.size(); ++i)
-            if (steps_[i].kind != Kind::standstill) search_best_points(car_.drivetrain.engine, steps_[i].w_e, best_->points[i]);
-    });
-    return best_->points[static_cast<std::size_t>(k)];
+    return best_->at(car_.drivetrain.engine, steps_, k, [](const Step& s) { return s.kind != Kind::standstill; });
 }
 
 void P2Topology::build() {
@@ -170,13 +137,7 @@ void P2Topology::build() {
 }
 
 P2Topology::State P2Topology::initial_state() const {
-    const auto& d = car_.drivetrain;
-    const bool hot = options_.sim.hot_start || options_.quasi_static;
-    const double amb = options_.sim.ambient_k;
-    State st{hot ? d.engine.warmup.warm_temperature_k : amb, hot ? d.gearbox.theta_2 : amb, {}, false, 0.0};
-    st.battery.soc = soc_start_;
-    st.battery.temperature = amb;
-    return st;
+    return detail::initial_gearbox_side_state(car_.drivetrain, options_, soc_start_);
 }
 
 auto P2Topology::make_rule(const ParallelRule& rule) const -> RuleControl {
@@ -194,56 +155,6 @@ struct P2Topology::EngineOut {
     double p_slip = 0;   ///< clutch-1 slip loss [W]
     bool on = false;
 };
-
-[[gnu::always_inline]] inline double P2Topology::machine_electric(const Step& s, double p) const {
-    const auto& m = car_.machine;
-    const double t = p * s.inv_w_m;
-    const double eta = m.efficiency.at(s.machine_speed_pos, m.efficiency.y().locate(t, OutOfRange::clamp));
-    return p >= 0 ? p / eta : p * eta;
-}
-
-/// Scales the machine's power into the battery's limits (its efficiency barely moves); returns
-/// the power cut [W].
-[[gnu::always_inline]] inline double P2Topology::fit_battery(const Step& s, const PackKernel::Point& lim,
-                                                                  double& p_em, double& p_el) const {
-    const double p_aux = car_.drivetrain.auxiliary_power;
-    double cut = 0;
-    for (int it = 0; it < 2; ++it) {
-        const double p_batt = p_el + p_aux;
-        double limit_el;
-        if (p_batt > lim.discharge) limit_el = lim.discharge - p_aux;
-        else if (p_batt < -lim.charge) limit_el = -lim.charge - p_aux;
-        else return cut;
-        // Never more regeneration than asked to carry the accessories: they go short instead
-        // (the caller's battery_power).
-        if (p_el < 0 && limit_el < p_el) return cut;
-        const double scaled = (p_el != 0 && limit_el * p_el > 0) ? p_em * (limit_el / p_el) * 0.999 : 0.0;
-        cut += std::abs(p_em - scaled);
-        p_em = scaled;
-        p_el = machine_electric(s, p_em);
-    }
-    // A scaling or two land within the limits unless the machine's efficiency moves a lot with
-    // its power: then the machine is left out of this step (the engine or the brakes take its part).
-    if (p_el > std::max(lim.discharge - p_aux, 0.0) || p_el + p_aux < -lim.charge) [[unlikely]] {
-        cut += std::abs(p_em);
-        p_em = 0;
-        p_el = 0;
-    }
-    return cut;
-}
-
-/// The battery's terminal power for machine power p_el with the accessories: what lies beyond
-/// the discharge limit (only the accessories can still be there after fit_battery) is not
-/// supplied, added to `short_w` [W].
-[[gnu::always_inline]] inline double P2Topology::battery_power(const PackKernel::Point& lim, double p_el,
-                                                                    double& short_w) const {
-    const double p_batt = p_el + car_.drivetrain.auxiliary_power;
-    if (p_batt > lim.discharge) [[unlikely]] {
-        short_w += p_batt - lim.discharge;
-        return lim.discharge;
-    }
-    return p_batt;
-}
 
 /// The engine giving `p_clutch` to clutch 1 at a traction step (started if it was off).
 [[gnu::always_inline]] inline P2Topology::EngineOut P2Topology::engine_step(const Step& s, double p_clutch, double th_e,
@@ -393,20 +304,12 @@ template <bool Full, class Control>
 }
 
 void P2Topology::record(History& h, std::size_t i, const Step& s, const Flows& f, const State& st) const {
-    h.brake_power_w[i] = f.p_brake;
-    h.engine_speed_rad_s[i] = f.on ? s.w_e : 0.0;
-    h.engine_torque_nm[i] = f.torque;
-    h.gearbox_temperature_k[i] = st.gearbox_temperature;
-    h.gearbox_efficiency[i] = f.eps;
-    h.gear[i] = s.gear;
+    detail::record_gearbox_side(h, i, s, f, st);
     h.engine_mode[i] = static_cast<int>(f.on ? (s.slip ? EngineMode::slip : EngineMode::drive) : EngineMode::off);
-    h.machine_power_w[i] = f.p_em;
-    h.machine_electric_power_w[i] = f.p_el;
 }
 
 [[gnu::always_inline]] inline void P2Topology::heat(const Step& s, State& st, const Flows& f, const Scratch& sc) const {
-    st.gearbox_temperature =
-        s.gearbox_thermal.next(st.gearbox_temperature, f.p_gb_loss + sc.k_engine_gb * (st.engine_temperature - sc.ambient));
+    detail::heat_gearbox(s, st, f.p_gb_loss, sc.k_engine_gb, sc.ambient);
 }
 
 P2Topology::Scratch P2Topology::scratch() const {

@@ -57,23 +57,16 @@ double TlstBas::control(const BasProblem& problem, const BasNow& now) {
     return problem.machine_power_for_belt(demand - p_ice);
 }
 
-namespace {
-double per_joule(const Objective& o, double q_hv) { return 1e3 * (o.fuel_weight / q_hv + o.nox_weight / 220e6); }
-}  // namespace
-
 EcmsBas::EcmsBas(const EcmsParams& p, const BasProblem& problem, double soc_target)
     : params_(p), factor_(p, soc_target, problem.car().drivetrain.body.equivalent_mass(), problem.car().battery.nominal_energy_j()),
-      per_joule_(per_joule(problem.options().objective, problem.car().drivetrain.engine.lhv_j_per_kg)) {}
+      per_joule_(detail::ecms_per_joule(problem.options().objective, problem.car().drivetrain.engine.lhv_j_per_kg)) {}
 
 double EcmsBas::control(const BasProblem& problem, const BasNow& now) {
     const auto& obj = problem.options().objective;
     const double v = problem.demand()[static_cast<std::size_t>(now.k)].v;
     const double s_eq = factor_.at(now.k, now.soc, v, problem.cycle().dt) * per_joule_;
-    return least(problem, now, params_.candidates, [&](double u) {
-        const auto c = problem.candidate(now, u);
-        return obj.fuel_weight * 1e3 * c.fuel + obj.nox_weight * 1e3 * c.nox + s_eq * c.p_chem +
-               params_.not_supplied_cost * c.not_supplied;
-    });
+    return least(problem, now, params_.candidates,
+                 [&](double u) { return detail::equivalent_rate(obj, params_, s_eq, problem.candidate(now, u)); });
 }
 
 }  // namespace hev

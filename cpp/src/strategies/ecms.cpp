@@ -5,12 +5,9 @@
 
 namespace hev {
 
-namespace {
-/// Objective units per joule of battery chemical energy at s = 1: the objective's weights over
-/// the heating values (Q_HV for fuel; for NOx Q_NOx = 220 MJ/kg, TLM's constant), so that one
-/// factor serves the fuel and the NOx target.
-double per_joule(const Objective& o, double q_hv) { return 1e3 * (o.fuel_weight / q_hv + o.nox_weight / 220e6); }
-}  // namespace
+namespace detail {
+double ecms_per_joule(const Objective& o, double q_hv) { return 1e3 * (o.fuel_weight / q_hv + o.nox_weight / 220e6); }
+}  // namespace detail
 
 EcmsParams adaptive_ecms_defaults() {
     EcmsParams p;
@@ -36,36 +33,28 @@ double EquivalenceFactor::at(int k, double soc, double v, double dt) {
     return s_ + kp_ * error + ki_ * integral_;
 }
 
-namespace {
-/// ṁ_eq of one candidate, in the objective's units per second.
-template <class Candidate>
-double equivalent_rate(const Objective& obj, const EcmsParams& p, double s_eq, const Candidate& c) {
-    return obj.fuel_weight * 1e3 * c.fuel + obj.nox_weight * 1e3 * c.nox + s_eq * c.p_chem + p.not_supplied_cost * c.not_supplied;
-}
-}  // namespace
-
 EcmsParallel::EcmsParallel(const EcmsParams& p, const ParallelProblem& problem, double soc_target)
     : params_(p), factor_(p, soc_target, problem.car().drivetrain.body.equivalent_mass(), problem.car().battery.nominal_energy_j()),
-      per_joule_(per_joule(problem.options().objective, problem.car().drivetrain.engine.lhv_j_per_kg)) {}
+      per_joule_(detail::ecms_per_joule(problem.options().objective, problem.car().drivetrain.engine.lhv_j_per_kg)) {}
 
 double EcmsParallel::control(const ParallelProblem& problem, const ParallelNow& now) {
     const auto& obj = problem.options().objective;
     const double v = problem.demand()[static_cast<std::size_t>(now.k)].v;
     const double s_eq = factor_.at(now.k, now.soc, v, problem.cycle().dt) * per_joule_;
     return least(problem, now, params_.candidates,
-                 [&](double u) { return equivalent_rate(obj, params_, s_eq, problem.candidate(now, u)); });
+                 [&](double u) { return detail::equivalent_rate(obj, params_, s_eq, problem.candidate(now, u)); });
 }
 
 EcmsSeries::EcmsSeries(const EcmsParams& p, const SeriesProblem& problem, double soc_target)
     : params_(p), factor_(p, soc_target, problem.car().body.equivalent_mass(), problem.car().battery.nominal_energy_j()),
-      per_joule_(per_joule(problem.options().objective, problem.car().engine.lhv_j_per_kg)) {}
+      per_joule_(detail::ecms_per_joule(problem.options().objective, problem.car().engine.lhv_j_per_kg)) {}
 
 double EcmsSeries::control(const SeriesProblem& problem, const SeriesNow& now) {
     const auto& obj = problem.options().objective;
     const double v = problem.demand()[static_cast<std::size_t>(now.k)].v;
     const double s_eq = factor_.at(now.k, now.soc, v, problem.cycle().dt) * per_joule_;
     return least(problem, now, params_.candidates,
-                 [&](double w) { return equivalent_rate(obj, params_, s_eq, problem.candidate(now, w)); });
+                 [&](double w) { return detail::equivalent_rate(obj, params_, s_eq, problem.candidate(now, w)); });
 }
 
 }  // namespace hev

@@ -53,35 +53,21 @@ struct BasRule {
     double soc_offset = std::numeric_limits<double>::quiet_NaN();  ///< reference offset; NaN: found per cycle
 };
 
-/// What a real-time strategy knows at a traction step before it decides (the parallel hybrid's
-/// fields, so that laws written over both read the same names).
-struct BasNow {
-    int k = 0;                       ///< step
-    double soc = 0;
-    double p_need = 0;               ///< power the gearbox input asks for [W]
-    double engine_temperature = 0;   ///< θ_ICE [K]
-    double v_ct = 0;                 ///< battery RC-pair voltage [V]
-    bool engine_was_on = false;
-    double engine_energy = 0;        ///< crank rotational energy at the end of the last step [J]
-    PackKernel::Point battery;       ///< the pack's circuit and power limits now
-};
+/// What a real-time strategy knows at a traction step before it decides: the parallel hybrid's
+/// fields, so that laws written over both read the same names (p_need: the power the gearbox
+/// input asks for; engine_energy: the crank's rotational energy at the end of the last step).
+using BasNow = ParallelNow;
 
-/// What one machine power at a traction step would give: the kernel's own arithmetic, no state changed.
-struct BasCandidate {
-    double p_em = 0;                 ///< machine power as applied (saturated) [W]
-    double p_el = 0;                 ///< its electric power [W]
-    double p_batt = 0;               ///< battery terminal power, auxiliaries included [W]
-    double p_chem = 0;               ///< battery chemical power V_oc·i [W]
-    double p_ice = 0;                ///< engine brake power [W]
-    double fuel = 0, nox = 0;        ///< [kg/s]
-    double not_supplied = 0;         ///< power the powertrain cannot give [W]
+/// What one machine power at a traction step would give: the kernel's own arithmetic, no state
+/// changed. The parallel hybrid's fields (engine_on always true: the engine turns with the
+/// machine) and the combustion noise.
+struct BasCandidate : ParallelCandidate {
     double cn_db = 0;                ///< combustion noise CN where the engine fires, else 0 [dB]
     double dcn_db = 0;               ///< ΔCN = CN − CN_ref where it fires, else 0 [dB]
-    bool engine_on = true;
 };
 
 /// The BAS topology: its demand, states and step physics (HybridProblem<BasTopology> is the problem).
-class BasTopology : public HybridCore<BasCar> {
+class BasTopology : public GearboxSideCore<BasCar> {
 public:
     using Car = BasCar;
     using Now = BasNow;
@@ -124,12 +110,7 @@ public:
     /// The engine's best hot points at step k's engine speed (strategies), as the parallel hybrid's.
     const BestPoints& best_points(int k) const;
 
-    struct State {
-        double engine_temperature, gearbox_temperature;
-        Battery::State battery;
-        bool engine_on;
-        double engine_energy;
-    };
+    using State = GearboxSideState;
     State initial_state() const;
 
     /// Applying machine power `p_em` (clamped to the step's bounds) at traction step now.k.
@@ -145,14 +126,9 @@ public:
 protected:
     BasTopology(BasCar car, Cycle cycle, HybridOptions options, Extra);
 
-    struct Flows {
-        double fuel = 0, nox = 0;        ///< [kg/s]
-        double p_ice = 0, p_batt = 0;    ///< engine brake power, battery terminal power [W]
-        double short_w = 0;              ///< power not supplied [W]
-        double p_em = 0, p_el = 0, p_brake = 0, eps = 1, p_gb_loss = 0, torque = 0;
+    struct Flows : GearboxSideFlows {
         double cn_db = 0, dcn_db = 0;    ///< combustion noise and ΔCN where the engine fires, else 0 [dB]
         double noise_dose = 0;           ///< 10^(0.1·ΔCN) where it fires, else 0 (priced per second)
-        bool on = false;
     };
     struct Scratch {
         double dt, eps_fd, k_engine_gb, ambient, cn_ref;
@@ -177,9 +153,6 @@ private:
     struct EngineOut;
     struct BestTable;
     void build();
-    double machine_electric(const Step& s, double p_em) const;
-    double fit_battery(const Step& s, const PackKernel::Point& lim, double& p_em, double& p_el) const;
-    double battery_power(const PackKernel::Point& lim, double p_el, double& short_w) const;
     double cold_friction(const Step& s, double th_e) const;
     EngineOut traction(const Step& s, double p_total, double fr, double& p_em, double& p_el) const;
 

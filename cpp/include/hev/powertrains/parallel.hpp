@@ -14,6 +14,8 @@
 // drawn from the battery. Controls beyond a limit (machine torque, battery power with its SOC
 // and temperature derating, engine full load) are saturated; the shortfall counts in the
 // energy not supplied, and the cut control energy in `Evaluation::saturated_j`.
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <memory>
 #include <span>
@@ -68,8 +70,95 @@ struct ParallelCandidate {
     bool engine_on = false;
 };
 
+/// The engine's best hot points at a step's engine speed w_e (strategies: Eq. 3.18b, 3.22b,
+/// 3.27, 4.5), searched on the fuel map's torque nodes refined 4× up to full load. The P2 and
+/// the BAS share them, and the two structs below.
+struct EngineBestPoints {
+    double best_efficiency = 0;      ///< ε_max(ω): the highest P_ICE/(Q_HV·ṁ_fuel)
+    double best_power = 0;           ///< P_ICE there: the optimal operating line [W]
+    double best_power_per_nox = 0;   ///< the highest P_ICE/ṁ_NOx [J/kg]
+    double best_nox_power = 0;       ///< P_ICE there (minimum BSNOx) [W]
+};
+
+/// The states carried from step to step by a hybrid with its machine on the engine's side of the gearbox.
+struct GearboxSideState {
+    double engine_temperature, gearbox_temperature;
+    Battery::State battery;
+    bool engine_on;
+    double engine_energy;            ///< the engine's (with the BAS: the crank's) rotational energy [J]
+};
+
+/// A step's outcome, as the problem's run accumulates and records it.
+struct GearboxSideFlows {
+    double fuel = 0, nox = 0;        ///< [kg/s]
+    double p_ice = 0, p_batt = 0;    ///< engine brake power, battery terminal power [W]
+    double short_w = 0;              ///< power not supplied [W]
+    double p_em = 0, p_el = 0, p_brake = 0, eps = 1, p_gb_loss = 0, torque = 0;
+    bool on = false;
+};
+
+/// The core of a hybrid whose one machine sits on the engine's side of the gearbox (the P2 on
+/// the input shaft, the BAS on the crank): the machine's electric power and the battery's limits,
+/// which their steps and candidates share. A Step gives inv_w_m and machine_speed_pos.
+template <class Car>
+class GearboxSideCore : public HybridCore<Car> {
+protected:
+    using HybridCore<Car>::HybridCore;
+
+    /// The machine's electric power for mechanical power p at the step's speed (Eq. 3.1/3.2).
+    template <class Step>
+    [[gnu::always_inline]] double machine_electric(const Step& s, double p) const {
+        const auto& m = this->car_.machine;
+        const double t = p * s.inv_w_m;
+        const double eta = m.efficiency.at(s.machine_speed_pos, m.efficiency.y().locate(t, OutOfRange::clamp));
+        return p >= 0 ? p / eta : p * eta;
+    }
+
+    /// Scales the machine's power into the battery's limits (its efficiency barely moves);
+    /// returns the power cut [W].
+    template <class Step>
+    [[gnu::always_inline]] double fit_battery(const Step& s, const PackKernel::Point& lim, double& p_em, double& p_el) const {
+        const double p_aux = this->car_.drivetrain.auxiliary_power;
+        double cut = 0;
+        for (int it = 0; it < 2; ++it) {
+            const double p_batt = p_el + p_aux;
+            double limit_el;
+            if (p_batt > lim.discharge) limit_el = lim.discharge - p_aux;
+            else if (p_batt < -lim.charge) limit_el = -lim.charge - p_aux;
+            else return cut;
+            // Never more regeneration than asked to carry the accessories: they go short instead
+            // (battery_power).
+            if (p_el < 0 && limit_el < p_el) return cut;
+            const double scaled = (p_el != 0 && limit_el * p_el > 0) ? p_em * (limit_el / p_el) * 0.999 : 0.0;
+            cut += std::abs(p_em - scaled);
+            p_em = scaled;
+            p_el = machine_electric(s, p_em);
+        }
+        // A scaling or two land within the limits unless the machine's efficiency moves a lot with
+        // its power: then the machine is left out of this step (the engine or the brakes take its part).
+        if (p_el > std::max(lim.discharge - p_aux, 0.0) || p_el + p_aux < -lim.charge) [[unlikely]] {
+            cut += std::abs(p_em);
+            p_em = 0;
+            p_el = 0;
+        }
+        return cut;
+    }
+
+    /// The battery's terminal power for machine power p_el with the accessories: what lies beyond
+    /// the discharge limit (only the accessories can still be there after fit_battery) is not
+    /// supplied, added to `short_w` [W].
+    [[gnu::always_inline]] double battery_power(const PackKernel::Point& lim, double p_el, double& short_w) const {
+        const double p_batt = p_el + this->car_.drivetrain.auxiliary_power;
+        if (p_batt > lim.discharge) [[unlikely]] {
+            short_w += p_batt - lim.discharge;
+            return lim.discharge;
+        }
+        return p_batt;
+    }
+};
+
 /// The P2 topology: its demand, states and step physics (HybridProblem<P2Topology> is the problem).
-class P2Topology : public HybridCore<ParallelCar> {
+class P2Topology : public GearboxSideCore<ParallelCar> {
 public:
     using Car = ParallelCar;
     using Now = ParallelNow;
@@ -105,25 +194,12 @@ public:
         bool hi_is_demand = false;       ///< hi is the demand itself: asking for hi means electric-only
     };
 
-    /// The engine's best hot points at a step's engine speed w_e (strategies: Eq. 3.18b, 3.22b,
-    /// 3.27, 4.5), searched on the fuel map's torque nodes refined 4× up to full load.
-    struct BestPoints {
-        double best_efficiency = 0;      ///< ε_max(ω): the highest P_ICE/(Q_HV·ṁ_fuel)
-        double best_power = 0;           ///< P_ICE there: the optimal operating line [W]
-        double best_power_per_nox = 0;   ///< the highest P_ICE/ṁ_NOx [J/kg]
-        double best_nox_power = 0;       ///< P_ICE there (minimum BSNOx) [W]
-    };
+    using BestPoints = EngineBestPoints;
     /// Step k's best points. Only strategies read them and they cost most of the demand's build,
     /// so they are computed for every step at the first call (thread-safe) and shared by copies.
     const BestPoints& best_points(int k) const;
 
-    /// The states carried from step to step.
-    struct State {
-        double engine_temperature, gearbox_temperature;
-        Battery::State battery;
-        bool engine_on;
-        double engine_energy;
-    };
+    using State = GearboxSideState;
     /// The state at the start of the cycle (hot or cold as the options say).
     State initial_state() const;
 
@@ -133,14 +209,7 @@ public:
 protected:
     P2Topology(ParallelCar car, Cycle cycle, HybridOptions options, Extra);
 
-    /// A step's outcome, as the problem's run accumulates and records it.
-    struct Flows {
-        double fuel = 0, nox = 0;        ///< [kg/s]
-        double p_ice = 0, p_batt = 0;    ///< engine brake power, battery terminal power [W]
-        double short_w = 0;              ///< power not supplied [W]
-        double p_em = 0, p_el = 0, p_brake = 0, eps = 1, p_gb_loss = 0, torque = 0;
-        bool on = false;
-    };
+    using Flows = GearboxSideFlows;
     /// Per run: the constants the steps read (held apart from the problem so that they stay in
     /// registers), the audit terms of this layout and where the gearbox temperature lay a step ago.
     struct Scratch {
@@ -167,10 +236,7 @@ private:
     struct EngineOut;
     struct BestTable;
     void build();
-    // One traction step's physics, shared by the kernel and candidate().
-    double machine_electric(const Step& s, double p_em) const;
-    double fit_battery(const Step& s, const PackKernel::Point& lim, double& p_em, double& p_el) const;
-    double battery_power(const PackKernel::Point& lim, double p_el, double& short_w) const;
+    // One traction step's engine, shared by the kernel and candidate().
     EngineOut engine_step(const Step& s, double p_clutch, double th_e, bool was_on, double e_prev_end) const;
 
     Table1D gearbox_weight_;

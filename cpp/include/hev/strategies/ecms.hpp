@@ -45,6 +45,18 @@ private:
     int last_k_ = -1;
 };
 
+namespace detail {
+/// Objective units per joule of battery chemical energy at s = 1: the objective's weights over
+/// the heating values (Q_HV for fuel; for NOx Q_NOx = 220 MJ/kg, TLM's constant), so that one
+/// factor serves the fuel and the NOx target.
+double ecms_per_joule(const Objective& o, double q_hv);
+/// ṁ_eq of one candidate, in the objective's units per second.
+template <class Candidate>
+double equivalent_rate(const Objective& obj, const EcmsParams& p, double s_eq, const Candidate& c) {
+    return obj.fuel_weight * 1e3 * c.fuel + obj.nox_weight * 1e3 * c.nox + s_eq * c.p_chem + p.not_supplied_cost * c.not_supplied;
+}
+}  // namespace detail
+
 class EcmsParallel final : public ParallelLaw {
 public:
     /// `soc_target`: the SOC the PI law steers to (A-ECMS).
