@@ -11,6 +11,8 @@
 #include "hev/errors.hpp"
 #include "hev/io/vehicle.hpp"
 #include "hev/powertrains/bas.hpp"
+#include "hev/strategies/bas_laws.hpp"
+#include "hev/strategies/strategy.hpp"
 #include "hev/units.hpp"
 #include "test_util.hpp"
 
@@ -291,4 +293,68 @@ TEST_CASE("bad input: belt, braking tables and the noise map name the file, the 
                          InputError);
     o.objective.noise_weight = -1.0;
     CHECK_THROWS_WITH_AS(BasProblem(car(), nedc(), o), doctest::Contains("noise_weight"), InputError);
+}
+
+TEST_CASE("TLM's noise term by hand (Eq. 4.9-4.11): threshold, speed weight, v_limit") {
+    const BasProblem p(car(), nedc(), hot());
+    int k = 0;  // a traction step below 50 km/h
+    while (!p.demand()[static_cast<std::size_t>(k)].active || p.demand()[static_cast<std::size_t>(k)].v > 40 / 3.6) ++k;
+    const double v = p.demand()[static_cast<std::size_t>(k)].v;
+    BasNow now;
+    now.k = k;
+    now.soc = 0.6;
+    now.engine_temperature = p.car().drivetrain.engine.warmup.warm_temperature_k;
+    BasCandidate c;
+    c.engine_on = true;
+    c.fuel = 4.0e-4;
+    c.p_ice = 8000;
+    c.dcn_db = 5.0;
+    TlmParams t;
+    t.soc = SocCost::around(0.6);
+    const double old_loss = TlmBas(t).loss(p, now, c);
+    t.c6 = 1.7, t.cn_target_db = 2.0, t.cn_b_w = 800, t.cn_a = 3, t.cn_v_limit_kmh = 50;
+    const double p_star = 800 * std::pow(10.0, 0.1 * (5.0 - 2.0));
+    const double expect = std::pow(1 - v / (50 / 3.6), 3) * p_star;
+    CHECK(TlmBas(t).noise_loss(p, now, c) == Approx(expect).epsilon(1e-12));
+    CHECK(TlmBas(t).loss(p, now, c) - old_loss == Approx(1.7 * expect).epsilon(1e-9));
+    t.cn_a = 1;  // a flatter speed weight
+    CHECK(TlmBas(t).noise_loss(p, now, c) == Approx((1 - v / (50 / 3.6)) * p_star).epsilon(1e-12));
+    t.cn_v_limit_kmh = 0.9 * v * 3.6;  // at or above v_limit: no term
+    CHECK(TlmBas(t).noise_loss(p, now, c) == 0.0);
+    t.cn_v_limit_kmh = 50;
+    t.c6 = 1.01 * p_star * 800;  // P*_CN below the threshold c6/b
+    CHECK(TlmBas(t).noise_loss(p, now, c) == 0.0);
+    t.c6 = 1.7;
+    c.fuel = 0;  // the engine does not fire: no noise
+    CHECK(TlmBas(t).noise_loss(p, now, c) == 0.0);
+    t.cn_b_w = 0;
+    CHECK_THROWS_WITH_AS(TlmBas{t}, doctest::Contains("cn_b_w"), InputError);
+}
+
+TEST_CASE("TLM with c6 = 0 is the TLM without the noise term, to the bit, and with it quieter at low speed") {
+    const BasProblem p(car(), nedc(), HybridOptions{});
+    auto base = StrategyParams::defaults(StrategyKind::tlm_tot, p);
+    CHECK(base.tlm.c6 == 0.0);
+    auto reshaped = base;  // the noise term's shape alone changes nothing while c6 = 0
+    reshaped.set("cn_a", 1.0);
+    reshaped.set("cn_v_limit_kmh", 70.0);
+    reshaped.set("cn_target_db", -3.0);
+    const auto e0 = evaluate_strategy(p, base), e1 = evaluate_strategy(p, reshaped);
+    CHECK(e0.objective == e1.objective);
+    CHECK(e0.fuel_kg == e1.fuel_kg);
+    CHECK(e0.final_soc == e1.final_soc);
+    // A noise weight moves the choice: the first ECE's ΔCN peak drops.
+    auto quiet = base;
+    quiet.set("c6", 10.0);
+    auto peak = [&](const StrategyParams& s) {
+        History h;
+        simulate_strategy(p, s, h);
+        double m = 0;
+        for (std::size_t i = 0; i < 195; ++i) m = std::max(m, h.combustion_noise_delta_db[i]);
+        return m;
+    };
+    CHECK(peak(quiet) < peak(base) - 0.5);
+    // The parameters belong to the BAS: another architecture's TLM has none.
+    StrategyParams parallel;
+    CHECK_THROWS_WITH_AS(parallel.get("c6"), doctest::Contains("c6"), InputError);
 }

@@ -18,6 +18,19 @@ double engine_share(const BasProblem& problem, const BasNow& now) {
 TlmBas::TlmBas(const TlmParams& params) : p_(params) {
     p_.soc.check();
     if (p_.candidates < 2) throw InputError("parameters", "candidates", "must be >= 2");
+    if (!(p_.cn_b_w > 0)) throw InputError("parameters", "cn_b_w", "must be > 0");
+    if (!(p_.cn_v_limit_kmh > 0)) throw InputError("parameters", "cn_v_limit_kmh", "must be > 0");
+    if (!(p_.cn_a >= 0)) throw InputError("parameters", "cn_a", "must be >= 0");
+}
+
+double TlmBas::noise_loss(const BasProblem& problem, const BasNow& now, const BasCandidate& c) const {
+    if (c.fuel <= 0 || !problem.car().drivetrain.engine.has_combustion_noise()) return 0.0;
+    const double v_limit = p_.cn_v_limit_kmh / 3.6;
+    const double v = problem.demand()[static_cast<std::size_t>(now.k)].v;
+    if (v >= v_limit) return 0.0;
+    const double p_star = p_.cn_b_w * std::pow(10.0, 0.1 * (c.dcn_db - p_.cn_target_db));  // Eq. 4.10
+    if (p_star < p_.c6 / p_.cn_b_w) return 0.0;                                           // below the threshold
+    return std::pow(1.0 - v / v_limit, p_.cn_a) * p_star;                                  // Eq. 4.11
 }
 
 double TlmBas::loss(const BasProblem& problem, const BasNow& now, const BasCandidate& c) const {
@@ -33,8 +46,10 @@ double TlmBas::loss(const BasProblem& problem, const BasNow& now, const BasCandi
     // Eq. 3.19 with the belt's loss: what the crank gets or gives differs from P_EM by it.
     const double l_electric = std::abs(c.p_el - c.p_em) + std::abs(c.p_em - problem.belt_power(c.p_em)) + (c.p_chem - c.p_batt);
     const double l_soc = p_.soc.loss(now.soc, c.p_batt);
-    return p_.c1 * l_ice + p_.c2 * l_thermal + p_.c3 * l_electric + p_.c4 * l_soc + p_.c5 * l_nox +
-           p_.not_supplied_cost * c.not_supplied;
+    const double weighted = p_.c1 * l_ice + p_.c2 * l_thermal + p_.c3 * l_electric + p_.c4 * l_soc + p_.c5 * l_nox;
+    // Without the noise weight, no noise term at all: the TLM of the other hybrids, to the bit.
+    const double noise = p_.c6 != 0 ? p_.c6 * noise_loss(problem, now, c) : 0.0;
+    return weighted + noise + p_.not_supplied_cost * c.not_supplied;
 }
 
 double TlmBas::control(const BasProblem& problem, const BasNow& now) {

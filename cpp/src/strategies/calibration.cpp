@@ -75,6 +75,9 @@ std::vector<Calibration::Parameter> Calibration::default_parameters(StrategyKind
             // as the best point, so the battery drains and the SOC term then charges at high load.
             if (kind == StrategyKind::tlm_tot) f.push_back({"q_nox", 0.3 * d.tlm.q_nox, 1.5 * d.tlm.q_nox});
         }
+        // BAS, an objective that prices the noise dose: the noise term's weight is calibrated
+        // too (its shape, a, v_limit, b and the target, are the study's inputs).
+        if (architecture_of(problem.car()) == Architecture::bas && obj.noise_weight > 0) f.push_back({"c6", 0.0, 5.0});
     } else if (kind == StrategyKind::tlst && series) {
         // c3 (the pull towards the best point, Eq. 3.30a/b) matters for either target.
         f = {{"c1", 0.0, 40000.0}, {"c2", 0.0, 2.0e6}, {"c3", 0.0, 1.0}};

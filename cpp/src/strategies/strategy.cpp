@@ -28,6 +28,13 @@ auto find(P& p, const std::string& name) -> decltype(&p.tlm.c1) {
             {"soc_top", &t.soc.top}, {"shift_bottom_w", &t.soc.shift_bottom_w}, {"shift_top_w", &t.soc.shift_top_w}};
         for (const auto& [n, v] : table)
             if (name == n) return v;
+        if (p.architecture == Architecture::bas) {  // the noise term (Eq. 4.9–4.11) is the BAS's
+            const std::pair<const char*, decltype(&p.tlm.c1)> noise[] = {
+                {"c6", &t.c6}, {"cn_target_db", &t.cn_target_db}, {"cn_b_w", &t.cn_b_w}, {"cn_a", &t.cn_a},
+                {"cn_v_limit_kmh", &t.cn_v_limit_kmh}};
+            for (const auto& [n, v] : noise)
+                if (name == n) return v;
+        }
     } else if (p.kind == StrategyKind::tlst) {
         if (name == "c1") return &p.tlst.c1;
         if (name == "c2") return &p.tlst.c2;
@@ -54,7 +61,11 @@ io::Range parameter_range(StrategyKind kind, const std::string& name) {
         if (name == "q_nox") return Range::left_open(0, 1e13);  // J/kg
         if (name.rfind("soc_", 0) == 0) return Range::closed(0, 1);
         if (name == "shift_bottom_w" || name == "shift_top_w") return Range::closed(-1e6, 1e6);
-        return Range::closed(0, 1000);  // the weights c1…c5
+        if (name == "cn_target_db") return Range::closed(-60, 60);   // dB above the map's reference
+        if (name == "cn_b_w") return Range::left_open(0, 1e7);       // W
+        if (name == "cn_a") return Range::closed(0, 20);
+        if (name == "cn_v_limit_kmh") return Range::left_open(0, 400);
+        return Range::closed(0, 1000);  // the weights c1…c6
     }
     if (kind == StrategyKind::tlst) {
         if (name == "c1") return Range::closed(-1e6, 1e6);   // W
@@ -172,6 +183,8 @@ std::vector<std::string> StrategyParams::names() const {
     else if (kind == StrategyKind::tlst) n = {"c1", "c2", "c3"};
     else if (kind == StrategyKind::ecms) n = {"s"};
     else n = {"s", "kp", "ki", "regen_credit"};
+    if (is_tlm(kind) && architecture == Architecture::bas)
+        n.insert(n.end(), {"c6", "cn_target_db", "cn_b_w", "cn_a", "cn_v_limit_kmh"});
     if (cs_start_soc) n.push_back("cs_start_soc");
     return n;
 }
@@ -193,6 +206,11 @@ void StrategyParams::check() const {
     for (const auto& n : names())
         if (!std::isfinite(get(n))) throw InputError("parameters", n, "must be a finite number");
     if (is_tlm(kind)) tlm.soc.check();
+    if (is_tlm(kind) && architecture == Architecture::bas) {
+        if (!(tlm.cn_b_w > 0)) throw InputError("parameters", "cn_b_w", "must be > 0");
+        if (!(tlm.cn_v_limit_kmh > 0)) throw InputError("parameters", "cn_v_limit_kmh", "must be > 0");
+        if (!(tlm.cn_a >= 0)) throw InputError("parameters", "cn_a", "must be >= 0");
+    }
     if (cs_start_soc && (*cs_start_soc <= 0 || *cs_start_soc >= 1))
         throw InputError("parameters", "cs_start_soc", "must lie in (0, 1)");
     for (const int n : {tlm.candidates, ecms.candidates})
@@ -217,8 +235,10 @@ StrategyParams StrategyParams::load(const std::filesystem::path& path) {
                                               : Architecture::parallel;
     auto q = r.object("parameters");
     if (q.has("cs_start_soc")) p.cs_start_soc = q.in_range("cs_start_soc", parameter_range(p.kind, "cs_start_soc"));
+    // The BAS's noise parameters may be left out: files written before the term keep its defaults (c6 = 0: off).
+    const auto optional = [](const std::string& n) { return n == "c6" || n.rfind("cn_", 0) == 0; };
     for (const auto& n : p.names())
-        if (n != "cs_start_soc") p.set(n, q.in_range(n, parameter_range(p.kind, n)));
+        if (n != "cs_start_soc" && (!optional(n) || q.has(n))) p.set(n, q.in_range(n, parameter_range(p.kind, n)));
     if (is_tlm(p.kind) || is_ecms(p.kind)) {
         if (q.has("candidates")) p.tlm.candidates = p.ecms.candidates = q.integer_in("candidates", 2, max_candidates);
     }

@@ -3,8 +3,8 @@
 // (A-)ECMS over the belt machine's power, as on the parallel hybrid (tlm.hpp, tlst.hpp, ecms.hpp)
 // with the BAS's own candidates: the machine idle (always allowed) and `candidates` powers over
 // the step's bounds. The machine turns with the engine, so no candidate is electric-only and the
-// engine's losses are always counted. The noise term c6·P_CN,l (Eq. 4.9–4.11) is a later part:
-// the candidates carry CN and ΔCN for it.
+// engine's losses are always counted. TLM adds the combustion-noise term c6·P_CN,l (Eq. 4.9–4.11,
+// TlmParams) from the candidates' ΔCN.
 #include "hev/powertrains/bas.hpp"
 #include "hev/strategies/candidates.hpp"
 #include "hev/strategies/ecms.hpp"
@@ -26,8 +26,10 @@ class TlmBas final : public BasLaw {
 public:
     explicit TlmBas(const TlmParams& params);
     double control(const BasProblem& problem, const BasNow& now) override;
-    /// The weighted loss of one candidate (Eq. 3.17a, the quantity TLM minimizes).
+    /// The weighted loss of one candidate (Eq. 3.17a with c6·P_CN,l of Eq. 4.9, the quantity TLM minimizes).
     double loss(const BasProblem& problem, const BasNow& now, const BasCandidate& c) const;
+    /// P_CN,l of one candidate (Eq. 4.10–4.11) [W]; 0 where the engine does not fire.
+    double noise_loss(const BasProblem& problem, const BasNow& now, const BasCandidate& c) const;
 
 private:
     TlmParams p_;

@@ -61,6 +61,15 @@ struct TlmParams {
     double c4 = 1.0;            ///< SOC term
     double c5 = 0.0;            ///< NOx losses
     double q_nox = 220e6;       ///< Q_NOx [J/kg]
+    /// The BAS's combustion-noise term c6·P_CN,l (Eq. 4.9–4.11; read by TlmBas only):
+    /// P*_CN = b·10^(0.1·(ΔCN − ΔCN_target)) where the engine fires, 0 where P*_CN < c6/b;
+    /// P_CN = (1 − v/v_limit)^a·P*_CN below v_limit, 0 above. The target is a ΔCN, in dB above
+    /// the noise map's reference level (idle speed, zero torque), as the history's ΔCN.
+    double c6 = 0.0;            ///< noise term weight (0: the TLM without it)
+    double cn_target_db = 0.0;  ///< ΔCN_target [dB]
+    double cn_b_w = 1000.0;     ///< b [W]: the noise term's power at the target
+    double cn_a = 3.0;          ///< a: the exponent of the speed weight
+    double cn_v_limit_kmh = 50.0;  ///< v_limit [km/h]: no noise term at or above it
     SocCost soc;
     int candidates = 51;        ///< controls over the step's range (≥ 2), plus electric-only
     double not_supplied_cost = 100.0;  ///< per watt short
