@@ -171,7 +171,9 @@ def test_optimize_dp_json():
     assert j["objective"] <= j["value"]
     bo = json.loads(hevsim("optimize", "bo", "--vehicle", "parallel-ci", "--cycle", "artemis-urban", "--hot-start",
                            "--quasi-static", "--population", "20", "--generations", "5", "--json").stdout)
-    assert j["objective"] < bo["objective"]
+    # the benchmark optimizer seeds a finer quasi-static DP's path and refines it: it ends at or
+    # below this coarser DP's own path (within the SOC penalty's rounding)
+    assert bo["objective"] <= j["objective"] * 1.001
     series = json.loads(hevsim("optimize", "dp", "--vehicle", "series-ci", "--cycle", "nedc", "--soc-points", "201",
                                "--control-points", "31", "--json").stdout)
     assert abs(series["final_soc"] - series["soc_start"]) < 0.01
