@@ -244,7 +244,7 @@ TEST_CASE("parameter files: round trip and clear errors") {
                          doctest::Contains("soc_high"), InputError);
     CHECK_THROWS_WITH_AS(StrategyParams::load(edit("kind.json", [](auto& j) { j["strategy"] = "mpc"; })),
                          doctest::Contains("strategy"), InputError);
-    CHECK_THROWS_WITH_AS(StrategyParams::load(edit("arch.json", [](auto& j) { j["architecture"] = "bas"; })),
+    CHECK_THROWS_WITH_AS(StrategyParams::load(edit("arch.json", [](auto& j) { j["architecture"] = "conventional"; })),
                          doctest::Contains("architecture"), InputError);
     const auto nan = test::write_file("nan.json", "{\"format\": \"hevcpp-strategy\", \"format_version\": 1, "
                                                   "\"strategy\": \"ecms\", \"architecture\": \"parallel\", "
