@@ -397,7 +397,7 @@ TEST_CASE("stall and wall time end a run") {
     CHECK(z.generations == 7);
 
     s.stall_generations = 0;
-    s.max_seconds = 0.05;
+    s.max_seconds = 0.3;  // ~30 generations of 10 ms; room for at least one on a loaded machine
     const BatchFitness slow = [](std::span<const double> pop, std::span<double> f) {
         const auto t0 = std::chrono::steady_clock::now();
         while (std::chrono::steady_clock::now() - t0 < std::chrono::milliseconds(10)) {
