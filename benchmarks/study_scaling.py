@@ -2,6 +2,7 @@
 workers, and the runner's overhead per case against the case's own simulation.
 
     python benchmarks/study_scaling.py [--cases 200] [--no-dask] [--resume-check] [--only-resume]
+    python benchmarks/study_scaling.py --identical studies/quick.toml --out DIR [--workers 2]
 
 The cases are uncalibrated (each vehicle's default strategy over the NEDC from a cold start):
 the conventional and parallel presets, each also as copies with other masses, so that every case
@@ -13,11 +14,16 @@ is a distinct computation. Prints one JSON object:
 - `overhead`: `simulate_ms`, `hevcpp.simulate(vehicle file, cycle file)` per case over the same
   cases (the case's own work: load and simulate with history), against `runner_ms_per_case`
   (the in-process runner: its wall time per case, plan, executor and the store's writes of row
-  and history included), each the best of 3 rounds; the floor is `ratio` ≤ 2; `ratio_no_history`
+  and history included; those run on the runner's writer thread, beside the next case), each the best of 3 rounds; the floor is `ratio` ≤ 2; `ratio_no_history`
   the same for a study that keeps no time histories (`[study] histories = false`);
 - `resume` (with --resume-check): the pool runner killed midway (SIGKILL), then run again: rows
   stored before and after, and whether every case is stored once and the rows of the first run
   are unchanged.
+
+With --identical FILE the study FILE runs in process, on the pool and on a Dask LocalCluster
+(`--workers` each) into DIR/inline, DIR/pool and DIR/dask (each resumes what DIR holds), and the
+JSON says per executor its wall time and whether every case's totals, audit, evaluation and
+time history are bit-identical to the in-process run's (`identical`), listing any that differ.
 """
 from __future__ import annotations
 
@@ -140,13 +146,53 @@ def resume_check(path: Path, folder: Path, total: int) -> dict:
             "every_case_once": len(after) == total}
 
 
+def _stored(out: Path) -> dict:
+    """Every finished case's figures: totals, audit and evaluation (JSON, NaN as null) and its history's bytes."""
+    con = sqlite3.connect(out / "results.sqlite")
+    rows = con.execute("SELECT case_id, status, totals, audit, evaluation FROM results").fetchall()
+    con.close()
+    out_rows = {}
+    for case_id, status, *figures in rows:
+        history = hs.load_history(out, case_id) if status == "ok" else {}
+        out_rows[case_id] = (status, *figures, {k: v.tobytes() for k, v in history.items()})
+    return out_rows
+
+
+def identical(path: Path, out: Path, workers: int) -> dict:
+    study = hs.load_study(path)
+    report = {"study": str(path), "cases": len(study), "workers": workers, "executors": {}}
+    kinds = {"inline": {"executor": "inline"}, "pool": {"executor": "process", "workers": workers},
+             "dask": {"executor": "dask", "dask": "local", "workers": workers}}
+    stored = {}
+    for name, kw in kinds.items():
+        t0 = time.perf_counter()
+        summary = hs.run(study, out / name, progress=False, **kw)
+        stored[name] = _stored(out / name)
+        report["executors"][name] = {"wall_s": round(time.perf_counter() - t0, 1), "run_now": summary.finished,
+                                     "failed": summary.failed, "stored": len(stored[name])}
+    reference = stored["inline"]
+    for name in ("pool", "dask"):
+        differ = sorted(c.id for c in study.cases if stored[name].get(c.id) != reference.get(c.id))
+        report["executors"][name].update(identical=not differ, differ=[
+            next(c.label for c in study.cases if c.id == i) for i in differ])
+    return report
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=200)
     ap.add_argument("--no-dask", action="store_true")
     ap.add_argument("--resume-check", action="store_true")
     ap.add_argument("--only-resume", action="store_true", help="the resume check alone (e.g. --cases 10000)")
+    ap.add_argument("--identical", metavar="STUDY", help="run STUDY in process, on the pool and on Dask; compare")
+    ap.add_argument("--out", help="with --identical: the folder of the three stores (resumed if there)")
+    ap.add_argument("--workers", type=int, default=2, help="with --identical: pool and Dask workers (default 2)")
     args = ap.parse_args()
+    if args.identical:
+        if not args.out:
+            ap.error("--identical needs --out DIR")
+        print(json.dumps(identical(Path(args.identical), Path(args.out), args.workers), indent=2))
+        return
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         path = folder / "scaling.toml"
