@@ -789,8 +789,9 @@ def _build_problem(hevcpp, car, cycle, options: dict):
         if f in options:
             setattr(objective, f, options[f])
     o.objective = objective
-    kind = hevcpp.ParallelProblem if isinstance(car, hevcpp.ParallelCar) else hevcpp.SeriesProblem
-    return kind(car, cycle, o)
+    kinds = {hevcpp.ParallelCar: hevcpp.ParallelProblem, hevcpp.SeriesCar: hevcpp.SeriesProblem,
+             hevcpp.BasCar: hevcpp.BasProblem}
+    return kinds[type(car)](car, cycle, o)
 
 
 def _genomes(np, problem, plan):
