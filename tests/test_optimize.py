@@ -27,15 +27,15 @@ def test_same_seed_same_result(problem):
 
 
 def test_checkpoint_and_resume_reproduce_the_uninterrupted_run(problem, tmp_path):
-    full = hevcpp.benchmark_optimize(problem, population=20, generations=12, seed=3, progress=False)
+    full = hevcpp.benchmark_optimize(problem, population=20, generations=12, seed=3, progress=False, seed_with_dp=False, refine=False)
     path = tmp_path / "bo.ckpt"
     s = hevcpp.benchmark_settings(problem.dimension)  # what benchmark_optimize uses by default
     s.population, s.generations, s.seed = 20, 12, 3
     # A stop through the time limit is not deterministic; run the same settings with checkpoints
     # and resume from the file written at the end.
-    first = hevcpp.benchmark_optimize(problem, settings=s, checkpoint=path, checkpoint_every=4, progress=False)
+    first = hevcpp.benchmark_optimize(problem, settings=s, checkpoint=path, checkpoint_every=4, progress=False, seed_with_dp=False, refine=False)
     assert path.exists() and not (tmp_path / "bo.ckpt.tmp").exists()
-    resumed = hevcpp.benchmark_optimize(problem, settings=s, checkpoint=path, resume=True, progress=False)
+    resumed = hevcpp.benchmark_optimize(problem, settings=s, checkpoint=path, resume=True, progress=False, seed_with_dp=False, refine=False)
     np.testing.assert_array_equal(first.controls, full.controls)
     np.testing.assert_array_equal(resumed.controls, full.controls)
 
