@@ -92,9 +92,28 @@ int threads_for(const py::handle& requested) {
 int threads_for(int requested) { return threads_for(py::int_(requested)); }
 
 /// The methods every hybrid problem shares: numpy in, numpy out, the GIL released while C++ runs.
+/// Pickling of a problem that is its (car, cycle, options); the series problem adds its cube's options.
+template <class Problem>
+auto problem_pickle(const char* type) {
+    return py::pickle([](const Problem& p) { return py::make_tuple(p.car(), p.cycle(), p.options()); },
+                      [type](const py::tuple& t) {
+                          using bindings::pickling::element;
+                          bindings::pickling::expect_size(t, 3, type);
+                          return Problem(element<typename Problem::Car>(t, 0, type, "car"),
+                                         element<Cycle>(t, 1, type, "cycle"), element<HybridOptions>(t, 2, type, "options"));
+                      });
+}
+
 template <class Problem>
 py::class_<Problem> bind_problem(py::module_& m, const char* name, const char* doc) {
+    using Rule = typename Problem::Rule;
     return py::class_<Problem>(m, name, doc)
+        .def("evaluate_rule", &Problem::evaluate_rule, py::arg("rule") = Rule{}, py::call_guard<py::gil_scoped_release>())
+        .def("rule_genes", [](const Problem& p, const Rule& rule) {
+            History h;
+            p.simulate_rule(rule, h);
+            return array(control_genes(p, h));
+        }, py::arg("rule") = Rule{}, "The default strategy's controls as genes (a GA seed).")
         .def_property_readonly("steps", &Problem::steps)
         .def_property_readonly("dimension", &Problem::dimension)
         .def_property_readonly("soc_start", &Problem::soc_start)
@@ -744,22 +763,7 @@ PYBIND11_MODULE(_core, m) {
                                   "Per-cycle demand of a parallel hybrid and its kernel: control vectors of P_EM [W].")
         .def(py::init<ParallelCar, Cycle, HybridOptions>(), py::arg("car"), py::arg("cycle"),
              py::arg("options") = HybridOptions{})
-        .def("evaluate_rule", &ParallelProblem::evaluate_rule, py::arg("rule") = ParallelRule{},
-             py::call_guard<py::gil_scoped_release>())
-        .def("rule_genes", [](const ParallelProblem& p, const ParallelRule& rule) {
-            History h;
-            p.simulate_rule(rule, h);
-            return array(control_genes(p, h));
-        }, py::arg("rule") = ParallelRule{}, "The default strategy's controls as genes (a GA seed).")
-        .def(py::pickle(
-            [](const ParallelProblem& p) { return py::make_tuple(p.car(), p.cycle(), p.options()); },
-            [](const py::tuple& t) {
-                using bindings::pickling::element;
-                constexpr const char* type = "ParallelProblem";
-                bindings::pickling::expect_size(t, 3, type);
-                return ParallelProblem(element<ParallelCar>(t, 0, type, "car"), element<Cycle>(t, 1, type, "cycle"),
-                                       element<HybridOptions>(t, 2, type, "options"));
-            }));
+        .def(problem_pickle<ParallelProblem>("ParallelProblem"));
 
     py::class_<BasRule>(m, "BasRule", "The BAS's default rule (docs/models.md); soc_offset NaN: found per cycle.")
         .def(py::init<>())
@@ -792,22 +796,7 @@ PYBIND11_MODULE(_core, m) {
                              "machine's P_EM [W].")
         .def(py::init<BasCar, Cycle, HybridOptions>(), py::arg("car"), py::arg("cycle"),
              py::arg("options") = HybridOptions{})
-        .def("evaluate_rule", &BasProblem::evaluate_rule, py::arg("rule") = BasRule{},
-             py::call_guard<py::gil_scoped_release>())
-        .def("rule_genes", [](const BasProblem& p, const BasRule& rule) {
-            History h;
-            p.simulate_rule(rule, h);
-            return array(control_genes(p, h));
-        }, py::arg("rule") = BasRule{}, "The default strategy's controls as genes (a GA seed).")
-        .def(py::pickle(
-            [](const BasProblem& p) { return py::make_tuple(p.car(), p.cycle(), p.options()); },
-            [](const py::tuple& t) {
-                using bindings::pickling::element;
-                constexpr const char* type = "BasProblem";
-                bindings::pickling::expect_size(t, 3, type);
-                return BasProblem(element<BasCar>(t, 0, type, "car"), element<Cycle>(t, 1, type, "cycle"),
-                                  element<HybridOptions>(t, 2, type, "options"));
-            }));
+        .def(problem_pickle<BasProblem>("BasProblem"));
 
     py::enum_<OopTarget>(m, "OopTarget").value("fuel", OopTarget::fuel).value("nox", OopTarget::nox);
     py::enum_<OopVariant>(m, "OopVariant", "The five OOP map variants of thesis Tab. 4.2.")
@@ -896,13 +885,6 @@ PYBIND11_MODULE(_core, m) {
                  return SeriesProblem(std::move(car), std::move(cycle), o, std::move(oop));
              }),
              py::arg("car"), py::arg("cycle"), py::arg("options") = HybridOptions{}, py::arg("oop") = nullptr)
-        .def("evaluate_rule", &SeriesProblem::evaluate_rule, py::arg("rule") = SeriesRule{},
-             py::call_guard<py::gil_scoped_release>())
-        .def("rule_genes", [](const SeriesProblem& p, const SeriesRule& rule) {
-            History h;
-            p.simulate_rule(rule, h);
-            return array(control_genes(p, h));
-        }, py::arg("rule") = SeriesRule{}, "The default strategy's controls as genes (a GA seed).")
         .def(py::pickle(
             // The OOP cube travels as the options it was generated with (defaults resolved) and
             // is generated again where it lands: the same engine, generator and options give
