@@ -87,8 +87,10 @@ StrategyKind strategy_kind(const std::string& name, const std::string& field) {
 }
 
 namespace {
-/// The parallel hybrid's own tuning of the defaults.
-void tune_defaults(StrategyParams& p, const ParallelProblem& problem) {
+/// The tuning of the defaults shared by the cars whose engine drives the wheels through the
+/// gearbox beside a machine (parallel P2 and BAS).
+template <class Problem>
+void tune_gearbox_side_defaults(StrategyParams& p, const Problem& problem) {
     const auto& obj = problem.options().objective;
     if (obj.nox_weight > 0 && obj.fuel_weight == 0) {
         // NOx target: in the units of s·P_chem·w_2/Q_NOx the battery's worth is about 1/40 of the
@@ -106,16 +108,9 @@ void tune_defaults(StrategyParams& p, const ParallelProblem& problem) {
     }
 }
 
-/// The BAS's: the parallel hybrid's ECMS scaling for a NOx target; TLST's c1 (electric-only)
-/// does not apply to it.
-void tune_defaults(StrategyParams& p, const BasProblem& problem) {
-    const auto& obj = problem.options().objective;
-    if (obj.nox_weight > 0 && obj.fuel_weight == 0) {
-        p.ecms.s *= 0.025;
-        p.ecms.kp *= 0.24;
-        p.ecms.ki *= 0.2;
-    }
-}
+void tune_defaults(StrategyParams& p, const ParallelProblem& problem) { tune_gearbox_side_defaults(p, problem); }
+/// TLST's c1 (electric-only) does not apply to the BAS: calibration.cpp steers it by c2.
+void tune_defaults(StrategyParams& p, const BasProblem& problem) { tune_gearbox_side_defaults(p, problem); }
 
 /// The series hybrid's: the thresholds of the bus's power, ECMS from the pair's exchange rate.
 void tune_defaults(StrategyParams& p, const SeriesProblem& problem) {
