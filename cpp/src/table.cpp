@@ -18,46 +18,53 @@ void check_values(const std::vector<double>& v, std::size_t expected, const std:
 }
 }  // namespace
 
-Axis::Axis(std::vector<double> points, const std::string& what) : x_(std::move(points)) {
-    if (x_.size() < 2) throw InputError(what, "axis", "needs at least 2 points");
-    for (std::size_t i = 0; i < x_.size(); ++i) {
-        if (!std::isfinite(x_[i]))
+Axis::Axis(std::vector<double> points, const std::string& what) {
+    if (points.size() < 2) throw InputError(what, "axis", "needs at least 2 points");
+    for (std::size_t i = 0; i < points.size(); ++i) {
+        if (!std::isfinite(points[i]))
             throw InputError(what, "axis[" + std::to_string(i) + "]", "must be finite");
-        if (i > 0 && !(x_[i] > x_[i - 1]))
+        if (i > 0 && !(points[i] > points[i - 1]))
             throw InputError(what, "axis[" + std::to_string(i) + "]", "must be strictly increasing");
     }
-    const double step = (x_.back() - x_.front()) / static_cast<double>(x_.size() - 1);
-    uniform_ = std::all_of(x_.begin(), x_.end(), [&, k = 0.0](double v) mutable {
-        return std::abs(v - (x_.front() + step * k++)) <= 1e-9 * std::max(1.0, std::abs(v));
+    const double step = (points.back() - points.front()) / static_cast<double>(points.size() - 1);
+    uniform_ = std::all_of(points.begin(), points.end(), [&, k = 0.0](double v) mutable {
+        return std::abs(v - (points.front() + step * k++)) <= 1e-9 * std::max(1.0, std::abs(v));
     });
     inv_step_ = 1.0 / step;
-    x0_ = x_.front();
-    last_cell_ = static_cast<double>(x_.size() - 2);
+    x0_ = points.front();
+    last_cell_ = static_cast<double>(points.size() - 2);
+    n_ = static_cast<int>(points.size());
+    x_ = SharedValues(std::move(points));
 }
 
 AxisPos Axis::search(double x, OutOfRange policy) const noexcept {
-    auto it = std::upper_bound(x_.begin() + 1, x_.end() - 1, x);
-    const int i = static_cast<int>(it - x_.begin()) - 1;
-    const double x0 = x_[static_cast<std::size_t>(i)];
-    double w = (x - x0) / (x_[static_cast<std::size_t>(i) + 1] - x0);
+    const double* p = x_.data();
+    const double* it = std::upper_bound(p + 1, p + n_ - 1, x);
+    const int i = static_cast<int>(it - p) - 1;
+    const double x0 = p[i];
+    double w = (x - x0) / (p[i + 1] - x0);
     if (policy == OutOfRange::clamp) w = std::clamp(w, 0.0, 1.0);
     return {i, w};
 }
 
-Table1D::Table1D(Axis x, std::vector<double> values, const std::string& what)
-    : x_(std::move(x)), v_(std::move(values)) {
-    check_values(v_, static_cast<std::size_t>(x_.size()), what);
+Table1D::Table1D(Axis x, std::vector<double> values, const std::string& what) : x_(std::move(x)) {
+    check_values(values, static_cast<std::size_t>(x_.size()), what);
+    v_ = SharedValues(std::move(values));
 }
 
 Table2D::Table2D(Axis x, Axis y, std::vector<double> values, const std::string& what)
-    : x_(std::move(x)), y_(std::move(y)), ny_(y_.size()), v_(std::move(values)) {
-    check_values(v_, static_cast<std::size_t>(x_.size()) * static_cast<std::size_t>(ny_), what);
+    : x_(std::move(x)), y_(std::move(y)), ny_(y_.size()) {
+    check_values(values, static_cast<std::size_t>(x_.size()) * static_cast<std::size_t>(ny_), what);
+    const auto [lo, hi] = std::minmax_element(values.begin(), values.end());
+    min_ = *lo;
+    max_ = *hi;
+    v_ = SharedValues(std::move(values));
 }
 
 Table3D::Table3D(Axis x, Axis y, Axis z, std::vector<double> values, const std::string& what)
-    : x_(std::move(x)), y_(std::move(y)), z_(std::move(z)), ny_(y_.size()), nz_(z_.size()),
-      v_(std::move(values)) {
-    check_values(v_, static_cast<std::size_t>(x_.size()) * ny_ * nz_, what);
+    : x_(std::move(x)), y_(std::move(y)), z_(std::move(z)), ny_(y_.size()), nz_(z_.size()) {
+    check_values(values, static_cast<std::size_t>(x_.size()) * ny_ * nz_, what);
+    v_ = SharedValues(std::move(values));
 }
 
 double Table3D::at(AxisPos px, AxisPos py, AxisPos pz) const noexcept {

@@ -106,3 +106,26 @@ TEST_CASE("NaN, infinite and huge arguments locate within the table") {
     Table2D m(Axis({0, 1}), Axis({0, 1, 2}), {0, 1, 2, 3, 4, 5});
     CHECK(m(1e308, -1e308) == 3);
 }
+
+TEST_CASE("copies of a table share its values and axes; its value range and uniform grid read back") {
+    const Axis x({0.0, 1.0, 2.0}), y({10.0, 20.0});
+    const Table2D t(x, y, {0.5, 0.25, 3.0, -1.0, 2.0, 0.75});
+    const Table2D copy = t;
+    CHECK(copy.values().data() == t.values().data());  // shared, not copied
+    CHECK(copy.x().same_as(t.x()));
+    CHECK(copy.x().points() == x.points());
+    CHECK(!Axis({0.0, 1.0, 2.0}).same_as(x));  // equal points built apart: another axis
+    CHECK(copy(1.5, 15.0) == t(1.5, 15.0));
+    CHECK(t.min_value() == -1.0);
+    CHECK(t.max_value() == 3.0);
+    const Axis::Grid g = Axis({2.0, 2.5, 3.0, 3.5}).grid();
+    CHECK(g.x0 == 2.0);
+    CHECK(g.inv_step == 2.0);
+    CHECK(g.last_cell == 2.0);
+    Table1D one(x, {1.0, 2.0, 4.0});
+    const Table1D kept = one;
+    one = Table1D(y, {7.0, 8.0});  // a new table in the old one's place leaves the copy as it was
+    CHECK(kept(1.5) == 3.0);
+    CHECK(kept.values().size() == 3);
+    CHECK(Table1D().values().empty());
+}

@@ -9,13 +9,37 @@
 //
 // Hot loops locate an axis once (AxisPos) and reuse the position for every table that shares
 // the axis: a fuel and a NOx map on the same grid cost one search.
+//
+// Points and values are immutable once built and shared between copies: a car, and every
+// problem built over it, copies its maps as reference counts, not as megabytes of doubles.
 #include <algorithm>
 #include <array>
+#include <memory>
 #include <span>
 #include <string>
 #include <vector>
 
 namespace hev {
+
+/// Immutable doubles shared by every copy of a table or axis; `data` caches the first element
+/// so that lookups read one pointer, as from a vector of their own.
+class SharedValues {
+public:
+    SharedValues() = default;
+    explicit SharedValues(std::vector<double> v)
+        : values_(std::make_shared<const std::vector<double>>(std::move(v))), data_(values_->data()) {}
+    const double* data() const noexcept { return data_; }
+    /// The values as a vector (an empty one for a default-constructed table).
+    const std::vector<double>& vector() const noexcept { return values_ ? *values_ : empty(); }
+
+private:
+    static const std::vector<double>& empty() noexcept {
+        static const std::vector<double> none;
+        return none;
+    }
+    std::shared_ptr<const std::vector<double>> values_;
+    const double* data_ = nullptr;
+};
 
 enum class OutOfRange { clamp, linear };
 
@@ -36,17 +60,27 @@ public:
     /// slowly changing state was a step ago). On that path the cell index is a predicted branch,
     /// not a result of x, so the float-to-int conversions leave the state's step-to-step chain.
     AxisPos locate_near(double x, OutOfRange policy, int near) const noexcept;
-    bool contains(double x) const noexcept { return x >= x_.front() && x <= x_.back(); }
-    double front() const noexcept { return x_.front(); }
-    double back() const noexcept { return x_.back(); }
-    int size() const noexcept { return static_cast<int>(x_.size()); }
-    double operator[](int i) const noexcept { return x_[static_cast<std::size_t>(i)]; }
-    const std::vector<double>& points() const noexcept { return x_; }
+    bool contains(double x) const noexcept { return x >= front() && x <= back(); }
+    double front() const noexcept { return x_.data()[0]; }
+    double back() const noexcept { return x_.data()[n_ - 1]; }
+    int size() const noexcept { return n_; }
+    double operator[](int i) const noexcept { return x_.data()[i]; }
+    const std::vector<double>& points() const noexcept { return x_.vector(); }
     bool uniform() const noexcept { return uniform_; }
+    /// The constants of the uniform path (meaningful when uniform()): x lies at s = (x − x0)·inv_step
+    /// cells from the front, the cell index held within [0, last_cell]. Batch kernels that
+    /// locate many points at once repeat locate()'s arithmetic with them.
+    struct Grid {
+        double x0, inv_step, last_cell;
+    };
+    Grid grid() const noexcept { return {x0_, inv_step_, last_cell_}; }
+    /// Whether both are copies of one axis (they share their points): they locate alike.
+    bool same_as(const Axis& other) const noexcept { return x_.data() == other.x_.data(); }
 
 private:
     AxisPos search(double x, OutOfRange policy) const noexcept;  ///< non-uniform axes
-    std::vector<double> x_;
+    SharedValues x_;
+    int n_ = 0;
     bool uniform_ = false;
     double x0_ = 0.0, inv_step_ = 0.0, last_cell_ = 0.0;  // the uniform fast path's constants
 };
@@ -63,11 +97,11 @@ public:
         return v[0] + p.w * (v[1] - v[0]);
     }
     const Axis& axis() const noexcept { return x_; }
-    const std::vector<double>& values() const noexcept { return v_; }
+    const std::vector<double>& values() const noexcept { return v_.vector(); }
 
 private:
     Axis x_;
-    std::vector<double> v_;
+    SharedValues v_;
 };
 
 /// values[i·ny + j] at (x[i], y[j]).
@@ -88,13 +122,19 @@ public:
     bool contains(double x, double y) const noexcept { return x_.contains(x) && y_.contains(y); }
     const Axis& x() const noexcept { return x_; }
     const Axis& y() const noexcept { return y_; }
-    double value(int i, int j) const noexcept { return v_[static_cast<std::size_t>(i * ny_ + j)]; }
-    const std::vector<double>& values() const noexcept { return v_; }
+    double value(int i, int j) const noexcept { return v_.data()[static_cast<std::ptrdiff_t>(i) * ny_ + j]; }
+    const std::vector<double>& values() const noexcept { return v_.vector(); }
+    /// values() as laid out in memory: row i (x[i]) starts at data() + i·y().size().
+    const double* data() const noexcept { return v_.data(); }
+    /// The least and the greatest value (0 for an empty table): interpolation stays within them.
+    double min_value() const noexcept { return min_; }
+    double max_value() const noexcept { return max_; }
 
 private:
     Axis x_, y_;
     int ny_ = 0;
-    std::vector<double> v_;
+    double min_ = 0, max_ = 0;
+    SharedValues v_;
 };
 
 /// N tables on one grid, interleaved per node: one location and one pass of loads serve all N
@@ -106,10 +146,11 @@ public:
     /// The tables must share their axes.
     explicit Table2DSet(const std::array<const Table2D*, N>& tables) : x_(tables[0]->x()), y_(tables[0]->y()) {
         ny_ = y_.size();
-        v_.resize(static_cast<std::size_t>(x_.size()) * static_cast<std::size_t>(ny_) * N);
+        std::vector<double> v(static_cast<std::size_t>(x_.size()) * static_cast<std::size_t>(ny_) * N);
         for (int i = 0; i < x_.size(); ++i)
             for (int j = 0; j < ny_; ++j)
-                for (int n = 0; n < N; ++n) v_[(static_cast<std::size_t>(i) * ny_ + j) * N + n] = tables[n]->value(i, j);
+                for (int n = 0; n < N; ++n) v[(static_cast<std::size_t>(i) * ny_ + j) * N + n] = tables[n]->value(i, j);
+        v_ = SharedValues(std::move(v));
     }
     [[gnu::always_inline]] std::array<double, N> at(AxisPos px, AxisPos py) const noexcept {
         const double* r0 = v_.data() + (static_cast<std::ptrdiff_t>(px.i) * ny_ + py.i) * N;
@@ -131,7 +172,7 @@ public:
 private:
     Axis x_, y_;
     int ny_ = 0;
-    std::vector<double> v_;
+    SharedValues v_;
 };
 
 /// values[(i·ny + j)·nz + k] at (x[i], y[j], z[k]).
@@ -145,8 +186,7 @@ public:
     double at(AxisPos px, AxisPos py, AxisPos pz) const noexcept;
     /// The value at node (i, j, k).
     double value(int i, int j, int k) const noexcept {
-        return v_[(static_cast<std::size_t>(i) * static_cast<std::size_t>(ny_) + static_cast<std::size_t>(j)) *
-                      static_cast<std::size_t>(nz_) + static_cast<std::size_t>(k)];
+        return v_.data()[(static_cast<std::ptrdiff_t>(i) * ny_ + j) * nz_ + k];
     }
     const Axis& x() const noexcept { return x_; }
     const Axis& y() const noexcept { return y_; }
@@ -155,7 +195,7 @@ public:
 private:
     Axis x_, y_, z_;
     int ny_ = 0, nz_ = 0;
-    std::vector<double> v_;
+    SharedValues v_;
 };
 
 // Hot in every kernel: the uniform path is defined here so that it inlines; the binary
