@@ -2,8 +2,11 @@
 // shipped cycle and vehicle preset.
 #include <doctest/doctest.h>
 
+#include <bit>
 #include <cmath>
+#include <cstdint>
 #include <limits>
+#include <vector>
 
 #include "hev/io/vehicle.hpp"
 #include "hev/data.hpp"
@@ -225,4 +228,106 @@ TEST_CASE("the thermal tables are shared by equal constants, equal to a fresh ta
     Gearbox warmer = gb;
     warmer.theta_2 += 10;
     CHECK(detail::gearbox_weight_table(warmer).values() != weight.values());
+}
+
+namespace {
+bool same_bits(double a, double b) { return std::bit_cast<std::uint64_t>(a) == std::bit_cast<std::uint64_t>(b); }
+
+/// The fixed point as the conventional car's build wrote it before the batches: six sweeps
+/// from 0.95, the drag's input torque where the engine would fall below its motoring torque.
+double six_sweeps(const Table2D& map, double w_in, double p_gear, double extra, const detail::OverrunDrag* drag) {
+    double eps = 0.95;
+    for (int it = 0; it < 6; ++it) {
+        const double p_mesh = p_gear >= 0 ? p_gear / eps : p_gear * eps;
+        double t_in = (p_mesh + extra) / w_in;
+        if (drag && (t_in * w_in * drag->slip + drag->p_engine_fixed) / drag->w_e < drag->t_mot)
+            t_in = (drag->t_mot * drag->w_e - drag->p_engine_fixed) / (drag->slip * w_in);
+        eps = map.at(map.x().locate(w_in, OutOfRange::clamp), map.y().locate(std::abs(t_in), OutOfRange::clamp));
+    }
+    return eps;
+}
+}  // namespace
+
+TEST_CASE("batched gear efficiencies are the six sweeps bit for bit, with and without the drag, on every path") {
+    data::set_root(test::source(""));
+    const Gearbox gb = io::load_conventional_car(data::vehicle_path("conventional-si")).gearbox;
+    // A map on a non-uniform torque axis takes the reference path.
+    const Table2D& m = gb.efficiency_1[1];
+    std::vector<double> torque = m.y().points();
+    torque[1] *= 0.7;
+    const Table2D uneven(m.x(), Axis(torque), m.values());
+    struct Case {
+        double w_in, p_gear, extra;
+        detail::OverrunDrag drag;
+    };
+    std::vector<Case> cases;
+    std::uint64_t seed = 12345;
+    auto uniform = [&](double lo, double hi) {
+        seed = seed * 6364136223846793005ULL + 1442695040888963407ULL;
+        return lo + (hi - lo) * static_cast<double>(seed >> 11) / 9007199254740992.0;
+    };
+    for (int i = 0; i < 500; ++i) {
+        // Traction and overrun, shaft spin-up and run-down, speeds across and beyond the map,
+        // drags that never, sometimes and always hold.
+        const double w_in = i == 0 ? 0.0 : uniform(5, 800);
+        cases.push_back({w_in, uniform(-40000, 60000), uniform(-3000, 3000),
+                         {uniform(1.0, 1.5), uniform(-2000, 3000), uniform(80, 600), uniform(-40, 5)}});
+    }
+    for (const int width : {0, 2}) {
+        detail::GearEfficiencies::force_vector_width(width);
+        for (const bool dragged : {false, true}) {
+            const std::size_t n = cases.size();
+            std::vector<double> e1(n), e2(n), e3(n), e4(n);
+            detail::GearEfficiencies batch;
+            for (std::size_t i = 0; i < n; ++i) {
+                const Case& c = cases[i];
+                const std::size_t g = i % gb.efficiency_1.size();
+                const Table2D& a = gb.efficiency_1[g];
+                const Table2D& b = i % 7 == 3 ? uneven : gb.efficiency_2[g];
+                if (dragged) batch.add(a, b, c.w_in, c.p_gear, c.extra, c.drag, &e1[i], &e2[i]);
+                else batch.add(a, b, c.w_in, c.p_gear, c.extra, &e1[i], &e2[i]);
+                e3[i] = six_sweeps(a, c.w_in, c.p_gear, c.extra, dragged ? &c.drag : nullptr);
+                e4[i] = six_sweeps(b, c.w_in, c.p_gear, c.extra, dragged ? &c.drag : nullptr);
+            }
+            batch.flush();
+            int differ = 0;
+            for (std::size_t i = 0; i < n; ++i) differ += !same_bits(e1[i], e3[i]) + !same_bits(e2[i], e4[i]);
+            CAPTURE(width);
+            CAPTURE(dragged);
+            CHECK(differ == 0);
+            if (!dragged)  // the scalar reference too, where it is defined (ω_in > 0)
+                for (std::size_t i = 1; i < n; ++i)
+                    CHECK(same_bits(e1[i], detail::gear_efficiency(gb.efficiency_1[i % gb.efficiency_1.size()], cases[i].w_in,
+                                                                   cases[i].p_gear, cases[i].extra)));
+        }
+    }
+    detail::GearEfficiencies::force_vector_width(0);
+}
+
+TEST_CASE("the build's shortcuts give the components' own values: engine curves, gearbox thermal steps") {
+    const Engine& e = test_car().engine;
+    const Gearbox& gb = test_car().gearbox;
+    Engine other = e;  // a full-load curve on its own axis: looked up on its own
+    std::vector<double> speeds = e.full_load.axis().points();
+    for (double& w : speeds) w *= 1.01;
+    other.full_load = Table1D(Axis(speeds), e.full_load.values());
+    for (const Engine* engine : {&e, static_cast<const Engine*>(&other)}) {
+        const detail::EngineCurves curves(*engine);
+        for (double w = 0; w < 1.2 * engine->max_speed(); w += 3.7) {
+            AxisPos p;
+            double t_max, t_mot, t_fr;
+            curves.at(w, p, t_max, t_mot, t_fr);
+            const AxisPos q = engine->fuel.x().locate(w, OutOfRange::clamp);
+            CHECK((p.i == q.i && same_bits(p.w, q.w)));
+            CHECK(same_bits(t_max, engine->max_torque(w)));
+            CHECK(same_bits(t_mot, engine->motoring_torque(w)));
+            CHECK(same_bits(t_fr, engine->warmup.cold_friction_torque(w)));
+        }
+    }
+    detail::GearboxThermalSteps steps(gb, 298.15, 1.0);
+    for (const double v : {0.0, 0.0, 3.5, 3.5, 12.25, 0.0, 12.25, 30.0}) {
+        const ThermalStep a = steps.at(v);
+        const ThermalStep b = ThermalStep::exact(gb.conductance(v), gb.thermal.thermal_capacity_j_per_k, 298.15, 1.0);
+        CHECK((same_bits(a.decay, b.decay) && same_bits(a.offset, b.offset) && same_bits(a.gain, b.gain)));
+    }
 }

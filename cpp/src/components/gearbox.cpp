@@ -123,11 +123,6 @@ double Gearbox::efficiency(int gear, double torque_in, double w_in, double theta
     return blend(efficiency_1[k](w_in, t), efficiency_2[k](w_in, t), temperature_weight(theta));
 }
 
-double Gearbox::conductance(double v) const {
-    return thermal.engine_conductance_w_per_k + thermal.body_conductance_w_per_k + thermal.air_conductance_w_per_k +
-           thermal.air_conductance_per_speed * v;
-}
-
 double Gearbox::next_temperature(double theta, double theta_engine, double loss_power, double v, double ambient,
                                  double dt) const {
     const double k1 = thermal.engine_conductance_w_per_k;

@@ -22,9 +22,11 @@ Wheel Wheel::load(const std::filesystem::path& path) {
 RoadLoad Body::road_load(double v, double a, double alpha) const {
     RoadLoad f;
     const double weight = mass_kg * gravity;
-    f.rolling = v > 0 ? rolling_resistance * weight * std::cos(alpha) : 0.0;
+    // A level road (most steps of most cycles) without the library calls: cos(±0) = 1, sin(±0) = ±0.
+    const bool level = alpha == 0.0;
+    f.rolling = v > 0 ? rolling_resistance * weight * (level ? 1.0 : std::cos(alpha)) : 0.0;
     f.aero = 0.5 * air_density * cw_a_m2 * v * v;
-    f.grade = weight * std::sin(alpha);
+    f.grade = weight * (level ? alpha : std::sin(alpha));
     f.inertia = equivalent_mass() * a;
     return f;
 }

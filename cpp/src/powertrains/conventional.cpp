@@ -1,7 +1,6 @@
 #include "hev/powertrains/conventional.hpp"
 
 #include <algorithm>
-#include <array>
 #include <cmath>
 
 #include "driveline.hpp"
@@ -36,7 +35,14 @@ void ConventionalProblem::build() {
     const double dt = cycle_.dt;
     const double eps_fd = car_.final_drive_efficiency;
     const int n = cycle_.steps();
-    steps_.assign(static_cast<std::size_t>(n), Step{});
+    // Each step is copied from a blank one where it is filled, not in a pass of its own over
+    // the whole array first; the capacity is reserved, so that the queued efficiencies' targets
+    // stay in place.
+    const Step blank{};
+    steps_.clear();
+    steps_.reserve(static_cast<std::size_t>(n));
+    const detail::EngineCurves curves(e);
+    detail::GearboxThermalSteps gearbox_thermal(gb, options_.ambient_k, dt);
 
     const auto& wu = e.warmup;
     friction_factor_ = detail::cold_friction_table(e, std::min(150.0, options_.ambient_k));
@@ -47,48 +53,20 @@ void ConventionalProblem::build() {
     auto schedule = [&](double v, double p_wheel, double v_top) { return detail::schedule_gear(car_, v, p_wheel, v_top); };
 
     // The gearbox efficiencies: the map is over input torque, which itself depends on the
-    // efficiency, so six fixed-point sweeps from 0.95 at each reference temperature. In overrun
-    // the input torque is the engine's drag. One chain of sweeps is a string of dependent
-    // divisions and lookups; `lanes` chains run side by side so that the processor overlaps them
-    // (the same operations, so the same results), collected as the steps come (no allocation).
-    struct GearChain {
-        const Step* step;
-        const Table2D* map;
-        double w_in;
-        AxisPos speed_pos;  ///< w_in on the map's speed axis
-        double* eps;
-    };
-    auto input_torque = [](const Step& s, double w_in, double eps) {
-        const double p_mesh = s.p_gear >= 0 ? s.p_gear / eps : s.p_gear * eps;
-        double t_in = (p_mesh + s.p_in_inertia) / w_in;
-        const double t_engine = (t_in * w_in * s.slip + s.p_engine_fixed) / s.w_e;
-        if (s.cutoff && t_engine < s.t_mot) t_in = (s.t_mot * s.w_e - s.p_engine_fixed) / (s.slip * w_in);
-        return std::abs(t_in);
-    };
-    constexpr std::size_t lanes = 8;
-    std::array<GearChain, lanes> chains;
-    std::size_t pending = 0;
-    auto solve_chains = [&] {
-        std::array<double, lanes> eps;
-        eps.fill(0.95);
-        for (int it = 0; it < 6; ++it)
-            for (std::size_t j = 0; j < pending; ++j) {
-                const GearChain& c = chains[j];
-                const Table2D& map = *c.map;  // map(w_in, T) with w_in located once
-                eps[j] = map.at(c.speed_pos, map.y().locate(input_torque(*c.step, c.w_in, eps[j]), OutOfRange::clamp));
-            }
-        for (std::size_t j = 0; j < pending; ++j) *chains[j].eps = eps[j];
-        pending = 0;
-    };
+    // efficiency, so a fixed point at each reference temperature (detail::gear_efficiency); in
+    // overrun with fuel cut-off the input torque can be the engine's drag. Queued as the steps
+    // come and solved side by side.
+    detail::GearEfficiencies gear_efficiencies;
 
     fixed_audit_ = {};
     required_energy_ = auxiliary_energy_ = 0;
     double rot_prev_end = 0, rot_start = 0;
     for (int k = 0; k < n; ++k) {
-        Step& s = steps_[static_cast<std::size_t>(k)];
+        Step& s = steps_.emplace_back(blank);
         const double v0 = cycle_.speed[static_cast<std::size_t>(k)];
         const double v1 = cycle_.speed[static_cast<std::size_t>(k) + 1];
         s.v = cycle_.step_speed(k);
+        s.gearbox_thermal = gearbox_thermal.at(s.v);
         const RoadLoad f = car_.body.road_load(s.v, cycle_.step_acceleration(k), cycle_.step_grade(k));
         s.p_wheel = f.total() * s.v;
         fixed_audit_.rolling += f.rolling * s.v * dt;
@@ -144,10 +122,7 @@ void ConventionalProblem::build() {
         auxiliary_energy_ += car_.auxiliary_power * dt;
         s.w_e = std::clamp(0.5 * (we0 + we1), e.min_speed(), e.max_speed());
         s.inv_w_e = 1.0 / s.w_e;
-        s.speed_pos = e.fuel.x().locate(s.w_e, OutOfRange::clamp);
-        s.t_max = e.max_torque(s.w_e);
-        s.t_mot = e.motoring_torque(s.w_e);
-        s.t_fr_extra = e.warmup.cold_friction_torque(s.w_e);
+        curves.at(s.w_e, s.speed_pos, s.t_max, s.t_mot, s.t_fr_extra);
         s.cutoff = s.mode == EngineMode::drive && s.w_e >= car_.fuel_cutoff_min_speed;
         if (s.mode == EngineMode::idle) continue;
 
@@ -156,13 +131,14 @@ void ConventionalProblem::build() {
         s.p_in_inertia = 0.5 * gb.input_inertia * (wi1 * wi1 - wi0 * wi0) / dt;
         s.p_gear = s.p_wheel >= 0 ? s.p_wheel / eps_fd : s.p_wheel * eps_fd;
         const auto gi = static_cast<std::size_t>(g);
-        for (const auto& [map, eps] : {std::pair{&gb.efficiency_1[gi], &s.eps_1}, std::pair{&gb.efficiency_2[gi], &s.eps_2}})
-            chains[pending++] = {&s, map, w_in, map->x().locate(w_in, OutOfRange::clamp), eps};
-        if (pending == lanes) solve_chains();  // lanes is even: a step's two chains never split
+        const Table2D &map_1 = gb.efficiency_1[gi], &map_2 = gb.efficiency_2[gi];
+        if (s.cutoff)
+            gear_efficiencies.add(map_1, map_2, w_in, s.p_gear, s.p_in_inertia, {s.slip, s.p_engine_fixed, s.w_e, s.t_mot},
+                                  &s.eps_1, &s.eps_2);
+        else
+            gear_efficiencies.add(map_1, map_2, w_in, s.p_gear, s.p_in_inertia, &s.eps_1, &s.eps_2);
     }
-    solve_chains();
-    for (auto& s : steps_)
-        s.gearbox_thermal = ThermalStep::exact(gb.conductance(s.v), gb.thermal.thermal_capacity_j_per_k, options_.ambient_k, dt);
+    gear_efficiencies.flush();
     const double m_eq = car_.body.equivalent_mass();
     const double vb = cycle_.speed.back(), va = cycle_.speed.front();
     fixed_audit_.kinetic = 0.5 * m_eq * (vb * vb - va * va);

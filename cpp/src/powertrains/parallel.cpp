@@ -59,19 +59,25 @@ void P2Topology::build() {
     const double dt = cycle_.dt;
     const double eps_fd = d.final_drive_efficiency;
     const int n = cycle_.steps();
-    steps_.assign(static_cast<std::size_t>(n), Step{});
+    // Each step is copied from a blank one where it is filled (as ConventionalProblem::build).
+    const Step blank{};
+    steps_.clear();
+    steps_.reserve(static_cast<std::size_t>(n));
     gearbox_weight_ = detail::gearbox_weight_table(gb);
     const auto road = road_demand();
+    const detail::EngineCurves curves(e);
+    detail::GearboxThermalSteps gearbox_thermal(gb, options_.sim.ambient_k, dt);
+    detail::GearEfficiencies gear_efficiencies;  // solved side by side once every step is queued
 
     const double shaft_inertia = gb.input_inertia + m.inertia;
     double rot_prev_end = 0, rot_start = 0;
     for (int k = 0; k < n; ++k) {
-        Step& s = steps_[static_cast<std::size_t>(k)];
+        Step& s = steps_.emplace_back(blank);
         const double v0 = cycle_.speed[static_cast<std::size_t>(k)];
         const double v1 = cycle_.speed[static_cast<std::size_t>(k) + 1];
         s.v = road[static_cast<std::size_t>(k)].v;
         s.p_wheel = road[static_cast<std::size_t>(k)].p_wheel;
-        s.gearbox_thermal = ThermalStep::exact(gb.conductance(s.v), gb.thermal.thermal_capacity_j_per_k, options_.sim.ambient_k, dt);
+        s.gearbox_thermal = gearbox_thermal.at(s.v);
 
         double wi0 = 0, wi1 = 0;
         if (!road[static_cast<std::size_t>(k)].standstill) {
@@ -103,8 +109,7 @@ void P2Topology::build() {
         s.t_generator = s.w_m <= m.max_speed() ? m.max_generator_torque(w_m_clamped) : 0.0;
         s.p_gear = s.p_wheel >= 0 ? s.p_wheel / eps_fd : s.p_wheel * eps_fd;
         const auto gi = static_cast<std::size_t>(s.gear - 1);
-        s.eps_1 = detail::gear_efficiency(gb.efficiency_1[gi], s.w_m, s.p_gear, s.p_in_inertia);
-        s.eps_2 = detail::gear_efficiency(gb.efficiency_2[gi], s.w_m, s.p_gear, s.p_in_inertia);
+        gear_efficiencies.add(gb.efficiency_1[gi], gb.efficiency_2[gi], s.w_m, s.p_gear, s.p_in_inertia, &s.eps_1, &s.eps_2);
 
         // The engine, should it run: at the input speed, or at the clutch's engage speed at launch.
         s.engine_allowed = std::max(wi0, wi1) <= e.max_speed() && s.kind == Kind::traction;
@@ -114,26 +119,25 @@ void P2Topology::build() {
         s.w_e = std::clamp(0.5 * (we0 + we1), e.min_speed(), e.max_speed());
         s.inv_w_e = 1.0 / s.w_e;
         s.slip_ratio = s.w_e * s.inv_w_m;
-        s.engine_speed_pos = e.fuel.x().locate(s.w_e, OutOfRange::clamp);
-        s.t_max = e.max_torque(s.w_e);
-        s.t_mot = e.motoring_torque(s.w_e);
-        s.t_fr_extra = e.warmup.cold_friction_torque(s.w_e);
+        curves.at(s.w_e, s.engine_speed_pos, s.t_max, s.t_mot, s.t_fr_extra);
         s.e_start = 0.5 * e.inertia * we0 * we0;
         s.e_end = 0.5 * e.inertia * we1 * we1;
         s.p_engine_inertia = (s.e_end - s.e_start) / dt;
-
-        if (s.kind == Kind::traction) {
-            // Bounds: generate at most the machine's limit, motor at most its limit and never
-            // beyond the demand (more is electric-only all the same).
-            const double p_need_hot = s.p_gear / s.eps_2 + s.p_in_inertia;
-            s.lo = -s.t_generator * s.w_m;
-            s.hi = std::min(s.t_motor * s.w_m, std::max(p_need_hot, 0.0));
-            s.hi_is_demand = s.hi < s.t_motor * s.w_m;
-            if (!s.engine_allowed) s.lo = s.hi;
-            s.active = s.engine_allowed;
-        }
     }
     fixed_audit_.rotational = rot_prev_end - rot_start;
+    gear_efficiencies.flush();
+
+    for (Step& s : steps_) {
+        if (s.kind != Kind::traction) continue;
+        // Bounds: generate at most the machine's limit, motor at most its limit and never
+        // beyond the demand (more is electric-only all the same).
+        const double p_need_hot = s.p_gear / s.eps_2 + s.p_in_inertia;
+        s.lo = -s.t_generator * s.w_m;
+        s.hi = std::min(s.t_motor * s.w_m, std::max(p_need_hot, 0.0));
+        s.hi_is_demand = s.hi < s.t_motor * s.w_m;
+        if (!s.engine_allowed) s.lo = s.hi;
+        s.active = s.engine_allowed;
+    }
 }
 
 P2Topology::State P2Topology::initial_state() const {

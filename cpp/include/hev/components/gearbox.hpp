@@ -51,7 +51,10 @@ public:
         return std::clamp(eps_1 + (eps_2 - eps_1) * weight, 0.05, 1.0);
     }
     /// Sum of conductances k_1 + k_3 + k_4(v) [W/K].
-    double conductance(double v) const;
+    double conductance(double v) const {
+        return thermal.engine_conductance_w_per_k + thermal.body_conductance_w_per_k + thermal.air_conductance_w_per_k +
+               thermal.air_conductance_per_speed * v;
+    }
     /// Exact one-step update of the 0-D thermal model with constant inputs.
     double next_temperature(double theta, double theta_engine, double loss_power, double v, double ambient,
                             double dt) const;
