@@ -550,3 +550,26 @@ TEST_CASE("series: a [1e-6, 1] window, steps of 1e6 s and huge accessories keep 
     a.auxiliary_power = 1e7;
     check_series_limits(SeriesProblem(a, test::nedc(), {}, test::fuel_cube(a)));
 }
+
+TEST_CASE("problems over one car and cube share the speed maps; other maps, or equal maps built apart, are their own") {
+    const auto& c = car("series-ci");
+    const Cycle cycle = nedc();
+    const auto rule = [&](const SeriesCar& sc) { return SeriesProblem(sc, cycle, {}, cube(c)).evaluate_rule(); };
+    const Evaluation first = rule(c), again = rule(c);
+    CHECK(again.fuel_kg == first.fuel_kg);
+    CHECK(again.final_soc == first.final_soc);
+    // The same values in storage of their own: the same results.
+    SeriesCar rebuilt = c;
+    rebuilt.engine.fuel = Table2D(c.engine.fuel.x(), c.engine.fuel.y(), c.engine.fuel.values());
+    CHECK(rebuilt.engine.fuel.values().data() != c.engine.fuel.values().data());
+    CHECK(rule(rebuilt).fuel_kg == first.fuel_kg);
+    // A richer fuel map over the same cube must not be read from the first car's speed maps.
+    SeriesCar richer = c;
+    std::vector<double> fuel = c.engine.fuel.values();
+    for (double& f : fuel) f *= 1.1;
+    richer.engine.fuel = Table2D(c.engine.fuel.x(), c.engine.fuel.y(), fuel);
+    richer.engine.fuel_nox = Table2DSet<2>({&richer.engine.fuel, &richer.engine.nox});
+    const Evaluation rich = rule(richer);
+    CHECK(rich.fuel_kg == Approx(1.1 * first.fuel_kg).epsilon(0.02));
+    CHECK(rich.fuel_kg > first.fuel_kg);
+}

@@ -1,8 +1,14 @@
 #include "hev/powertrains/series.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstdint>
 #include <limits>
+#include <list>
+#include <memory>
+#include <mutex>
+#include <utility>
 
 #include "driveline.hpp"
 #include "hev/errors.hpp"
@@ -132,12 +138,41 @@ struct SeriesTopology::RuleControl {
     }
 };
 
+/// The maps the kernel reads at the control's speed, resampled onto one speed grid so that one
+/// location serves them (exact where the maps' speed nodes lie on that grid, see
+/// resampling_exact()). A function of the engine's and the generator's maps and the OOP cube
+/// alone, so problems over one car and cube share them (speed_maps()): immutable once built.
+struct SeriesTopology::SpeedMaps {
+    Axis speed_grid;                       ///< the OOP cube's speed axis, refined to hold the maps' nodes
+    bool resampling_exact = false;
+    std::vector<double> oop_torque;        ///< OOP torque [ω][dω/dt][θ]
+    int oop_na = 0, oop_nt = 0;
+    std::vector<double> oop_warm;          ///< its slice at θ_warm [ω][dω/dt]
+    std::vector<double> speed_curves;      ///< per node: T_max, T_mot, T_fr,extra, T_EM2,gen,max
+    Table2DSet<2> fuel_nox;                ///< engine fuel and NOx [ω][T]
+    Table2D generator_efficiency;          ///< EM2 ε [ω][T_EM2]
+    detail::GeneratorInverse generator_inverse;  ///< EM2 curtailed to the battery's charge limit
+    std::vector<double> line_power, line_speed;  ///< optimal operating line, power rising (rule)
+    LineBest line_best;
+
+    SpeedMaps(const SeriesCar& car, const OopCube& cube);
+};
+
 /// The kernel's locators and constants, built once per problem.
 struct SeriesTopology::Lookups {
     // Copies of the axes the kernel locates on (clamped): no pointer into the problem, which may be moved.
     Axis speed, engine_torque, m1_torque, m2_torque, oop_acc, oop_temp, friction;
     double inv_dt = 1, half_inertia = 0, rot_half_inertia = 0, idle = 0, w_max = 0, th_warm = 0, p_aux = 0;
     bool qs = false;
+    // The shared speed maps, held by the problem (maps_): their arrays, and the tables as copies
+    // (which share their values), read here rather than through a further pointer.
+    const double* oop_torque = nullptr;
+    const double* oop_warm = nullptr;
+    const double* curves = nullptr;
+    int oop_na = 0, oop_nt = 0;
+    Table2DSet<2> fuel_nox;
+    Table2D generator_efficiency;
+    const detail::GeneratorInverse* generator_inverse = nullptr;
 };
 
 /// One step's engine–generator pair and bus, as apply() leaves them.
@@ -167,6 +202,171 @@ SeriesTopology::SeriesTopology(SeriesCar car, Cycle cycle, HybridOptions options
     }
     w_max_ = oop_->speed_axis().back();
     build();
+}
+
+SeriesTopology::SpeedMaps::SpeedMaps(const SeriesCar& car, const OopCube& cube) {
+    const auto& e = car.engine;
+    const auto& m2 = car.generator;
+    // The kernel's speed grid: the cube's speed axis, refined by the least factor (up to 16)
+    // that puts every speed node of the engine's and the generator's maps on it; the maps
+    // resampled there are then the same piecewise-linear functions of speed.
+    const Axis& cs = cube.speed_axis();
+    auto on_grid = [&](const std::vector<double>& nodes, double h) {
+        for (double x : nodes) {
+            if (x < cs.front() - 1e-9 || x > cs.back() + 1e-9) continue;
+            const double r = (x - cs.front()) / h;
+            if (std::abs(r - std::round(r)) > 1e-6) return false;
+        }
+        return true;
+    };
+    std::vector<double> grid = cs.points();
+    resampling_exact = false;
+    if (cs.uniform()) {
+        const double h = (cs.back() - cs.front()) / (cs.size() - 1);
+        for (int m = 1; m <= 16 && !resampling_exact; ++m)
+            if (on_grid(e.fuel.x().points(), h / m) && on_grid(m2.efficiency.x().points(), h / m)) {
+                resampling_exact = true;
+                const int nodes = (cs.size() - 1) * m + 1;
+                grid.resize(static_cast<std::size_t>(nodes));
+                for (int k = 0; k < nodes; ++k)
+                    grid[static_cast<std::size_t>(k)] = k == nodes - 1 ? cs.back() : cs.front() + h / m * k;
+            }
+    } else {
+        auto member = [&](const std::vector<double>& nodes) {
+            return std::all_of(nodes.begin(), nodes.end(), [&](double x) {
+                return x < cs.front() - 1e-9 || x > cs.back() + 1e-9 ||
+                       std::any_of(grid.begin(), grid.end(), [&](double g) { return std::abs(g - x) <= 1e-9 * std::max(1.0, x); });
+            });
+        };
+        resampling_exact = member(e.fuel.x().points()) && member(m2.efficiency.x().points());
+    }
+    speed_grid = Axis(grid, "series kernel speed grid");
+    const int nw = speed_grid.size();
+    oop_na = cube.acceleration_axis().size();
+    oop_nt = cube.temperature_axis().size();
+    oop_torque.resize(static_cast<std::size_t>(nw) * oop_na * oop_nt);
+    speed_curves.resize(static_cast<std::size_t>(nw) * 4);
+    const Axis& et = e.fuel.y();
+    const Axis& gt = m2.efficiency.y();
+    std::vector<double> fuel(static_cast<std::size_t>(nw) * et.size()), nox(fuel.size());
+    std::vector<double> eta(static_cast<std::size_t>(nw) * gt.size());
+    for (int i = 0; i < nw; ++i) {
+        const double w = speed_grid[i];
+        // The cube's nodes in dω/dt and θ, interpolated in ω only (a table position must not sit
+        // on an axis' last node: its cell's far side would be read).
+        const AxisPos cp = cs.locate(w, OutOfRange::clamp);
+        const Table3D& cube_t = cube.torque_table();
+        for (int j = 0; j < oop_na; ++j)
+            for (int t = 0; t < oop_nt; ++t)
+                oop_torque[(static_cast<std::size_t>(i) * oop_na + j) * oop_nt + t] =
+                    lerp(cube_t.value(cp.i, j, t), cube_t.value(cp.i + 1, j, t), cp.w);
+        double* c = speed_curves.data() + static_cast<std::size_t>(i) * 4;
+        c[0] = e.max_torque(w);
+        c[1] = e.motoring_torque(w);
+        c[2] = e.warmup.cold_friction_torque(w);
+        c[3] = m2.max_generator_torque(w);
+        for (int j = 0; j < et.size(); ++j) {
+            fuel[static_cast<std::size_t>(i) * et.size() + j] = e.fuel(w, et[j]);
+            nox[static_cast<std::size_t>(i) * et.size() + j] = e.nox(w, et[j]);
+        }
+        for (int j = 0; j < gt.size(); ++j) eta[static_cast<std::size_t>(i) * gt.size() + j] = m2.efficiency(w, gt[j]);
+    }
+    const Table2D fuel_map(speed_grid, et, std::move(fuel)), nox_map(speed_grid, et, std::move(nox));
+    fuel_nox = Table2DSet<2>({&fuel_map, &nox_map});
+    generator_efficiency = Table2D(speed_grid, gt, std::move(eta));
+    const AxisPos warm = cube.temperature_axis().locate(e.warmup.warm_temperature_k, OutOfRange::clamp);
+    oop_warm.resize(static_cast<std::size_t>(nw) * oop_na);
+    for (int i = 0; i < nw; ++i) {
+        const AxisPos cp = cs.locate(speed_grid[i], OutOfRange::clamp);
+        const Table3D& cube_t = cube.torque_table();
+        for (int j = 0; j < oop_na; ++j) {
+            auto at_warm = [&](int si) { return lerp(cube_t.value(si, j, warm.i), cube_t.value(si, j, warm.i + 1), warm.w); };
+            oop_warm[static_cast<std::size_t>(i) * oop_na + j] = lerp(at_warm(cp.i), at_warm(cp.i + 1), cp.w);
+        }
+    }
+    generator_inverse = detail::GeneratorInverse(generator_efficiency);
+
+    // The optimal operating line for the rule, kept where its electric power rises.
+    line_power.clear();
+    line_speed.clear();
+    for (const auto& p : cube.line()) {
+        if (!line_power.empty() && !(p.electric_power > line_power.back())) continue;
+        line_power.push_back(p.electric_power);
+        line_speed.push_back(p.speed);
+    }
+    // The line's best points for the strategies (SPEC §6.2–6.3).
+    line_best = {};
+    for (const auto& p : cube.line()) {
+        if (p.electric_power <= 0) continue;
+        if (p.fuel_rate > 0 && p.electric_power / (p.fuel_rate * e.lhv_j_per_kg) > line_best.best_efficiency) {
+            line_best.best_efficiency = p.electric_power / (p.fuel_rate * e.lhv_j_per_kg);
+            line_best.best_power = p.electric_power;
+        }
+        if (p.nox_rate > 0 && p.electric_power / p.nox_rate > line_best.best_power_per_nox) {
+            line_best.best_power_per_nox = p.electric_power / p.nox_rate;
+            line_best.best_nox_power = p.electric_power;
+        }
+    }
+}
+
+namespace {
+/// The speed maps of recent (car maps, cube) pairs, the most recently used first. An entry holds
+/// the cube and copies of the tables it was made from, so that their storage outlives it and
+/// the identity of that storage names the same values for as long as the entry lives.
+class SpeedMapsCache {
+public:
+    using Maps = SeriesTopology::SpeedMaps;
+    std::shared_ptr<const Maps> get(const SeriesCar& car, const std::shared_ptr<const OopCube>& cube) {
+        Key key{car, cube};
+        {
+            const std::lock_guard lock(mutex_);
+            for (auto it = entries_.begin(); it != entries_.end(); ++it)
+                if (it->first.same(key)) {
+                    entries_.splice(entries_.begin(), entries_, it);
+                    return entries_.front().second;
+                }
+        }
+        auto maps = std::make_shared<const Maps>(car, *cube);
+        const std::lock_guard lock(mutex_);
+        entries_.emplace_front(std::move(key), maps);
+        if (entries_.size() > capacity) entries_.pop_back();
+        return maps;
+    }
+
+private:
+    /// What the speed maps read: the engine's and the generator's maps, the engine's heating
+    /// value (the line's best points) and warm temperature (the cube's warm slice), the cube.
+    struct Key {
+        std::shared_ptr<const OopCube> cube;
+        Table2D fuel, nox, generator_efficiency;
+        Table1D full_load, motoring, cold_friction, generator_limit;
+        double lhv, warm;
+        Key(const SeriesCar& car, std::shared_ptr<const OopCube> c)
+            : cube(std::move(c)), fuel(car.engine.fuel), nox(car.engine.nox), generator_efficiency(car.generator.efficiency),
+              full_load(car.engine.full_load), motoring(car.engine.motoring),
+              cold_friction(car.engine.warmup.cold_friction_torque), generator_limit(car.generator.max_generating_torque),
+              lhv(car.engine.lhv_j_per_kg), warm(car.engine.warmup.warm_temperature_k) {}
+        bool same(const Key& o) const {
+            auto values = [](const auto& t) { return t.values().data(); };
+            return cube == o.cube && values(fuel) == values(o.fuel) && values(nox) == values(o.nox) &&
+                   values(generator_efficiency) == values(o.generator_efficiency) &&
+                   values(full_load) == values(o.full_load) && values(motoring) == values(o.motoring) &&
+                   values(cold_friction) == values(o.cold_friction) &&
+                   values(generator_limit) == values(o.generator_limit) &&
+                   std::bit_cast<std::uint64_t>(lhv) == std::bit_cast<std::uint64_t>(o.lhv) &&
+                   std::bit_cast<std::uint64_t>(warm) == std::bit_cast<std::uint64_t>(o.warm);
+        }
+    };
+    static constexpr std::size_t capacity = 8;
+    std::mutex mutex_;
+    std::list<std::pair<Key, std::shared_ptr<const Maps>>> entries_;
+};
+}  // namespace
+
+std::shared_ptr<const SeriesTopology::SpeedMaps> SeriesTopology::speed_maps(const SeriesCar& car,
+                                                                            const std::shared_ptr<const OopCube>& cube) {
+    static SpeedMapsCache cache;
+    return cache.get(car, cube);
 }
 
 void SeriesTopology::build() {
@@ -225,111 +425,13 @@ void SeriesTopology::build() {
         fixed_audit_.machine_losses += std::abs(s.p_el - s.p_mech) * dt;
     }
 
-    // The kernel's speed grid: the cube's speed axis, refined by the least factor (up to 16)
-    // that puts every speed node of the engine's and the generator's maps on it; the maps
-    // resampled there are then the same piecewise-linear functions of speed.
+    maps_ = speed_maps(car_, oop_);
+    const SpeedMaps& maps = *maps_;
     const OopCube& cube = *oop_;
-    const Axis& cs = cube.speed_axis();
     const auto& m2 = car_.generator;
-    auto on_grid = [&](const std::vector<double>& nodes, double h) {
-        for (double x : nodes) {
-            if (x < cs.front() - 1e-9 || x > cs.back() + 1e-9) continue;
-            const double r = (x - cs.front()) / h;
-            if (std::abs(r - std::round(r)) > 1e-6) return false;
-        }
-        return true;
-    };
-    std::vector<double> grid = cs.points();
-    resampling_exact_ = false;
-    if (cs.uniform()) {
-        const double h = (cs.back() - cs.front()) / (cs.size() - 1);
-        for (int m = 1; m <= 16 && !resampling_exact_; ++m)
-            if (on_grid(e.fuel.x().points(), h / m) && on_grid(m2.efficiency.x().points(), h / m)) {
-                resampling_exact_ = true;
-                const int nodes = (cs.size() - 1) * m + 1;
-                grid.resize(static_cast<std::size_t>(nodes));
-                for (int k = 0; k < nodes; ++k)
-                    grid[static_cast<std::size_t>(k)] = k == nodes - 1 ? cs.back() : cs.front() + h / m * k;
-            }
-    } else {
-        auto member = [&](const std::vector<double>& nodes) {
-            return std::all_of(nodes.begin(), nodes.end(), [&](double x) {
-                return x < cs.front() - 1e-9 || x > cs.back() + 1e-9 ||
-                       std::any_of(grid.begin(), grid.end(), [&](double g) { return std::abs(g - x) <= 1e-9 * std::max(1.0, x); });
-            });
-        };
-        resampling_exact_ = member(e.fuel.x().points()) && member(m2.efficiency.x().points());
-    }
-    speed_grid_ = Axis(grid, "series kernel speed grid");
-    const int nw = speed_grid_.size();
-    oop_na_ = cube.acceleration_axis().size();
-    oop_nt_ = cube.temperature_axis().size();
-    oop_torque_.resize(static_cast<std::size_t>(nw) * oop_na_ * oop_nt_);
-    speed_curves_.resize(static_cast<std::size_t>(nw) * 4);
-    const Axis& et = e.fuel.y();
-    const Axis& gt = m2.efficiency.y();
-    std::vector<double> fuel(static_cast<std::size_t>(nw) * et.size()), nox(fuel.size());
-    std::vector<double> eta(static_cast<std::size_t>(nw) * gt.size());
-    for (int i = 0; i < nw; ++i) {
-        const double w = speed_grid_[i];
-        // The cube's nodes in dω/dt and θ, interpolated in ω only (a table position must not sit
-        // on an axis' last node: its cell's far side would be read).
-        const AxisPos cp = cs.locate(w, OutOfRange::clamp);
-        const Table3D& cube_t = cube.torque_table();
-        for (int j = 0; j < oop_na_; ++j)
-            for (int t = 0; t < oop_nt_; ++t)
-                oop_torque_[(static_cast<std::size_t>(i) * oop_na_ + j) * oop_nt_ + t] =
-                    lerp(cube_t.value(cp.i, j, t), cube_t.value(cp.i + 1, j, t), cp.w);
-        double* c = speed_curves_.data() + static_cast<std::size_t>(i) * 4;
-        c[0] = e.max_torque(w);
-        c[1] = e.motoring_torque(w);
-        c[2] = e.warmup.cold_friction_torque(w);
-        c[3] = m2.max_generator_torque(w);
-        for (int j = 0; j < et.size(); ++j) {
-            fuel[static_cast<std::size_t>(i) * et.size() + j] = e.fuel(w, et[j]);
-            nox[static_cast<std::size_t>(i) * et.size() + j] = e.nox(w, et[j]);
-        }
-        for (int j = 0; j < gt.size(); ++j) eta[static_cast<std::size_t>(i) * gt.size() + j] = m2.efficiency(w, gt[j]);
-    }
-    const Table2D fuel_map(speed_grid_, et, std::move(fuel)), nox_map(speed_grid_, et, std::move(nox));
-    fuel_nox_ = Table2DSet<2>({&fuel_map, &nox_map});
-    generator_efficiency_ = Table2D(speed_grid_, gt, std::move(eta));
-    const AxisPos warm = cube.temperature_axis().locate(e.warmup.warm_temperature_k, OutOfRange::clamp);
-    oop_warm_.resize(static_cast<std::size_t>(nw) * oop_na_);
-    for (int i = 0; i < nw; ++i) {
-        const AxisPos cp = cs.locate(speed_grid_[i], OutOfRange::clamp);
-        const Table3D& cube_t = cube.torque_table();
-        for (int j = 0; j < oop_na_; ++j) {
-            auto at_warm = [&](int si) { return lerp(cube_t.value(si, j, warm.i), cube_t.value(si, j, warm.i + 1), warm.w); };
-            oop_warm_[static_cast<std::size_t>(i) * oop_na_ + j] = lerp(at_warm(cp.i), at_warm(cp.i + 1), cp.w);
-        }
-    }
-    generator_inverse_ = detail::GeneratorInverse(generator_efficiency_);
-
-    // The optimal operating line for the rule, kept where its electric power rises.
-    line_power_.clear();
-    line_speed_.clear();
-    for (const auto& p : oop_->line()) {
-        if (!line_power_.empty() && !(p.electric_power > line_power_.back())) continue;
-        line_power_.push_back(p.electric_power);
-        line_speed_.push_back(p.speed);
-    }
-    // The line's best points for the strategies (SPEC §6.2–6.3).
-    line_best_ = {};
-    for (const auto& p : oop_->line()) {
-        if (p.electric_power <= 0) continue;
-        if (p.fuel_rate > 0 && p.electric_power / (p.fuel_rate * e.lhv_j_per_kg) > line_best_.best_efficiency) {
-            line_best_.best_efficiency = p.electric_power / (p.fuel_rate * e.lhv_j_per_kg);
-            line_best_.best_power = p.electric_power;
-        }
-        if (p.nox_rate > 0 && p.electric_power / p.nox_rate > line_best_.best_power_per_nox) {
-            line_best_.best_power_per_nox = p.electric_power / p.nox_rate;
-            line_best_.best_nox_power = p.electric_power;
-        }
-    }
 
     auto l = std::make_shared<Lookups>();
-    l->speed = speed_grid_;
+    l->speed = maps.speed_grid;
     l->engine_torque = e.fuel.y();
     l->m1_torque = m.efficiency.y();
     l->m2_torque = m2.efficiency.y();
@@ -344,11 +446,22 @@ void SeriesTopology::build() {
     l->w_max = w_max_;
     l->th_warm = e.warmup.warm_temperature_k;
     l->p_aux = car_.auxiliary_power;
+    l->oop_torque = maps.oop_torque.data();
+    l->oop_warm = maps.oop_warm.data();
+    l->curves = maps.speed_curves.data();
+    l->oop_na = maps.oop_na;
+    l->oop_nt = maps.oop_nt;
+    l->fuel_nox = maps.fuel_nox;
+    l->generator_efficiency = maps.generator_efficiency;
+    l->generator_inverse = &maps.generator_inverse;
     lookups_ = std::move(l);
 }
 
+bool SeriesTopology::resampling_exact() const { return maps_->resampling_exact; }
+const SeriesTopology::LineBest& SeriesTopology::line_best() const { return maps_->line_best; }
+
 double SeriesTopology::line_speed(double p_el) const {
-    return line_speed_at(line_power_.data(), line_speed_.data(), static_cast<int>(line_power_.size()), p_el);
+    return line_speed_at(maps_->line_power.data(), maps_->line_speed.data(), static_cast<int>(maps_->line_power.size()), p_el);
 }
 
 SeriesTopology::State SeriesTopology::initial_state() const {
@@ -368,9 +481,9 @@ auto SeriesTopology::make_rule(const SeriesRule& rule) const -> RuleControl {
     c.sustain = !std::isnan(rule.sustain_soc) ? rule.sustain_soc : std::max(soc_target_, l.soc_min + l.soc_derating_band);
     c.inv_energy = 1.0 / car_.battery.nominal_energy_j();
     c.p_aux = car_.auxiliary_power;
-    c.line_p = line_power_.data();
-    c.line_w = line_speed_.data();
-    c.line_n = static_cast<int>(line_power_.size());
+    c.line_p = maps_->line_power.data();
+    c.line_w = maps_->line_speed.data();
+    c.line_n = static_cast<int>(maps_->line_power.size());
     return c;
 }
 
@@ -381,10 +494,11 @@ auto SeriesTopology::make_rule(const SeriesRule& rule) const -> RuleControl {
                                                                           const PackKernel::Point& lim, double p_el1,
                                                                           double& saturated, double& released) const {
     const double dt = cycle_.dt;
-    const double* oop_t = oop_torque_.data();
-    const double* oop_warm = oop_warm_.data();
-    const double* curves = speed_curves_.data();
-    const std::ptrdiff_t oop_sj = oop_nt_, oop_si = static_cast<std::ptrdiff_t>(oop_na_) * oop_nt_;
+    const double* oop_t = l.oop_torque;
+    const double* oop_warm = l.oop_warm;
+    const double* curves = l.curves;
+    const int oop_na = l.oop_na;
+    const std::ptrdiff_t oop_sj = l.oop_nt, oop_si = static_cast<std::ptrdiff_t>(oop_na) * l.oop_nt;
     Applied a;
     const double w = lo(hi(w_req, 0.0), l.w_max);
     if (w != w_req) [[unlikely]]
@@ -411,8 +525,8 @@ auto SeriesTopology::make_rule(const SeriesRule& rule) const -> RuleControl {
                 lerp(lerp(c[1], c[oop_si + 1], pw.w), lerp(c[oop_sj + 1], c[oop_si + oop_sj + 1], pw.w), pa.w);
             t_oop = lerp(c0, c1, pt.w);
         } else {
-            const double* c = oop_warm + pw.i * oop_na_ + pa.i;
-            t_oop = lerp(lerp(c[0], c[oop_na_], pw.w), lerp(c[1], c[oop_na_ + 1], pw.w), pa.w);
+            const double* c = oop_warm + pw.i * oop_na + pa.i;
+            t_oop = lerp(lerp(c[0], c[oop_na], pw.w), lerp(c[1], c[oop_na + 1], pw.w), pa.w);
         }
         double torque = lo(t_oop, lerp(sc[0], sc[4], pw.w));
         // The generator's torque limit: −T_EM2 = T − p_rot/ω ≤ T_gen,max(ω).
@@ -434,7 +548,7 @@ auto SeriesTopology::make_rule(const SeriesRule& rule) const -> RuleControl {
         bool curtailed = false;
         double p2e = 0;
         if (p2m < p2e_floor) [[unlikely]] {
-            const double t2 = generator_inverse_.torque(pw, p2e_floor, inv_w);
+            const double t2 = l.generator_inverse->torque(pw, p2e_floor, inv_w);
             if (p2m * inv_w < t2) {
                 curtailed = true;
                 const double t_cut = hi(a.p_rot * inv_w - t2, t_overrun);
@@ -447,12 +561,12 @@ auto SeriesTopology::make_rule(const SeriesRule& rule) const -> RuleControl {
             }
         }
         if (!curtailed) {
-            const double eta = generator_efficiency_.at(pw, l.m2_torque.locate(p2m * inv_w, OutOfRange::clamp));
+            const double eta = l.generator_efficiency.at(pw, l.m2_torque.locate(p2m * inv_w, OutOfRange::clamp));
             p2e = p2m * eta;  // EM2 electric, motoring positive (Eq. 3.13, generating: Eq. 3.2)
             if (p2m > 0) [[unlikely]]
                 p2e = p2m / eta;  // the spin-up beyond the engine's work: EM2 motors (Eq. 3.1)
         }
-        const auto fn = fuel_nox_.at(pw, l.engine_torque.locate(torque + fr, OutOfRange::clamp));
+        const auto fn = l.fuel_nox.at(pw, l.engine_torque.locate(torque + fr, OutOfRange::clamp));
         const bool firing = torque > t_overrun;
         a.fuel = firing ? hi(fn[0], 0.0) : 0.0;
         a.nox = firing ? hi(fn[1], 0.0) : 0.0;

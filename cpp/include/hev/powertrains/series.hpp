@@ -213,7 +213,7 @@ public:
     /// True when the engine and generator maps' speed nodes lie on the kernel's speed grid
     /// (the OOP cube's, refined up to 16×), so that resampling them onto it is exact (the
     /// shipped maps); otherwise the kernel reads their linear interpolation at the grid's nodes.
-    bool resampling_exact() const { return resampling_exact_; }
+    bool resampling_exact() const;
     double idle_speed() const { return car_.engine.idle_speed; }
 
     /// The speed of the optimal operating line (dω/dt = 0, hot) whose electric power is `p_el`,
@@ -227,10 +227,12 @@ public:
         double best_power_per_nox = 0;   ///< the highest P_EM2,el/ṁ_NOx [J/kg]
         double best_nox_power = 0;       ///< P_EM2,el there (the system's minimum BSNOx) [W]
     };
-    const LineBest& line_best() const { return line_best_; }
+    const LineBest& line_best() const;
 
     const OopCube& oop() const { return *oop_; }
     std::shared_ptr<const OopCube> oop_ptr() const { return oop_; }
+
+    struct SpeedMaps;  ///< defined in series.cpp
 
 protected:
     SeriesTopology(SeriesCar car, Cycle cycle, HybridOptions options, Extra oop);
@@ -273,26 +275,18 @@ private:
     struct Lookups;
     struct Applied;
     void build();
+    /// The speed maps of `car` over `cube`: those of an earlier problem over the same maps and
+    /// cube where one is still kept (a few, the most recently used), else built.
+    static std::shared_ptr<const SpeedMaps> speed_maps(const SeriesCar& car, const std::shared_ptr<const OopCube>& cube);
     /// "Apply engine speed w_req at a step from this state": the OOP point, the generator within
     /// the battery's charge limit, fuel and NOx, the bus. Shared by step() and candidate().
     Applied apply(const Lookups& l, double w_req, double th_e, double w_prev, double e_prev,
                   const PackKernel::Point& lim, double p_el1, double& saturated, double& released) const;
 
     std::shared_ptr<const OopCube> oop_;
-    // The kernel's copies of the maps it reads at the control's speed, all on one speed grid so
-    // that one location serves them (resampled at build; exact where the maps' speed nodes lie
-    // on that grid, see resampling_exact()).
-    Axis speed_grid_;                      ///< the OOP cube's speed axis, refined to hold the maps' nodes
-    bool resampling_exact_ = false;
-    std::vector<double> oop_torque_;       ///< OOP torque [ω][dω/dt][θ]
-    int oop_na_ = 0, oop_nt_ = 0;
-    std::vector<double> oop_warm_;         ///< its slice at θ_warm [ω][dω/dt]
-    std::vector<double> speed_curves_;     ///< per node: T_max, T_mot, T_fr,extra, T_EM2,gen,max
-    Table2DSet<2> fuel_nox_;               ///< engine fuel and NOx [ω][T]
-    Table2D generator_efficiency_;         ///< EM2 ε [ω][T_EM2]
-    detail::GeneratorInverse generator_inverse_;  ///< EM2 curtailed to the battery's charge limit
-    std::vector<double> line_power_, line_speed_;  ///< optimal operating line, power rising (rule)
-    LineBest line_best_;
+    /// The maps the kernel reads at the control's speed, resampled onto one grid (SpeedMaps),
+    /// shared by the problems over one car and cube.
+    std::shared_ptr<const SpeedMaps> maps_;
     std::shared_ptr<const Lookups> lookups_;  ///< the kernel's axis locators (shared: immutable)
     double w_max_ = 0;
 };
