@@ -11,6 +11,7 @@
 #include "hev/errors.hpp"
 #include "hev/io/vehicle.hpp"
 #include "hev/powertrains/bas.hpp"
+#include "hev/powertrains/conventional.hpp"
 #include "hev/strategies/bas_laws.hpp"
 #include "hev/strategies/strategy.hpp"
 #include "hev/units.hpp"
@@ -199,6 +200,30 @@ TEST_CASE("combustion noise: ΔCN where the engine fires, and the objective's no
     for (int k = 0; k < stages.steps(); ++k) sum += stages.stage(k, st, std::isnan(per_step[static_cast<std::size_t>(k)]) ? 0.0 : per_step[static_cast<std::size_t>(k)]);
     const auto ev = stages.evaluate(random_controls(stages, 3));
     CHECK(sum + stages.terminal_cost(st.battery.soc) == Approx(ev.objective).epsilon(1e-9));
+}
+
+TEST_CASE("the conventional baselines record ΔCN in their history, from the same map, where the engine fires") {
+    data::set_root(test::source(""));
+    for (const char* name : {"conventional-ci", "conventional-ci-ss"}) {
+        CAPTURE(name);
+        const auto c = io::load_conventional_car(data::vehicle_path(name));
+        REQUIRE(c.engine.has_combustion_noise());
+        const ConventionalProblem p(c, nedc(), SimOptions{});
+        History h;
+        const Result r = p.simulate(h);
+        CHECK(r.totals.fuel_kg == p.evaluate().totals.fuel_kg);  // recording changes nothing
+        double peak = 0;
+        for (std::size_t i = 0; i < h.time_s.size(); ++i) {
+            if (h.fuel_rate_kg_s[i] > 0) {
+                CHECK(h.combustion_noise_delta_db[i] ==
+                      Approx(c.engine.combustion_noise_delta_db(h.engine_speed_rad_s[i], h.engine_torque_nm[i])));
+                if (h.time_s[i] < 195) peak = std::max(peak, h.combustion_noise_delta_db[i]);
+            } else {
+                CHECK(h.combustion_noise_delta_db[i] == 0.0);
+            }
+        }
+        CHECK(peak > 6.0);  // the first ECE's first acceleration (thesis Fig. 4.45: about 7.6 dB)
+    }
 }
 
 TEST_CASE("energy audit closes for any control on every cycle, both presets, cold and hot") {

@@ -172,6 +172,11 @@ Result ConventionalProblem::run(History* h) const {
     double traction_short_j = 0;  // Totals::not_supplied_j: each step's shortfall up to its demand
     double gb_loss_j = 0, fd_loss_j = 0, slip_j = 0, brake_j = 0;
 
+    // ΔCN for the history only (evaluations never read it): the BAS's definition, CN at the brake
+    // torque where the engine fires, minus the map's reference level (engine.hpp).
+    const bool record_noise = Record && e.has_combustion_noise();
+    const double cn_ref = record_noise ? e.combustion_noise_reference_db() : 0.0;
+
     const int n = steps();
     for (int k = 0; k < n; ++k) {
         const Step& s = steps_[static_cast<std::size_t>(k)];
@@ -245,6 +250,9 @@ Result ConventionalProblem::run(History* h) const {
             h->gearbox_efficiency[i] = eps;
             h->gear[i] = s.gear;
             h->engine_mode[i] = static_cast<int>(s.mode);
+            if (record_noise && fuel > 0)
+                h->combustion_noise_delta_db[i] =
+                    e.combustion_noise.at(s.speed_pos, e.combustion_noise.y().locate(torque, OutOfRange::clamp)) - cn_ref;
         }
 
         // Thermal states: exact one-step updates with the step's constant heat inputs; the
