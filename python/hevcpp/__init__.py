@@ -27,7 +27,8 @@ _MODULE_NAMES = {
     "optimize": ("BenchmarkResult", "benchmark_optimize", "benchmark_settings", "nlopt_optimize", "time_independence"),
     "strategies": ("STRATEGIES", "CalibrationResult", "calibrate", "recalibrate_on_road", "run_strategy",
                    "strategy_genes", "strategy_params"),
-    "studies": ("oop_variant_study", "recalibration_study", "strategy_comparison"),
+    "studies": ("bas_fuel_study", "noise_study", "noise_sweep", "oop_variant_study", "recalibration_study",
+                "strategy_comparison"),
 }
 _HOME = {name: module for module, names in _MODULE_NAMES.items() for name in names}
 

@@ -2,8 +2,9 @@
 
 It imports nothing but os, sys and signal (not numpy, not the compiled core), so that a call
 costs the interpreter's start and one exec. The exceptions are `hevsim study ...` (the study
-runner is Python, hevcpp.study) and `hevsim import fastsim ...` (hevcpp.io reads FASTSim's YAML):
-they run here instead of the C++ program.
+runner is Python, hevcpp.study), `hevsim table noise` (thesis Tab. 4.3 calibrates and plots in
+Python, hevcpp.studies) and `hevsim import fastsim ...` (hevcpp.io reads FASTSim's YAML): they run
+here instead of the C++ program.
 """
 import os
 import signal
@@ -17,6 +18,11 @@ def main() -> None:
         from .study.__main__ import main as study_main
 
         sys.exit(study_main(sys.argv[2:]))
+    if sys.argv[1:3] == ["table", "noise"]:
+        # Thesis Tab. 4.3 calibrates strategies and plots in Python: see hevcpp.studies.noise_study.
+        from .studies import noise_table_main
+
+        sys.exit(noise_table_main(sys.argv[3:]))
     if sys.argv[1:3] == ["import", "fastsim"]:
         # The FASTSim import reads YAML in Python (PyYAML): see hevcpp.io.
         from .io import main as import_main

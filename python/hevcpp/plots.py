@@ -769,3 +769,83 @@ def gaps_to_dp(source) -> list[dict]:
     order = {m: i for i, m in enumerate(_METHOD_LABEL.values())}
     rows.sort(key=lambda r: (r["target"] != "fuel", r["vehicle"], r["cycle"], order.get(r["method"], 99)))
     return rows
+
+
+def combustion_noise_history(source, *, window_s: float = 195.0, title: str = "first ECE"):
+    """Thesis Fig. 4.45: ΔCN [dB] over the first ``window_s`` seconds (NEDC: the first ECE) for
+    each case, with the vehicle speed beneath. ``source``: the rows of
+    :func:`hevcpp.studies.noise_study` (each with its ``history``) or a mapping label → History.
+    One line per case, labelled by it; the baseline drawn black."""
+    items = source.items() if isinstance(source, dict) else [(r["case"], r["history"]) for r in source]
+    items = list(items)
+    if not items:
+        raise ValueError("combustion_noise_history: no cases to draw")
+    fig = _figure(figsize=(10, 6))
+    ax_n, ax_v = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    for label, h in items:
+        t = np.asarray(h.time_s)
+        keep = t < window_s
+        baseline = label == "baseline"
+        ax_n.plot(t[keep], np.asarray(h.combustion_noise_delta_db)[keep], label=label,
+                  color="black" if baseline else None, lw=1.4 if baseline else 1.0)
+    t = np.asarray(items[0][1].time_s)
+    keep = t < window_s
+    ax_v.plot(t[keep], np.asarray(items[0][1].speed_m_s)[keep] * 3.6, color="0.4", lw=1.0)
+    ax_n.set_ylabel("ΔCN [dB]")
+    ax_n.set_title(f"combustion noise above the reference level, {title}")
+    ax_n.legend(fontsize=8)
+    ax_v.set_ylabel("speed [km/h]")
+    ax_v.set_xlabel("time [s]")
+    fig.tight_layout()
+    return fig
+
+
+def noise_calibration_sweep(rows):
+    """Thesis Fig. 4.46: fuel (left) and NOx (middle) reduction [%] against the noise term's
+    weight c6, one line per (a, v_limit) case (rows of :func:`hevcpp.studies.noise_sweep`), and
+    (right, beyond the thesis' figure) the first ECE's ΔCN peak in gears 1–2 [dB] it leaves."""
+    cases = list(dict.fromkeys(r["case"] for r in rows))
+    if not cases:
+        raise ValueError("noise_calibration_sweep: no rows to draw")
+    fig = _figure(figsize=(14, 4.5))
+    axes = fig.subplots(1, 3, sharex=True)
+    panels = (("fuel_reduction_pct", "fuel reduction [%]", "fuel consumption"),
+              ("nox_reduction_pct", "NOx reduction [%]", "NOx emissions"),
+              ("dcn_peak_db", "ΔCN peak, 1st ECE, gears 1-2 [dB]", "combustion noise"))
+    for case in cases:
+        mine = sorted((r for r in rows if r["case"] == case), key=lambda r: r["c6"])
+        for ax, (key, _, _) in zip(axes, panels):
+            ax.plot([r["c6"] for r in mine], [r[key] for r in mine], marker="o", ms=3, label=case)
+    for ax, (_, ylabel, title) in zip(axes, panels):
+        ax.set_xscale("symlog", linthresh=0.1)
+        ax.set_xlabel("noise weight c6 [-]")
+        ax.set_ylabel(ylabel)
+        ax.set_title(title)
+        ax.axhline(0.0, color="black", lw=0.6)
+    axes[1].legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def fuel_reduction_bars(rows):
+    """Thesis Fig. 4.42: fuel reduction [%] against the conventional car per cycle, one bar per
+    method (rows of :func:`hevcpp.studies.bas_fuel_study`: ``cycle``, ``method``,
+    ``fuel_reduction_pct``)."""
+    cycles = list(dict.fromkeys(r["cycle"] for r in rows))
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    if not cycles:
+        raise ValueError("fuel_reduction_bars: no rows to draw")
+    value = {(r["cycle"], r["method"]): r["fuel_reduction_pct"] for r in rows}
+    fig = _figure(figsize=(max(7.0, 1.6 * len(cycles) + 2), 4.5))
+    ax = fig.subplots()
+    width = 0.8 / len(methods)
+    x = np.arange(len(cycles))
+    for i, m in enumerate(methods):
+        ax.bar(x + (i - (len(methods) - 1) / 2) * width, [value.get((c, m), np.nan) for c in cycles], width, label=m)
+    ax.axhline(0.0, color="black", lw=0.8)
+    ax.set_xticks(x, cycles)
+    ax.set_xlabel("cycle")
+    ax.set_ylabel("fuel reduction [%]")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig

@@ -159,3 +159,286 @@ def recalibration_study(vehicle: str = "parallel-ci", cycle: str = "nedc", *, st
                                        ("soc_without", "SOC without", ".4f"), ("fuel_g_with", "fuel with [g]", ".1f"),
                                        ("soc_with", "SOC with", ".4f"), ("wall_s", "time [s]", ".2f")])
     return rows
+
+
+# ---- BAS combustion noise (thesis §4.3.3, Tab. 4.3, Fig. 4.45) --------------------------------
+
+NOISE_CASES = ((3.0, 50.0), (1.0, 50.0), (3.0, 70.0))  # (a, v_limit [km/h]) of Eq. 4.11, Tab. 4.3's rows
+FIRST_ECE_S = 195.0  # the NEDC's first urban cycle (ECE-15) ends at 195 s: Fig. 4.45's window
+# Thesis Tab. 4.3 (NEDC): fuel and NOx reduction [%] against the conventional car without
+# Stop&Start, and the first ECE's ΔCN peak that remains [dB] (shared/THESIS_TABLES.md).
+THESIS_TAB43 = {
+    "a=3, v_limit=50": (5.17, 14.48, 4.2),
+    "a=1, v_limit=50": (4.93, 16.4, 4.7),
+    "a=3, v_limit=70": (5.07, 17.37, 4.2),
+    "Stop&Start": (2.77, 2.31, 7.6),
+    "baseline": (None, None, 7.6),
+}
+# c6 values tried by the noise stage (0 first: the fuel and NOx calibration itself).
+NOISE_C6_GRID = (0.0, *(10.0 ** (k / 8.0) for k in range(-8, 29)))
+
+
+def first_ece_noise_peak(history, window_s: float = FIRST_ECE_S, max_gear: int | None = None) -> float:
+    """The highest ΔCN [dB] of a run's history within its first ``window_s`` seconds (NEDC: the
+    first ECE, Fig. 4.45's window); with ``max_gear``, only over the steps driven in gears 1 to
+    ``max_gear`` (the thesis optimizes the peaks at low speed, "1st and 2nd gear"). 0 when no
+    step qualifies (ΔCN is 0 where the engine does not fire)."""
+    import numpy as np
+
+    t = np.asarray(history.time_s)
+    dcn = np.asarray(history.combustion_noise_delta_db)
+    keep = t < window_s
+    if max_gear is not None:
+        gear = np.asarray(history.gear)
+        keep &= (gear >= 1) & (gear <= max_gear)
+    return float(dcn[keep].max()) if keep.any() else 0.0
+
+
+def local_noise_dose(history, a: float, v_limit_kmh: float, target_db: float, dt: float = 1.0) -> float:
+    """The cycle integral of the TLM noise term's shape (Eq. 4.10–4.11 without b and c6) [s]:
+    Σ (1 − v/v_limit)^a · 10^(0.1·(ΔCN − ΔCN_target))·dt over the steps where the engine fires
+    below v_limit. It is the noise as the thesis prices it, locally: loud steps at low speed."""
+    import numpy as np
+
+    v = np.asarray(history.speed_m_s) * 3.6
+    fires = np.asarray(history.fuel_rate_kg_s) > 0
+    dcn = np.asarray(history.combustion_noise_delta_db)
+    low = fires & (v < v_limit_kmh)
+    weight = (1.0 - v[low] / v_limit_kmh) ** a
+    return float(np.sum(weight * 10.0 ** (0.1 * (dcn[low] - target_db))) * dt)
+
+
+def _copy_params(calibration, params):
+    """A copy of ``params`` (StrategyParams does not pickle): the calibration's base with its free values."""
+    return calibration.params(calibration.vector(params))
+
+
+def _fuel_nox_calibration(problem, population: int, generations: int, seed: int):
+    """TLM TOT on the BAS problem, its free parameters (c1, c4, c2 cold, the SOC knots) plus c5
+    and Q_NOx, by the GA under the problem's fuel + NOx objective, then the SOC shot. The GA
+    starts from both single-target defaults (fuel: c5 = 0; NOx: c5 = 1 and Q_NOx the engine's
+    best P/ṁ_NOx, about 17 times the fuel default), and Q_NOx ranges over both."""
+    import numpy as np
+
+    from .simulation import hybrid_problem
+
+    base = _core.StrategyParams.defaults(_core.StrategyKind.tlm_tot, problem)
+    nox_only = _core.Objective()
+    nox_only.fuel_weight, nox_only.nox_weight = 0.0, 1.0
+    nox_base = _core.StrategyParams.defaults(_core.StrategyKind.tlm_tot,
+                                             hybrid_problem(problem.car, problem.cycle, objective=nox_only))
+    default = _core.Calibration(problem, base)
+    free = [(n, float(lo), float(hi)) for n, lo, hi in zip(default.names, *default.bounds()) if n != "c6"]
+    free = [("c1", 0.0, hi) if n == "c1" else (n, lo, hi) for n, lo, hi in free]  # NOx: the fuel loss may vanish
+    free += [("c5", 0.0, 5.0), ("q_nox", 0.3 * base["q_nox"], 1.5 * nox_base["q_nox"])]
+    calibration = _core.Calibration(problem, base, free)
+    s = _core.GaSettings()
+    s.population, s.generations, s.seed, s.stall_generations = population, generations, seed, 0
+    s.mutation_rate, s.mutation_scale_start = min(1.0, 2.0 / calibration.dimension), 0.2  # as hevcpp.calibrate
+    starts = np.array([calibration.vector(base), calibration.vector(nox_base)])
+    ga = _core.run_ga(calibration, s, seeds=starts)
+    return calibration, _core.steer_soc(problem, calibration.params(ga.best), calibration).params
+
+
+def _noise_runs(problem, calibration, fuel_nox, a, v_limit, cn_target_db, cn_b_w, c6_grid):
+    """For each c6 of ``c6_grid``: the fuel + NOx calibration ``fuel_nox`` with the noise term
+    (a, v_limit, target, b), re-shot for the final SOC, and its run: (c6, params, History, Evaluation)."""
+    for c6 in c6_grid:
+        params = _copy_params(calibration, fuel_nox)
+        for name, value in (("c6", c6), ("cn_a", a), ("cn_v_limit_kmh", v_limit), ("cn_target_db", cn_target_db),
+                            ("cn_b_w", cn_b_w)):
+            params[name] = value
+        params = _core.steer_soc(problem, params, calibration).params
+        _, history, evaluation = _core.simulate_strategy(problem, params)
+        yield c6, params, history, evaluation
+
+
+def _noise_problem(vehicle, baseline, cyc, nox_weight):
+    """The baseline's run and the BAS problem under fuel + NOx, 1 % of the baseline's NOx costing
+    ``nox_weight`` times 1 % of its fuel."""
+    from .simulation import hybrid_problem, simulate
+
+    reference = simulate(baseline, cyc)
+    objective = _core.Objective()
+    objective.fuel_weight = 1.0
+    objective.nox_weight = nox_weight * reference.totals.fuel_g / reference.totals.nox_mg * 1e3  # [1/g]
+    return reference, hybrid_problem(vehicle, cyc, objective=objective)
+
+
+def noise_study(out: str | Path | None = None, *, vehicle: str = "bas-ci", baseline: str = "conventional-ci",
+                stop_start: str = "conventional-ci-ss", cycle: str = "nedc", cases=NOISE_CASES,
+                nox_weight: float = 3.0, noise_weight: float = 20.0, cn_target_db: float = 4.0,
+                cn_b_w: float = 1000.0, population: int = 40, generations: int = 60, seed: int = 1,
+                c6_grid=NOISE_C6_GRID) -> list[dict]:
+    """Thesis Tab. 4.3: TLM TOT with the combustion-noise term on the BAS car over ``cycle``
+    (cold start) for each (a, v_limit) of ``cases``, beside the conventional car with Stop&Start
+    and without (the baseline): fuel and NOx reduction [%] against the baseline and the first
+    ECE's ΔCN peak [dB], with the thesis' values and our difference to them.
+
+    The objective weighs each target by its share of the baseline: 1 % of the baseline's fuel
+    costs 1, 1 % of its NOx ``nox_weight``, 1 % of the baseline's local noise dose
+    (:func:`local_noise_dose`, the case's a, v_limit and target) ``noise_weight``. Calibration in
+    two stages: c1…c5, Q_NOx and the SOC knots by the GA (``population`` × ``generations``)
+    under fuel + NOx (c6 = 0; one calibration for all cases, since the noise term is off); then,
+    per case, c6 over ``c6_grid`` under fuel + NOx + noise, each value re-shot for the final SOC
+    (steer_soc). The study's inputs a, v_limit, b (``cn_b_w``) and ΔCN_target stay fixed.
+
+    Each row also carries its run's ``history`` (for :func:`hevcpp.plots.combustion_noise_history`,
+    Fig. 4.45); the CSV and Markdown written with ``out`` leave it out.
+    """
+    from .simulation import simulate
+
+    cyc = load_cycle(cycle)
+    reference, problem = _noise_problem(vehicle, baseline, cyc, nox_weight)
+    fuel0, nox0 = reference.totals.fuel_g, reference.totals.nox_mg
+    calibration, fuel_nox = _fuel_nox_calibration(problem, population, generations, seed)
+
+    def row(case, totals_or_eval, history, **extra):
+        fuel_g = getattr(totals_or_eval, "fuel_g", None) or totals_or_eval.fuel_kg * 1e3
+        nox_mg = getattr(totals_or_eval, "nox_mg", None) or totals_or_eval.nox_kg * 1e6
+        fuel_pct, nox_pct, peak_thesis = THESIS_TAB43.get(case, (None, None, None))
+        r = {"case": case, "fuel_g": fuel_g, "nox_mg": nox_mg,
+             "fuel_reduction_pct": 100.0 * (1.0 - fuel_g / fuel0), "nox_reduction_pct": 100.0 * (1.0 - nox_mg / nox0),
+             "dcn_peak_db": first_ece_noise_peak(history, max_gear=2), "dcn_max_db": first_ece_noise_peak(history),
+             "thesis_fuel_reduction_pct": fuel_pct, "thesis_nox_reduction_pct": nox_pct, "thesis_dcn_peak_db": peak_thesis}
+        r["fuel_diff_pts"] = None if fuel_pct is None else r["fuel_reduction_pct"] - fuel_pct
+        r["nox_diff_pts"] = None if nox_pct is None else r["nox_reduction_pct"] - nox_pct
+        r["dcn_peak_diff_db"] = r["dcn_peak_db"] - peak_thesis
+        r.update({"final_soc": None, "c6": None}, **extra)
+        r["history"] = history
+        return r
+
+    rows = []
+    for a, v_limit in cases:
+        dose0 = local_noise_dose(reference.history, a, v_limit, cn_target_db, cyc.dt)
+        best = None
+        for c6, params, history, evaluation in _noise_runs(problem, calibration, fuel_nox, a, v_limit, cn_target_db,
+                                                           cn_b_w, c6_grid):
+            dose = local_noise_dose(history, a, v_limit, cn_target_db, cyc.dt)
+            j = evaluation.objective + noise_weight * fuel0 * dose / dose0
+            if best is None or j < best[0]:
+                best = (j, c6, history, evaluation)
+        _, c6, history, evaluation = best
+        rows.append(row(f"a={a:g}, v_limit={v_limit:g}", evaluation, history, final_soc=evaluation.final_soc, c6=c6))
+    ss = simulate(stop_start, cyc)
+    rows.append(row("Stop&Start", ss.totals, ss.history))
+    rows.append(row("baseline", reference.totals, reference.history))
+    if out is not None:
+        table = [{k: "–" if v is None else v for k, v in r.items() if k != "history"} for r in rows]
+        _write_table(table, Path(out),
+                     [("case", "case", ""), ("fuel_reduction_pct", "fuel red. [%]", ".2f"),
+                      ("thesis_fuel_reduction_pct", "thesis [%]", ".2f"), ("fuel_diff_pts", "diff [pts]", "+.2f"),
+                      ("nox_reduction_pct", "NOx red. [%]", ".2f"), ("thesis_nox_reduction_pct", "thesis [%]", ".2f"),
+                      ("nox_diff_pts", "diff [pts]", "+.2f"), ("dcn_peak_db", "ΔCN peak, 1st ECE [dB]", ".2f"),
+                      ("thesis_dcn_peak_db", "thesis [dB]", ".1f"), ("dcn_peak_diff_db", "diff [dB]", "+.2f"),
+                      ("dcn_max_db", "ΔCN max, 1st ECE [dB]", ".2f"),
+                      ("c6", "c6", ".3g")])
+    return rows
+
+
+def noise_table_main(argv: list[str] | None = None) -> int:
+    """``hevsim table noise``: thesis Tab. 4.3 (:func:`noise_study`) printed as Markdown, written
+    as CSV and Markdown with ``--out``, and Fig. 4.45 drawn with ``--plot``."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog="hevsim table noise",
+                                description="Thesis Tab. 4.3: the BAS car's TLM with the combustion-noise term, "
+                                            "NEDC cold, against the conventional car with and without Stop&Start.")
+    p.add_argument("--out", default=None, help="writes OUT.csv and OUT.md (e.g. docs/tab43)")
+    p.add_argument("--plot", default=None, help="writes Fig. 4.45 (ΔCN over the first ECE) to this image file")
+    p.add_argument("--population", type=int, default=40, help="GA population of the fuel + NOx stage (default 40)")
+    p.add_argument("--generations", type=int, default=60, help="GA generations of that stage (default 60)")
+    p.add_argument("--seed", type=int, default=1, help="GA seed (default 1)")
+    p.add_argument("--nox-weight", type=float, default=3.0,
+                   help="what 1 %% of the baseline's NOx costs, in %% of its fuel (default 3)")
+    p.add_argument("--noise-weight", type=float, default=20.0,
+                   help="what 1 %% of the baseline's local noise dose costs, in %% of its fuel (default 20)")
+    p.add_argument("--cn-target-db", type=float, default=4.0, help="ΔCN_target of Eq. 4.10 [dB] (default 4)")
+    args = p.parse_args(argv)
+    rows = noise_study(args.out, nox_weight=args.nox_weight, noise_weight=args.noise_weight,
+                       cn_target_db=args.cn_target_db, population=args.population, generations=args.generations,
+                       seed=args.seed)
+    if args.out is not None:
+        print(Path(args.out).with_suffix(".md").read_text(), end="")
+    else:
+        for r in rows:
+            print(f"{r['case']:18s} fuel {r['fuel_reduction_pct']:6.2f} %  NOx {r['nox_reduction_pct']:6.2f} %  "
+                  f"ΔCN peak {r['dcn_peak_db']:5.2f} dB")
+    if args.plot is not None:
+        from .plots import combustion_noise_history
+
+        combustion_noise_history(rows).savefig(args.plot, dpi=120)
+    return 0
+
+
+def noise_sweep(out: str | Path | None = None, *, vehicle: str = "bas-ci", baseline: str = "conventional-ci",
+                cycle: str = "nedc", cases=NOISE_CASES, nox_weight: float = 3.0, cn_target_db: float = 4.0,
+                cn_b_w: float = 1000.0, population: int = 40, generations: int = 60, seed: int = 1,
+                c6_grid=NOISE_C6_GRID) -> list[dict]:
+    """Thesis Fig. 4.46, the combined calibration: from the fuel + NOx calibration of
+    :func:`noise_study` (same weights and budget), the noise term's weight c6 swept over
+    ``c6_grid`` for each (a, v_limit) of ``cases``, each value re-shot for the final SOC: fuel
+    and NOx reduction [%] against ``baseline`` and the first ECE's ΔCN peak in gears 1–2 [dB]
+    per c6. Plot with :func:`hevcpp.plots.noise_calibration_sweep`. With ``out``, writes
+    ``out``.csv and ``out``.md."""
+    cyc = load_cycle(cycle)
+    reference, problem = _noise_problem(vehicle, baseline, cyc, nox_weight)
+    fuel0, nox0 = reference.totals.fuel_g, reference.totals.nox_mg
+    calibration, fuel_nox = _fuel_nox_calibration(problem, population, generations, seed)
+    rows = []
+    for a, v_limit in cases:
+        for c6, _, history, ev in _noise_runs(problem, calibration, fuel_nox, a, v_limit, cn_target_db, cn_b_w, c6_grid):
+            rows.append({"case": f"a={a:g}, v_limit={v_limit:g}", "c6": c6,
+                         "fuel_reduction_pct": 100.0 * (1.0 - ev.fuel_kg * 1e3 / fuel0),
+                         "nox_reduction_pct": 100.0 * (1.0 - ev.nox_kg * 1e6 / nox0),
+                         "dcn_peak_db": first_ece_noise_peak(history, max_gear=2), "final_soc": ev.final_soc})
+    if out is not None:
+        _write_table(rows, Path(out), [("case", "case", ""), ("c6", "c6", ".3g"),
+                                       ("fuel_reduction_pct", "fuel red. [%]", ".2f"),
+                                       ("nox_reduction_pct", "NOx red. [%]", ".2f"),
+                                       ("dcn_peak_db", "ΔCN peak, 1st ECE, gears 1-2 [dB]", ".2f"),
+                                       ("final_soc", "final SOC", ".4f")])
+    return rows
+
+
+BAS_FUEL_CYCLES = ("nedc", "artemis-urban", "artemis-road", "artemis-motorway-130")
+
+
+def bas_fuel_study(out: str | Path | None = None, *, vehicle: str = "bas-ci", baseline: str = "conventional-ci",
+                   cycles=BAS_FUEL_CYCLES, bo_seconds: float = 20.0, bo_population: int = 100,
+                   bo_dp_seeds: bool = True, bo_refine: bool = True, calibration_generations: int = 30,
+                   seed: int = 1) -> list[dict]:
+    """Thesis Fig. 4.42: the BAS car's fuel reduction [%] against ``baseline`` (the conventional
+    car without Stop&Start) under the fuel target, cold start, on each cycle, for the benchmark
+    optimizer (BO, :func:`hevcpp.benchmark_optimize`: ``bo_seconds`` of GA, with DP's paths as
+    first individuals and the refinement unless ``bo_dp_seeds`` / ``bo_refine`` are off),
+    TLM TOT and TLM REC (calibrated, :func:`hevcpp.calibrate`, ``calibration_generations``).
+    Plot with :func:`hevcpp.plots.fuel_reduction_bars`. With ``out``, writes ``out``.csv and ``out``.md."""
+    from .optimize import benchmark_optimize
+    from .simulation import hybrid_problem, simulate
+    from .strategies import calibrate
+
+    rows = []
+    for cycle in cycles:
+        cyc = load_cycle(cycle)
+        fuel0 = simulate(baseline, cyc, history=False).totals.fuel_g
+        problem = hybrid_problem(vehicle, cyc)
+
+        def row(method, evaluation, seconds):
+            return {"cycle": cycle, "method": method, "fuel_g": evaluation.fuel_kg * 1e3,
+                    "fuel_reduction_pct": 100.0 * (1.0 - evaluation.fuel_kg * 1e3 / fuel0),
+                    "final_soc": evaluation.final_soc, "wall_s": seconds}
+
+        t0 = time.perf_counter()
+        bo = benchmark_optimize(problem, population=bo_population, generations=10**9, seed=seed,
+                                max_seconds=bo_seconds, seed_with_dp=bo_dp_seeds, refine=bo_refine, progress=False)
+        rows.append(row("BO", bo.evaluation, time.perf_counter() - t0))
+        for name in ("tlm-tot", "tlm-rec"):
+            t0 = time.perf_counter()
+            r = calibrate(problem, name, generations=calibration_generations, seed=seed, progress=False)
+            rows.append(row(name.upper().replace("-", " "), r.evaluation, time.perf_counter() - t0))
+    if out is not None:
+        _write_table(rows, Path(out), [("cycle", "cycle", ""), ("method", "method", ""), ("fuel_g", "fuel [g]", ".1f"),
+                                       ("fuel_reduction_pct", "fuel red. [%]", ".2f"),
+                                       ("final_soc", "final SOC", ".4f"), ("wall_s", "time [s]", ".1f")])
+    return rows
