@@ -329,10 +329,24 @@ def noise_study(out: str | Path | None = None, *, vehicle: str = "bas-ci", basel
                      [("case", "case", ""), ("fuel_reduction_pct", "fuel red. [%]", ".2f"),
                       ("thesis_fuel_reduction_pct", "thesis [%]", ".2f"), ("fuel_diff_pts", "diff [pts]", "+.2f"),
                       ("nox_reduction_pct", "NOx red. [%]", ".2f"), ("thesis_nox_reduction_pct", "thesis [%]", ".2f"),
-                      ("nox_diff_pts", "diff [pts]", "+.2f"), ("dcn_peak_db", "ΔCN peak, 1st ECE [dB]", ".2f"),
+                      ("nox_diff_pts", "diff [pts]", "+.2f"), ("dcn_peak_db", "ΔCN peak, 1st ECE, gears 1-2 [dB]", ".2f"),
                       ("thesis_dcn_peak_db", "thesis [dB]", ".1f"), ("dcn_peak_diff_db", "diff [dB]", "+.2f"),
                       ("dcn_max_db", "ΔCN max, 1st ECE [dB]", ".2f"),
                       ("c6", "c6", ".3g")])
+        note = (f"\nThesis Tab. 4.3: {vehicle}, TLM TOT with the combustion-noise term, {cyc.name}, cold start; "
+                f"reductions against {baseline} (the conventional car without Stop&Start), Stop&Start is "
+                f"{stop_start}. ΔCN peak: the highest ΔCN [dB above the noise map's reference] in the first "
+                f"{FIRST_ECE_S:g} s (the first ECE) in gears 1-2, where the thesis optimizes it; ΔCN max: over "
+                f"the whole first ECE. Objective: 1 % of the baseline's fuel costs 1, 1 % of its NOx "
+                f"{nox_weight:g}, 1 % of its local noise dose {noise_weight:g}; ΔCN_target {cn_target_db:g} dB, "
+                f"b {cn_b_w:g} W; c1-c5, Q_NOx and the SOC knots by the GA ({population} x {generations}, "
+                f"seed {seed}) under fuel + NOx, then c6 per case over {len(c6_grid)} values "
+                f"(hevcpp.studies.noise_study).\n\n"
+                f"Regenerate: `hevsim table noise --out {Path(out).with_suffix('')}` "
+                f"(options --nox-weight, --noise-weight, --cn-target-db, --population, --generations, --seed; "
+                f"--plot FILE draws Fig. 4.45).\n")
+        md = Path(out).with_suffix(".md")
+        md.write_text(md.read_text() + note)
     return rows
 
 
