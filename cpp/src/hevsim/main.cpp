@@ -104,7 +104,10 @@ void define_run(CLI::App& app, Options& o) {
 }
 
 void define_table(CLI::App& app, Options& o) {
-    auto* cmd = app.add_subcommand("table", "Simulates every vehicle preset over cycles and prints a table.");
+    // `hevsim table noise` (thesis Tab. 4.3) calibrates and plots in Python: the hevsim launcher
+    // routes it to hevcpp.studies before this program starts.
+    auto* cmd = app.add_subcommand("table", "Simulates every vehicle preset over cycles and prints a table "
+                                            "(`hevsim table noise`: thesis Tab. 4.3, BAS combustion noise).");
     cmd->add_option("--cycle", o.cycles, "cycle to run (repeatable; default: nedc)")->type_name("NAME|FILE");
     cmd->add_flag("--hot-start", o.hot_start,
                   "start warm (default: cold) -- the table always shows the cold-start penalty too");
