@@ -1,6 +1,6 @@
 """Fast-kernel speed: ns per time step of single evaluations, and batch throughput.
 
-    python benchmarks/kernel.py [--repeats N] [--population N] [--rounds N] [--cycles nedc,wltc-3b]
+    python benchmarks/kernel.py [--repeats N] [--population N] [--rounds N] [--cycles nedc,wltc-3b] [--vehicles a,b]
 
 Prints one JSON object keyed `vehicle/cycle`. Single evaluations are timed in C++ (no Python per
 evaluation) on one core. Hybrids add `evals_per_s_1thread` and `evals_per_s_2threads` for
@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import pathlib
 import statistics
 import time
 
@@ -67,13 +68,39 @@ def conventional(vehicle: str, cycle: str, repeats: int, rounds: int) -> dict:
 def fastsim_fusion() -> str:
     """FASTSim's 2012 Ford Fusion imported (hevcpp.io.from_fastsim): the efficiency-curve engine on
     a gearless gearbox, against the map engines of the presets."""
-    import pathlib
     import tempfile
 
     import hevcpp.io
 
     yaml = pathlib.Path(__file__).resolve().parent.parent / "tests" / "data" / "fastsim" / "2012_Ford_Fusion.yaml"
     return str(hevcpp.io.from_fastsim(yaml, tempfile.mkdtemp(prefix="kernel-fusion-")))
+
+
+def fastsim_fusion_map(torque_points: int = 53) -> str:
+    """The same Fusion (body, gearless gearbox) with its engine as a speed × torque map of the shipped
+    maps' size: the curve engine's speed rows by a uniform torque axis of `torque_points` points (the
+    shipped 1.8 l SI map has 53) from the motoring to the highest full-load torque, fuel
+    P/η(P/P_rated) at every node from the file's curve, zero at and below zero torque (the curve's
+    idle fuel power is zero), full load P_rated/ω. The map engine's kernel cost on the curve's car."""
+    folder = pathlib.Path(fastsim_fusion()).parent
+    curve = json.loads((folder / "engine.json").read_text())
+    rated = curve["rated_power_kw"] * 1e3
+    w = np.asarray(hevcpp.Engine.load(str(folder / "engine.json")).speed_axis)
+    t_mot = min(curve["motoring_torque_nm"])
+    t_max = rated / w
+    torque = np.linspace(t_mot, t_max.max(), torque_points)
+    p = np.outer(w, np.maximum(torque, 0.0))
+    eta = np.interp(p / rated, curve["power_fraction"], curve["efficiency"])
+    fuel_g_per_s = np.where(p > 0, p / eta, 0.0) / (curve["fuel_lhv_mj_per_kg"] * 1e6) * 1e3
+    keep = ("format", "format_version", "name", "fuel_type", "fuel_lhv_mj_per_kg", "fuel_density_kg_per_l",
+            "idle_speed_rpm", "inertia_kg_m2")
+    engine = {k: curve[k] for k in keep} | {
+        "form": "map", "displacement_l": 2.5, "speed_rpm": (w * 30 / np.pi).tolist(), "torque_nm": torque.tolist(),
+        "fuel_g_per_s": fuel_g_per_s.tolist(), "full_load_torque_nm": t_max.tolist(),
+        "motoring_torque_nm": [t_mot] * len(w),
+        "warmup": curve["warmup"] | {"cold_friction_torque_nm": [0.0] * len(w)}}
+    (folder / "engine.json").write_text(json.dumps(engine))
+    return str(folder / "vehicle.json")
 
 
 def hybrid(vehicle: str, cycle: str, repeats: int, population: int, rounds: int) -> dict:
@@ -111,14 +138,27 @@ def main() -> None:
     parser.add_argument("--population", type=int, default=10000)
     parser.add_argument("--rounds", type=int, default=5, help="rounds of measurement per case, spread in time")
     parser.add_argument("--cycles", default="nedc,wltc-3b,artemis-urban")
+    parser.add_argument("--vehicles", default="", help="comma-separated entries to run (default: all), "
+                        "e.g. conventional-si,fastsim-fusion,fastsim-fusion-map")
     args = parser.parse_args()
+    chosen = {v for v in args.vehicles.split(",") if v}
+
+    def wanted(vehicle: str) -> bool:
+        return not chosen or vehicle in chosen
+
     out = {"_machine": {"cpus": os.cpu_count()}}
     for cycle in args.cycles.split(","):
         for vehicle in ("conventional-ci", "conventional-si", "conventional-ci-ss", "conventional-si-ss"):
-            out[f"{vehicle}/{cycle}"] = conventional(vehicle, cycle, args.repeats, args.rounds)
-        out[f"fastsim-fusion/{cycle}"] = conventional(fastsim_fusion(), cycle, args.repeats, args.rounds)
+            if wanted(vehicle):
+                out[f"{vehicle}/{cycle}"] = conventional(vehicle, cycle, args.repeats, args.rounds)
+        # The curve engine and its map twin on the same car, one after the other.
+        if wanted("fastsim-fusion"):
+            out[f"fastsim-fusion/{cycle}"] = conventional(fastsim_fusion(), cycle, args.repeats, args.rounds)
+        if wanted("fastsim-fusion-map"):
+            out[f"fastsim-fusion-map/{cycle}"] = conventional(fastsim_fusion_map(), cycle, args.repeats, args.rounds)
         for vehicle in ("parallel-ci", "parallel-si", "series-ci", "series-si", "bas-ci"):
-            out[f"{vehicle}/{cycle}"] = hybrid(vehicle, cycle, args.repeats, args.population, args.rounds)
+            if wanted(vehicle):
+                out[f"{vehicle}/{cycle}"] = hybrid(vehicle, cycle, args.repeats, args.population, args.rounds)
     print(json.dumps(out, indent=2))
 
 

@@ -8,6 +8,7 @@ import pathlib
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 import hevcpp
@@ -130,3 +131,40 @@ def test_reference_figures_are_fastsims_own():
     sd.walk()
     fuel = sd.to_dict()["veh"]["pt_type"]["Conv"]["fc"]["state"]["energy_fuel_joules"]
     assert fuel == pytest.approx(REFERENCE["vehicles"][FUSION.name]["udds"]["fuel_j"], rel=1e-9)
+
+
+def curve_fuel_kg_s(curve: dict, p_w):
+    """The file's curve by hand: fuel power max(P/η(P/P_rated), P_idle), η linear between its points."""
+    rated = curve["rated_power_kw"] * 1e3
+    eta = np.interp(np.asarray(p_w) / rated, curve["power_fraction"], curve["efficiency"])
+    return np.maximum(p_w / eta, curve.get("idle_fuel_power_kw", 0.0) * 1e3) / (curve["fuel_lhv_mj_per_kg"] * 1e6)
+
+
+@pytest.mark.parametrize("speeds_rpm", [None, [1000.0, 2000.0, 3000.0]], ids=["fusion", "wide-speed-range"])
+def test_curve_map_holds_the_documented_bound_at_random_points(tmp_path, speeds_rpm):
+    # docs/file-formats.md: along every row of the generated map within 1 % of the curve from 0.5 % of
+    # rated power up; between rows (speeds at most 3 % apart) the bilinear map adds up to 0.3 % at the
+    # curve's kinks.
+    curve = hevcpp.io.fastsim_documents(FUSION)["engine.json"]
+    if speeds_rpm:
+        n = len(speeds_rpm)
+        curve = curve | {"speed_rpm": speeds_rpm, "motoring_torque_nm": [-12.0] * n,
+                         "warmup": curve["warmup"] | {"cold_friction_torque_nm": [0.0] * n}}
+    path = tmp_path / "engine.json"
+    path.write_text(json.dumps(curve))
+    engine = hevcpp.Engine.load(str(path))
+    assert engine.torque_axis.size < 4096  # sized by the curve, not the largest allowed
+    warm = curve["warmup"]["warm_temperature_k"]
+    rated = curve["rated_power_kw"] * 1e3
+    rng = np.random.default_rng(14)
+    for on_rows, bound in ((True, 0.01), (False, 0.013)):
+        worst = 0.0
+        for _ in range(4000):
+            w = rng.choice(engine.speed_axis) if on_rows else rng.uniform(engine.speed_axis[0], engine.speed_axis[-1])
+            p = np.exp(rng.uniform(np.log(0.005 * rated), np.log(engine.max_torque(w) * w)))
+            worst = max(worst, abs(engine.fuel_rate(w, p / w, warm) / curve_fuel_kg_s(curve, p) - 1))
+        assert worst <= bound, (on_rows, worst)
+    # The node values are the curve's exactly.
+    node = (len(engine.speed_axis) // 2, int(np.searchsorted(engine.torque_axis, 50.0)))
+    w, t = engine.speed_axis[node[0]], engine.torque_axis[node[1]]
+    assert engine.fuel_map_kg_s[node] == pytest.approx(curve_fuel_kg_s(curve, w * t), rel=1e-12)

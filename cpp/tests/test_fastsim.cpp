@@ -96,7 +96,7 @@ TEST_CASE("efficiency-curve engine: fuel is FASTSim's P/η(P/P_rated) over the w
     double worst = 0;
     for (double rpm : {1000.0, 1500.0, 2000.0, 2600.0, 3000.0}) {
         const double w = units::rpm_to_rad_s(rpm);
-        for (int k = 1; k <= 400; ++k) {
+        for (int k = 2; k <= 400; ++k) {  // from 0.5 % of rated power up (docs/file-formats.md)
             const double p = rated_w * k / 400.0;
             if (p / w > e.max_torque(w)) break;
             const double exact = fastsim_fuel_power(p) / lhv;
@@ -104,10 +104,10 @@ TEST_CASE("efficiency-curve engine: fuel is FASTSim's P/η(P/P_rated) over the w
         }
     }
     MESSAGE("largest relative fuel error over the map: " << worst);
-    CHECK(worst < 2e-3);
-    // At the rows' speed, FASTSim's idle point (700 W) within 0.05 %.
+    CHECK(worst < 1.3e-2);  // 1 % along the rows, up to 0.3 % more between them
+    // At the rows' speed, FASTSim's idle point (700 W) within the rows' 1 %.
     const double w0 = units::rpm_to_rad_s(2000);
-    CHECK(e.fuel_rate(w0, 700 / w0, 363.15) * lhv == doctest::Approx(fastsim_fuel_power(700)).epsilon(5e-4));
+    CHECK(e.fuel_rate(w0, 700 / w0, 363.15) * lhv == doctest::Approx(fastsim_fuel_power(700)).epsilon(1e-2));
     // Full load defaults to the rated power, P/ω.
     CHECK(e.max_torque(w0) * w0 == doctest::Approx(rated_w));
     CHECK(e.fuel_rate(w0, -12.0, 363.15) == 0.0);
@@ -173,7 +173,7 @@ TEST_CASE("gearless car: engine at the fixed speed, no launch slip, no engine br
         CHECK(s.slip == doctest::Approx(1.0).epsilon(1e-12));  // never slips (1 while idling, too)
         if (s.p_wheel < 0) CHECK(s.mode == EngineMode::idle);  // braking: the engine only carries the accessories
         if (s.mode == EngineMode::idle)
-            CHECK(h.fuel_rate_kg_s[k] * lhv == doctest::Approx(fastsim_fuel_power(1400.0)).epsilon(5e-4));
+            CHECK(h.fuel_rate_kg_s[k] * lhv == doctest::Approx(fastsim_fuel_power(1400.0)).epsilon(1e-2));
     }
     CHECK(r.audit.clutch_slip == 0.0);
     CHECK(r.totals.not_supplied_j == 0.0);

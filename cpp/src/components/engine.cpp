@@ -42,8 +42,16 @@ namespace {
 // torque axis is uniform (the kernels locate torque every step, in O(1) on a uniform axis) with
 // zero torque on a node, and the speed axis keeps the file's nodes, subdivided so that neighbouring
 // rows differ by at most 3 % in speed (the kernels locate speed once per step, outside the hot loop).
-constexpr int curve_torque_cells = 4096;       // over (0, highest full-load torque]
+// The torque axis has as few cells as keep linear interpolation along every row within
+// curve_tolerance of the curve from curve_tolerance_from of rated power up: the kernels' cost grows
+// with the cells (consecutive steps share fewer cache lines of the map), so a finer axis than the
+// curve needs is paid for on every step.
 constexpr double curve_speed_ratio = 1.03;      // neighbouring rows at most 3 % apart
+constexpr double curve_tolerance = 0.01;        // relative fuel error along a row ...
+constexpr double curve_tolerance_from = 0.005;  // ... at output powers from 0.5 % of rated up
+constexpr int curve_cell_step = 32;             // cell counts tried: 64, 96, ..., 4096
+constexpr int curve_min_cells = 64;
+constexpr int curve_max_cells = 4096;           // over (0, highest full-load torque]; the bound may fail here
 
 // The displacement only converts BMEP: the efficiency-curve form may leave it out.
 void read_fuel_properties(const io::JsonReader& r, Engine& e, const std::filesystem::path& path, bool needs_displacement) {
@@ -140,13 +148,65 @@ Axis refined_speed_axis(const Axis& speed, double ratio) {
     return Axis(std::move(x));
 }
 
-/// Uniform torque axis from at most `lowest` (< 0) to `highest` (> 0) with zero on a node.
-Axis curve_torque_axis(double lowest, double highest) {
-    const double step = highest / curve_torque_cells;
+/// Uniform torque axis of `cells` cells over (0, highest] (highest > 0), extended below zero to at
+/// most `lowest` (< 0), with zero on a node.
+Axis curve_torque_axis(double lowest, double highest, int cells) {
+    const double step = highest / cells;
     const int below = static_cast<int>(std::ceil(-lowest / step - 1e-9));
-    std::vector<double> t(static_cast<std::size_t>(below + curve_torque_cells + 1));
+    std::vector<double> t(static_cast<std::size_t>(below + cells + 1));
     for (std::size_t i = 0; i < t.size(); ++i) t[i] = step * (static_cast<double>(i) - below);
     return Axis(std::move(t));
+}
+
+/// Whether the map row at speed w, nodes every `step` N·m from zero torque, holds the curve's fuel
+/// power within `tolerance` (relative) at every output power from p_from to full load t_max·w.
+/// The error is sampled at each cell's quarter points (curvature peaks near the middle) and at the
+/// curve's breakpoints (a kink's error peaks on it).
+bool row_within(const EngineEfficiencyCurve& c, double w, double t_max, double step, double p_from, double tolerance) {
+    if (!(w > 0)) return true;  // at standstill every torque gives no output power: the row is the idle fuel
+    // Relative error at torque t of the chord over the cell [t0, t0 + step] with node values f0, f1.
+    auto within = [&](double t, double t0, double f0, double f1) {
+        if (t * w < p_from || t > t_max) return true;
+        const double interpolated = f0 + (f1 - f0) * (t - t0) / step;
+        return std::abs(interpolated / c.fuel_power(t * w) - 1) <= tolerance;
+    };
+    auto node = [&](double j) { return c.fuel_power(j * step * w); };
+    const Axis& fraction = c.efficiency.axis();
+    for (int k = 0; k < fraction.size(); ++k) {
+        const double t = fraction[k] * c.rated_power_w / w, j = std::floor(t / step);
+        if (!within(t, j * step, node(j), node(j + 1))) return false;
+    }
+    const double cells = std::ceil(t_max / step);  // t_max ≤ highest: at most the axis' cells
+    const int first = static_cast<int>(std::min(std::floor(p_from / w / step), cells)), last = static_cast<int>(cells);
+    double f1 = node(first);
+    for (int j = first; j < last; ++j) {
+        const double f0 = f1;
+        f1 = node(j + 1);
+        for (double q : {0.25, 0.5, 0.75})
+            if (!within((j + q) * step, j * step, f0, f1)) return false;
+    }
+    return true;
+}
+
+bool rows_within(const EngineEfficiencyCurve& c, const Axis& rows, const Table1D& full_load, double highest, int cells) {
+    // The fastest row first: its cells span the most power, so it fails soonest.
+    for (int i = rows.size() - 1; i >= 0; --i)
+        if (!row_within(c, rows[i], full_load(rows[i]), highest / cells, curve_tolerance_from * c.rated_power_w, curve_tolerance))
+            return false;
+    return true;
+}
+
+/// The fewest torque cells (a multiple of curve_cell_step) that keep every row within the tolerance;
+/// curve_max_cells when none does. Bisection: the result holds the bound and one step fewer does not
+/// (or it is curve_min_cells).
+int curve_torque_cells(const EngineEfficiencyCurve& c, const Axis& rows, const Table1D& full_load, double highest) {
+    int fails = curve_min_cells / curve_cell_step - 1, holds = curve_max_cells / curve_cell_step;  // in steps
+    if (!rows_within(c, rows, full_load, highest, holds * curve_cell_step)) return curve_max_cells;
+    while (holds - fails > 1) {
+        const int mid = (fails + holds) / 2;
+        (rows_within(c, rows, full_load, highest, mid * curve_cell_step) ? holds : fails) = mid;
+    }
+    return holds * curve_cell_step;
 }
 
 void read_efficiency_curve(const io::JsonReader& r, Engine& e) {
@@ -181,7 +241,9 @@ void read_efficiency_curve(const io::JsonReader& r, Engine& e) {
                               Range::right_open(-50, 0), ns, e.displacement_m3);
 
     const Axis rows = refined_speed_axis(speed, curve_speed_ratio);
-    const Axis torque = curve_torque_axis(*std::min_element(tmot.begin(), tmot.end()), *std::max_element(tmax.begin(), tmax.end()));
+    const double highest = *std::max_element(tmax.begin(), tmax.end());
+    const int cells = curve_torque_cells(c, rows, Table1D(speed, tmax), highest);
+    const Axis torque = curve_torque_axis(*std::min_element(tmot.begin(), tmot.end()), highest, cells);
     const Table1D motoring(speed, tmot);
     const auto nt = static_cast<std::size_t>(torque.size());
     std::vector<double> fuel(static_cast<std::size_t>(rows.size()) * nt);

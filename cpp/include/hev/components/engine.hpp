@@ -11,8 +11,9 @@
 // Two forms of the file (docs/file-formats.md): a speed × torque fuel map, or FASTSim's efficiency
 // versus output power η(P/P_rated) with an optional idle fuel power,
 //   fuel power = max(P/η(P/P_rated), P_idle)   for P > 0,
-// which the loader turns into the same speed × torque map (exact at the map's nodes), so that every
-// kernel reads one kind of engine.
+// which the loader turns into the same speed × torque map (exact at the map's nodes, within 1 % of the
+// curve along every row from 0.5 % of rated power up, on a uniform torque axis no finer than that
+// needs: the kernels' cost grows with the cells), so that every kernel reads one kind of engine.
 //
 // Maps span from the motoring torque (zero fuel) to beyond full load; the speed range of the
 // maps is the engine's speed range. Operating points outside it are infeasible for the callers.
