@@ -371,6 +371,28 @@ TEST_CASE("cached: equal content gives the one cube, whatever the objects' addre
     for (std::size_t i = 0; i < generated.line().size(); ++i) CHECK(a->line()[i].torque == generated.line()[i].torque);
 }
 
+TEST_CASE("cached: a table rebuilt with its values finds the cube, one with a changed value another") {
+    OopOptions coarse;
+    coarse.speed_step = rpm_to_rad_s(200);
+    const auto base = OopCube::cached(test_engine(), test_generator(), coarse);
+    auto fuel_map = [](std::vector<double> values) {
+        const Table2D& f = test_engine().fuel;
+        return Table2D(Axis(f.x().points()), Axis(f.y().points()), std::move(values));
+    };
+    Engine rebuilt = test_engine();
+    rebuilt.fuel = fuel_map(test_engine().fuel.values());  // storage of its own, equal values
+    REQUIRE(rebuilt.fuel.data() != test_engine().fuel.data());
+    for (int i = 0; i < 2; ++i) CHECK(OopCube::cached(rebuilt, test_generator(), coarse) == base);
+    CHECK(OopCube::cached(test_engine(), test_generator(), coarse) == base);
+    std::vector<double> values = test_engine().fuel.values();
+    values[values.size() / 2] *= 1.01;
+    Engine changed = test_engine();
+    changed.fuel = fuel_map(values);
+    const auto other = OopCube::cached(changed, test_generator(), coarse);
+    CHECK(other != base);
+    CHECK(OopCube::cached(changed, test_generator(), coarse) == other);
+}
+
 TEST_CASE("cached: an engine, generator or option that differs in one value gives another cube") {
     OopOptions coarse;
     coarse.speed_step = rpm_to_rad_s(200);

@@ -7,6 +7,7 @@
 #include <future>
 #include <limits>
 #include <mutex>
+#include <optional>
 #include <string>
 
 #include "hev/errors.hpp"
@@ -136,40 +137,109 @@ OopOptions resolve(const Engine& e, const Machine& g, OopOptions o) {
     return o;
 }
 
-/// Every value generate() reads, as exact bit patterns with the lengths between them: equal keys
-/// give equal cubes. (Names only reach error messages, which are never cached; the engine's
-/// interleaved fuel_nox maps are a copy of fuel and nox that generate does not read.)
+/// Calls f with every value generate() reads, in one fixed order: numbers, options and tables.
+/// (Names only reach error messages, which are never cached; the engine's interleaved fuel_nox
+/// maps are a copy of fuel and nox that generate does not read.)
+template <class F>
+void visit_cube_inputs(const Engine& e, const Machine& g, const OopOptions& o, F&& f) {
+    f(static_cast<int>(e.fuel_type)), f(e.lhv_j_per_kg), f(e.density_kg_per_m3), f(e.displacement_m3);
+    f(e.idle_speed), f(e.inertia), f(e.fuel), f(e.nox), f(e.full_load), f(e.motoring);
+    const auto& w = e.warmup;
+    f(w.thermal_capacity_j_per_k), f(w.heat_fraction), f(w.heat_loss_w_per_k), f(w.warm_temperature_k);
+    f(w.cold_temperature_k), f(w.cold_friction_exponent), f(w.cold_friction_torque);
+    f(g.inertia), f(g.efficiency), f(g.max_motoring_torque), f(g.max_generating_torque);
+    f(static_cast<int>(o.target)), f(o.system), f(o.warmup), f(o.transient), f(o.linear_transition);
+    f(o.blend_speed), f(o.min_speed), f(o.max_speed), f(o.speed_step), f(o.max_acceleration);
+    f(o.acceleration_points), f(o.cold_temperature), f(o.temperature_points), f(o.min_torque);
+    f(o.torque_step), f(o.nox_heating_value);
+}
+
+/// Appends numbers as exact bit patterns, vectors with their lengths before them.
+struct Words {
+    std::vector<std::uint64_t> words;
+    void operator()(double x) { words.push_back(std::bit_cast<std::uint64_t>(x)); }
+    void operator()(int x) { words.push_back(static_cast<std::uint64_t>(static_cast<std::int64_t>(x))); }
+    void operator()(bool x) { words.push_back(x ? 1 : 0); }
+    void operator()(const std::optional<double>& x) { (*this)(x.has_value()), (*this)(x.value_or(0.0)); }
+    void operator()(const std::vector<double>& v) {
+        words.push_back(v.size());
+        for (const double x : v) (*this)(x);
+    }
+};
+
+template <class... F>
+struct Overload : F... {
+    using F::operator()...;
+};
+template <class... F>
+Overload(F...) -> Overload<F...>;
+
+/// Every input as bits, the tables' points and values included: equal keys give equal cubes.
 class CubeKey {
 public:
+    CubeKey() = default;
     CubeKey(const Engine& e, const Machine& g, const OopOptions& o) {
-        add(static_cast<int>(e.fuel_type)), add(e.lhv_j_per_kg), add(e.density_kg_per_m3), add(e.displacement_m3);
-        add(e.idle_speed), add(e.inertia), add(e.fuel), add(e.nox), add(e.full_load), add(e.motoring);
-        const auto& w = e.warmup;
-        add(w.thermal_capacity_j_per_k), add(w.heat_fraction), add(w.heat_loss_w_per_k), add(w.warm_temperature_k);
-        add(w.cold_temperature_k), add(w.cold_friction_exponent), add(w.cold_friction_torque);
-        add(g.inertia), add(g.efficiency), add(g.max_motoring_torque), add(g.max_generating_torque);
-        add(static_cast<int>(o.target)), add(o.system), add(o.warmup), add(o.transient), add(o.linear_transition);
-        add(o.blend_speed), add(o.min_speed), add(o.max_speed), add(o.speed_step), add(o.max_acceleration);
-        add(o.acceleration_points), add(o.cold_temperature), add(o.temperature_points), add(o.min_torque);
-        add(o.torque_step), add(o.nox_heating_value);
+        Words w;
+        visit_cube_inputs(e, g, o, Overload{[&](const Table1D& t) { w(t.axis().points()), w(t.values()); },
+                                            [&](const Table2D& t) { w(t.x().points()), w(t.y().points()), w(t.values()); },
+                                            [&](const auto& x) { w(x); }});
+        words_ = std::move(w.words);
         for (const auto x : words_) hash_ = (hash_ ^ x) * 0x100000001b3ULL;  // FNV-1a over words
     }
     bool operator==(const CubeKey& other) const { return hash_ == other.hash_ && words_ == other.words_; }
 
 private:
-    void add(double x) { words_.push_back(std::bit_cast<std::uint64_t>(x)); }
-    void add(int x) { words_.push_back(static_cast<std::uint64_t>(static_cast<std::int64_t>(x))); }
-    void add(bool x) { words_.push_back(x ? 1 : 0); }
-    void add(const std::optional<double>& x) { add(x.has_value()), add(x.value_or(0.0)); }
-    void add(const std::vector<double>& v) {
-        words_.push_back(v.size());
-        for (const double x : v) add(x);
-    }
-    void add(const Table1D& t) { add(t.axis().points()), add(t.values()); }
-    void add(const Table2D& t) { add(t.x().points()), add(t.y().points()), add(t.values()); }
-
     std::vector<std::uint64_t> words_;
     std::uint64_t hash_ = 0xcbf29ce484222325ULL;
+};
+
+/// The inputs as they are held: the numbers as bits and the tables themselves, which are
+/// immutable and share their storage with every copy. A caller whose tables are copies of
+/// these (the same storage) and whose numbers are equal has the same inputs, known without
+/// reading the tables' contents; the copies kept here keep that storage alive, so that its
+/// address cannot come back with other contents.
+class HeldInputs {
+public:
+    HeldInputs() = default;
+    HeldInputs(const Engine& e, const Machine& g, const OopOptions& o) {
+        visit_cube_inputs(e, g, o, Collect{*this});
+    }
+    /// Whether (e, g, o) has these numbers and tables copied from these.
+    bool held_by(const Engine& e, const Machine& g, const OopOptions& o) const {
+        if (tables_1d_.empty() && tables_2d_.empty()) return false;  // nothing held yet
+        Match m(*this);
+        visit_cube_inputs(e, g, o, m);
+        return m.same && m.numbers.words == numbers_.words;
+    }
+
+private:
+    struct Collect {
+        HeldInputs& h;
+        void operator()(const Table1D& t) { h.tables_1d_.push_back(t); }
+        void operator()(const Table2D& t) { h.tables_2d_.push_back(t); }
+        void operator()(const auto& x) { h.numbers_(x); }
+    };
+    struct Match {
+        explicit Match(const HeldInputs& held) : h(held) {}
+        const HeldInputs& h;
+        bool same = true;
+        std::size_t n1 = 0, n2 = 0;
+        Words numbers;
+        void operator()(const Table1D& t) {
+            const Table1D& held = h.tables_1d_[n1++];
+            same = same && t.axis().same_as(held.axis()) && t.values().data() == held.values().data() &&
+                   t.values().size() == held.values().size();
+        }
+        void operator()(const Table2D& t) {
+            const Table2D& held = h.tables_2d_[n2++];
+            same = same && t.x().same_as(held.x()) && t.y().same_as(held.y()) && t.data() == held.data() &&
+                   t.values().size() == held.values().size();
+        }
+        void operator()(const auto& x) { numbers(x); }
+    };
+    Words numbers_;
+    std::vector<Table1D> tables_1d_;
+    std::vector<Table2D> tables_2d_;
 };
 
 /// The cubes of OopCube::cached; an entry is in the cache from the moment its generation starts,
@@ -179,7 +249,9 @@ public:
     using Cube = std::shared_ptr<const OopCube>;
 
     Cube get(const Engine& e, const Machine& g, const OopOptions& o) {
+        if (auto cube = held(e, g, o)) return cube->get();
         CubeKey key(e, g, o);
+        HeldInputs inputs(e, g, o);
         std::promise<Cube> promise;
         std::shared_future<Cube> cube;
         std::uint64_t id = 0;
@@ -188,12 +260,13 @@ public:
             auto it = std::find_if(entries_.begin(), entries_.end(), [&](const Entry& x) { return x.key == key; });
             if (it != entries_.end()) {
                 it->last_use = ++clock_;
+                it->inputs = std::move(inputs);  // the latest caller's tables answer next time
                 cube = it->cube;
             } else {
                 if (entries_.size() >= OopCube::cache_capacity) evict_oldest();
                 id = ++clock_;
                 cube = promise.get_future().share();
-                entries_.push_back({std::move(key), cube, id, id});
+                entries_.push_back({std::move(key), std::move(inputs), cube, id, id});
             }
         }
         if (id != 0) {  // this call generates
@@ -211,9 +284,21 @@ public:
 private:
     struct Entry {
         CubeKey key;
+        HeldInputs inputs;
         std::shared_future<Cube> cube;
         std::uint64_t id = 0, last_use = 0;
     };
+
+    /// The entry whose held inputs (e, g, o) shares, without building the content key.
+    std::optional<std::shared_future<Cube>> held(const Engine& e, const Machine& g, const OopOptions& o) {
+        const std::lock_guard lock(mutex_);
+        for (auto& x : entries_)
+            if (x.inputs.held_by(e, g, o)) {
+                x.last_use = ++clock_;
+                return x.cube;
+            }
+        return std::nullopt;
+    }
 
     void evict_oldest() {
         const auto oldest = std::min_element(entries_.begin(), entries_.end(),
