@@ -94,6 +94,9 @@ void BasTopology::build() {
     steps_.assign(static_cast<std::size_t>(n), Step{});
     gearbox_weight_ = detail::gearbox_weight_table(gb);
     const auto road = road_demand();
+    const detail::EngineCurves curves(e);
+    detail::GearboxThermalSteps gearbox_thermal(gb, options_.sim.ambient_k, dt);
+    detail::GearEfficiencies gear_efficiencies;  // solved side by side once every step is queued
 
     double in_prev_end = 0, in_start = 0, crank_prev_end = 0, crank_start = 0;
     for (int k = 0; k < n; ++k) {
@@ -102,7 +105,7 @@ void BasTopology::build() {
         const double v0 = cycle_.speed[ku], v1 = cycle_.speed[ku + 1];
         s.v = road[ku].v;
         s.p_wheel = road[ku].p_wheel;
-        s.gearbox_thermal = ThermalStep::exact(gb.conductance(s.v), gb.thermal.thermal_capacity_j_per_k, options_.sim.ambient_k, dt);
+        s.gearbox_thermal = gearbox_thermal.at(s.v);
 
         // Mode, gear and the shafts' speeds at the step's ends: the input shaft turns with the
         // wheels in gear; the crank with it once the clutch closes, at the engage speed while a
@@ -154,25 +157,22 @@ void BasTopology::build() {
 
         s.w_e = std::clamp(0.5 * (we0 + we1), e.min_speed(), e.max_speed());
         s.inv_w_e = 1.0 / s.w_e;
-        s.engine_speed_pos = e.fuel.x().locate(s.w_e, OutOfRange::clamp);
-        s.t_max = e.max_torque(s.w_e);
-        s.t_mot = e.motoring_torque(s.w_e);
-        s.t_fr_extra = e.warmup.cold_friction_torque(s.w_e);
+        curves.at(s.w_e, s.engine_speed_pos, s.t_max, s.t_mot, s.t_fr_extra);
         s.cutoff = s.mode == EngineMode::drive && s.w_e >= d.fuel_cutoff_min_speed;
         s.t_low = s.cutoff ? s.t_mot : 0.0;
 
         s.w_m = std::min(r_belt * s.w_e, m.max_speed());
         s.inv_w_m = 1.0 / s.w_m;
-        s.machine_speed_pos = m.efficiency.x().locate(s.w_m, OutOfRange::clamp);
-        s.t_motor = m.max_motor_torque(s.w_m);
-        s.t_generator = m.max_generator_torque(s.w_m);
+        const detail::MachineAt at = detail::machine_at(m, s.w_m);
+        s.machine_speed_pos = at.speed_pos;
+        s.t_motor = at.t_motor;
+        s.t_generator = at.t_generator;
 
         const double w_in = 0.5 * (wi0 + wi1);
         s.slip_ratio = s.mode == EngineMode::slip ? s.w_e / w_in : 1.0;
         s.p_gear = s.p_wheel >= 0 ? s.p_wheel / eps_fd : s.p_wheel * eps_fd;
         const auto gi = static_cast<std::size_t>(g);
-        s.eps_1 = detail::gear_efficiency(gb.efficiency_1[gi], w_in, s.p_gear, s.p_in_inertia);
-        s.eps_2 = detail::gear_efficiency(gb.efficiency_2[gi], w_in, s.p_gear, s.p_in_inertia);
+        gear_efficiencies.add(gb.efficiency_1[gi], gb.efficiency_2[gi], w_in, s.p_gear, s.p_in_inertia, &s.eps_1, &s.eps_2);
 
         if (s.kind == Kind::braking && s.mode == EngineMode::drive) {
             // Regeneration with the clutch engaged (Fig. 4.37): the driveability limit of this
@@ -181,6 +181,12 @@ void BasTopology::build() {
             const double pedal = std::clamp(-s.p_wheel / (full_pedal_force * std::max(s.v, 1e-3)), 0.0, 1.0);
             s.share = std::clamp(car_.brake_share(pedal, s.v), 0.0, 1.0);
         }
+    }
+    fixed_audit_.rotational = in_prev_end - in_start + crank_prev_end - crank_start;
+    gear_efficiencies.flush();
+
+    for (Step& s : steps_) {
+        if (s.mode == EngineMode::off) continue;  // at standstill: no bounds
         const double motor = s.t_motor * s.w_m, generator = s.t_generator * s.w_m;
         if (s.kind == Kind::traction && s.mode != EngineMode::idle) {
             // Bounds (hot gearbox, which asks least): generate at most the machine's limit; motor
@@ -196,7 +202,6 @@ void BasTopology::build() {
             s.lo = s.hi = std::min(machine_power_for_belt(s.p_start), motor);  // a restart with the clutch open
         }
     }
-    fixed_audit_.rotational = in_prev_end - in_start + crank_prev_end - crank_start;
 }
 
 BasTopology::State BasTopology::initial_state() const {
@@ -404,7 +409,8 @@ template <bool Full, class Control>
     return f;
 }
 
-void BasTopology::record(History& h, std::size_t i, const Step& s, const Flows& f, const State& st) const {
+[[gnu::always_inline]] inline void BasTopology::record(History& h, std::size_t i, const Step& s,
+                                                       const Flows& f, const State& st) const {
     detail::record_gearbox_side(h, i, s, f, st);
     h.engine_mode[i] = static_cast<int>(s.mode);
     h.combustion_noise_delta_db[i] = f.dcn_db;

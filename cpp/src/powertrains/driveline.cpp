@@ -10,7 +10,6 @@
 #include <list>
 #include <memory>
 #include <mutex>
-#include <tuple>
 #include <utility>
 
 #include "hev/errors.hpp"
@@ -132,6 +131,34 @@ struct Vectors<4> {
     typedef std::int32_t Ints __attribute__((vector_size(16)));
 };
 
+/// The four map nodes around each lane's place, (r0[0], r0[1]) and (r1[0], r1[1]) of its row
+/// pair: each pair loaded as one two-double vector and the lanes interleaved, as few loads and
+/// shuffles as the nodes allow (a lane-by-lane fill takes one load and one insert per node).
+template <int W>
+[[gnu::always_inline]] inline void nodes(const Chains& c, int j, const typename Vectors<W>::Ints& cell,
+                                         typename Vectors<W>::Doubles& v00, typename Vectors<W>::Doubles& v01,
+                                         typename Vectors<W>::Doubles& v10, typename Vectors<W>::Doubles& v11) {
+    using Pair = Vectors<2>::Doubles;
+    Pair lo[W], hi[W];  // per lane: the nodes at its row and at the next row
+    for (int l = 0; l < W; ++l) {
+        const double* r0 = c.row[j + l] + cell[l];
+        std::memcpy(&lo[l], r0, sizeof(Pair));
+        std::memcpy(&hi[l], r0 + c.ny[j + l], sizeof(Pair));
+    }
+    if constexpr (W == 2) {
+        v00 = __builtin_shufflevector(lo[0], lo[1], 0, 2), v01 = __builtin_shufflevector(lo[0], lo[1], 1, 3);
+        v10 = __builtin_shufflevector(hi[0], hi[1], 0, 2), v11 = __builtin_shufflevector(hi[0], hi[1], 1, 3);
+    } else {
+        // Lanes 0 and 2 in one vector, 1 and 3 in the other: unpacking within halves then
+        // gives the lanes in order.
+        using Doubles = typename Vectors<W>::Doubles;
+        const Doubles a0 = __builtin_shufflevector(lo[0], lo[2], 0, 1, 2, 3), b0 = __builtin_shufflevector(lo[1], lo[3], 0, 1, 2, 3);
+        const Doubles a1 = __builtin_shufflevector(hi[0], hi[2], 0, 1, 2, 3), b1 = __builtin_shufflevector(hi[1], hi[3], 0, 1, 2, 3);
+        v00 = __builtin_shufflevector(a0, b0, 0, 4, 2, 6), v01 = __builtin_shufflevector(a0, b0, 1, 5, 3, 7);
+        v10 = __builtin_shufflevector(a1, b1, 0, 4, 2, 6), v11 = __builtin_shufflevector(a1, b1, 1, 5, 3, 7);
+    }
+}
+
 /// gear_efficiency's six sweeps over a full block, W chains per operation (element-wise IEEE
 /// arithmetic, so the scalar code's results bit for bit): the input torque (under the drag
 /// where Dragged), its place on the torque axis (Axis::locate's uniform path with the clamp),
@@ -180,11 +207,7 @@ template <int W, bool Dragged, bool Forward>
             const Doubles u = s - __builtin_convertvector(cell, Doubles);
             const Doubles w = u < 0.0 ? zero : (1.0 < u ? one : u);
             Doubles v00, v01, v10, v11;
-            for (int l = 0; l < W; ++l) {
-                const double* r0 = c.row[j + l] + cell[l];
-                const double* r1 = r0 + c.ny[j + l];
-                v00[l] = r0[0], v01[l] = r0[1], v10[l] = r1[0], v11[l] = r1[1];
-            }
+            nodes<W>(c, j, cell, v00, v01, v10, v11);
             HEV_LOAD(speed_w, speed_w);
             Doubles da = w * (v01 - v00), db = w * (v11 - v10);
             HEV_ROUNDED(da);
@@ -240,14 +263,15 @@ double least_efficiency(const Table2D& map) { return std::min(map.min_value() * 
 double greatest_efficiency(const Table2D& map) { return std::max(map.max_value() * (1 + 1e-9), eps_start); }
 
 /// The speed positions on both maps: one location where they share the axis.
-std::pair<AxisPos, AxisPos> speed_positions(const Table2D& map_1, const Table2D& map_2, double w_in) {
+[[gnu::always_inline]] inline std::pair<AxisPos, AxisPos> speed_positions(const Table2D& map_1, const Table2D& map_2, double w_in) {
     const AxisPos p1 = map_1.x().locate(w_in, OutOfRange::clamp);
     return {p1, map_2.x().same_as(map_1.x()) ? p1 : map_2.x().locate(w_in, OutOfRange::clamp)};
 }
 }  // namespace
 
-bool GearEfficiencies::queue(Chains& c, const Table2D& map, AxisPos speed, double w_in, double p_gear,
-                             double extra_power, double* out) {
+// Inlined into add: a call per chain would cost as much as filling its lanes.
+[[gnu::always_inline]] inline bool GearEfficiencies::queue(Chains& c, const Table2D& map, AxisPos speed, double w_in,
+                                                           double p_gear, double extra_power, double* out) {
     // The block's arithmetic is the uniform axis' location and |x|/ω_in = |x/ω_in|, which
     // needs ω_in > 0: anything else takes the reference path.
     if (!map.y().uniform() || !(w_in > 0)) return false;
@@ -272,10 +296,12 @@ void GearEfficiencies::add(const Table2D& map_1, const Table2D& map_2, double w_
     const bool forward = p_gear >= 0;
     Chains& c = chains_[0][forward];
     const auto [speed_1, speed_2] = speed_positions(map_1, map_2, w_in);
-    for (const auto& [map, speed, out] : {std::tuple{&map_1, speed_1, out_1}, std::tuple{&map_2, speed_2, out_2}}) {
-        if (!queue(c, *map, speed, w_in, p_gear, extra_power, out)) *out = gear_efficiency(*map, w_in, p_gear, extra_power);
+    auto one = [&](const Table2D& map, AxisPos speed, double* out) {
+        if (!queue(c, map, speed, w_in, p_gear, extra_power, out)) *out = gear_efficiency(map, w_in, p_gear, extra_power);
         if (c.pending == block) sweep(c, false, forward);
-    }
+    };
+    one(map_1, speed_1, out_1);
+    one(map_2, speed_2, out_2);
 }
 
 void GearEfficiencies::add(const Table2D& map_1, const Table2D& map_2, double w_in, double p_gear, double extra_power,
@@ -304,19 +330,22 @@ void GearEfficiencies::add(const Table2D& map_1, const Table2D& map_2, double w_
     }
     const bool forward = p_gear >= 0;
     Chains& c = chains_[1][forward];
-    for (const auto& [map, speed, out] : {std::tuple{&map_1, speed_1, out_1}, std::tuple{&map_2, speed_2, out_2}}) {
-        if (!queue(c, *map, speed, w_in, p_gear, extra_power, out)) {
-            *out = gear_efficiency(*map, w_in, p_gear, extra_power, d);
-            continue;
+    const double t_drag = drag_input_torque(w_in, d);
+    auto one = [&](const Table2D& map, AxisPos speed, double* out) {
+        if (!queue(c, map, speed, w_in, p_gear, extra_power, out)) {
+            *out = gear_efficiency(map, w_in, p_gear, extra_power, d);
+            return;
         }
         const int j = c.pending - 1;
         c.slip[j] = d.slip;
         c.p_engine_fixed[j] = d.p_engine_fixed;
         c.w_e[j] = d.w_e;
         c.t_mot[j] = d.t_mot;
-        c.t_drag[j] = drag_input_torque(w_in, d);
+        c.t_drag[j] = t_drag;
         if (c.pending == block) sweep(c, true, forward);
-    }
+    };
+    one(map_1, speed_1, out_1);
+    one(map_2, speed_2, out_2);
 }
 
 void GearEfficiencies::flush() {

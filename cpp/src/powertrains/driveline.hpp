@@ -7,6 +7,7 @@
 #include <limits>
 #include <vector>
 
+#include "hev/components/machine.hpp"
 #include "hev/powertrains/conventional.hpp"
 
 namespace hev::detail {
@@ -114,6 +115,22 @@ private:
     const Engine* engine_;
     bool shared_;
 };
+
+/// A machine at speed w (within its map): the position on its efficiency map's speed axis and
+/// its motoring and generating torque limits [N·m], each as its own table gives it, bit for bit:
+/// one location serves all three where the limits share the map's speed axis (a machine file's
+/// tables all do).
+struct MachineAt {
+    AxisPos speed_pos;
+    double t_motor, t_generator;
+};
+inline MachineAt machine_at(const Machine& m, double w) noexcept {
+    const Axis& speed = m.efficiency.x();
+    const AxisPos p = speed.locate(w, OutOfRange::clamp);
+    if (m.max_motoring_torque.axis().same_as(speed) && m.max_generating_torque.axis().same_as(speed)) [[likely]]
+        return {p, m.max_motoring_torque.at(p), m.max_generating_torque.at(p)};
+    return {p, m.max_motor_torque(w), m.max_generator_torque(w)};
+}
 
 /// Whether two axes locate every point alike (Axis::locate reads only these constants on a
 /// uniform axis, the points on any other).

@@ -76,7 +76,8 @@ template <class Step>
 
 /// The History columns both layouts fill alike (the engine mode and what is their own, they add).
 template <class Step>
-void record_gearbox_side(History& h, std::size_t i, const Step& s, const GearboxSideFlows& f, const GearboxSideState& st) {
+[[gnu::always_inline]] inline void record_gearbox_side(History& h, std::size_t i, const Step& s, const GearboxSideFlows& f,
+                                                       const GearboxSideState& st) {
     h.brake_power_w[i] = f.p_brake;
     h.engine_speed_rad_s[i] = f.on ? s.w_e : 0.0;
     h.engine_torque_nm[i] = f.torque;

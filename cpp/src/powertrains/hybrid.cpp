@@ -55,7 +55,7 @@ GenomeMap GenomeMap::from_active(const std::vector<bool>& active, int hold) {
         if (!active[k]) continue;
         if (in_gene == 0) ++g.genes_;
         g.gene_of_step_[k] = g.genes_ - 1;
-        in_gene = (in_gene + 1) % hold;
+        if (++in_gene == hold) in_gene = 0;  // not a remainder: a division per step costs more than the rest
     }
     return g;
 }

@@ -113,15 +113,17 @@ void HybridProblem<T>::build_genome() {
     genome_ = GenomeMap::from_active(active, this->options_.hold_steps);
     lower_.assign(static_cast<std::size_t>(genome_.genes()), 0.0);
     upper_.assign(static_cast<std::size_t>(genome_.genes()), 0.0);
-    std::vector<bool> seen(static_cast<std::size_t>(genome_.genes()), false);
+    // Genes are numbered in the order of their steps: a gene is new where its number passes the last one's.
+    int last = -1;
     for (int k = 0; k < genome_.steps(); ++k) {
         const int g = genome_.gene(k);
         if (g < 0) continue;
         const auto& s = steps[static_cast<std::size_t>(k)];
         const auto gi = static_cast<std::size_t>(g);
-        lower_[gi] = seen[gi] ? std::min(lower_[gi], s.lo) : s.lo;
-        upper_[gi] = seen[gi] ? std::max(upper_[gi], s.hi) : s.hi;
-        seen[gi] = true;
+        const bool seen = g <= last;
+        lower_[gi] = seen ? std::min(lower_[gi], s.lo) : s.lo;
+        upper_[gi] = seen ? std::max(upper_[gi], s.hi) : s.hi;
+        last = g;
     }
 }
 

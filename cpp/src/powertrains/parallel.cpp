@@ -104,9 +104,10 @@ void P2Topology::build() {
         s.w_m = 0.5 * (wi0 + wi1);
         s.inv_w_m = s.w_m > 0 ? 1.0 / s.w_m : 0.0;
         const double w_m_clamped = std::min(s.w_m, m.max_speed());
-        s.machine_speed_pos = m.efficiency.x().locate(w_m_clamped, OutOfRange::clamp);
-        s.t_motor = s.w_m <= m.max_speed() ? m.max_motor_torque(w_m_clamped) : 0.0;
-        s.t_generator = s.w_m <= m.max_speed() ? m.max_generator_torque(w_m_clamped) : 0.0;
+        const detail::MachineAt at = detail::machine_at(m, w_m_clamped);
+        s.machine_speed_pos = at.speed_pos;
+        s.t_motor = s.w_m <= m.max_speed() ? at.t_motor : 0.0;
+        s.t_generator = s.w_m <= m.max_speed() ? at.t_generator : 0.0;
         s.p_gear = s.p_wheel >= 0 ? s.p_wheel / eps_fd : s.p_wheel * eps_fd;
         const auto gi = static_cast<std::size_t>(s.gear - 1);
         gear_efficiencies.add(gb.efficiency_1[gi], gb.efficiency_2[gi], s.w_m, s.p_gear, s.p_in_inertia, &s.eps_1, &s.eps_2);
@@ -307,7 +308,8 @@ template <bool Full, class Control>
     return f;
 }
 
-void P2Topology::record(History& h, std::size_t i, const Step& s, const Flows& f, const State& st) const {
+[[gnu::always_inline]] inline void P2Topology::record(History& h, std::size_t i, const Step& s,
+                                                      const Flows& f, const State& st) const {
     detail::record_gearbox_side(h, i, s, f, st);
     h.engine_mode[i] = static_cast<int>(f.on ? (s.slip ? EngineMode::slip : EngineMode::drive) : EngineMode::off);
 }

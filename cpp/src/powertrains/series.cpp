@@ -398,9 +398,10 @@ void SeriesTopology::build() {
         s.inv_w_m = s.w_m > 0 ? 1.0 / s.w_m : 0.0;
         const bool in_range = s.w_m <= m.max_speed();
         const double w_m_clamped = std::min(s.w_m, m.max_speed());
-        s.machine_speed_pos = m.efficiency.x().locate(w_m_clamped, OutOfRange::clamp);
-        const double t_motor = in_range ? m.max_motor_torque(w_m_clamped) : 0.0;
-        const double t_generator = in_range ? m.max_generator_torque(w_m_clamped) : 0.0;
+        const detail::MachineAt at = detail::machine_at(m, w_m_clamped);
+        s.machine_speed_pos = at.speed_pos;
+        const double t_motor = in_range ? at.t_motor : 0.0;
+        const double t_generator = in_range ? at.t_generator : 0.0;
         auto electric = [&](double p) {
             const double eta =
                 m.efficiency.at(s.machine_speed_pos, machine_torque_axis.locate(p * s.inv_w_m, OutOfRange::clamp));
@@ -656,7 +657,8 @@ template <bool Full, class Control>
     return f;
 }
 
-void SeriesTopology::record(History& h, std::size_t i, const Step& /*s*/, const Flows& f, const State& /*st*/) const {
+[[gnu::always_inline]] inline void SeriesTopology::record(History& h, std::size_t i, const Step& /*s*/,
+                                                          const Flows& f, const State& /*st*/) const {
     constexpr double nan = std::numeric_limits<double>::quiet_NaN();
     h.brake_power_w[i] = f.p_brake;
     h.engine_speed_rad_s[i] = f.on ? f.w : 0.0;
