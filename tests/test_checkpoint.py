@@ -110,7 +110,7 @@ def test_ctrl_c_saves_the_checkpoint_reports_and_exits_130(tmp_path):
                             stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not ckpt.exists() and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.01)  # the first checkpoint comes at generation 25
+        time.sleep(0.01)  # the first checkpoint comes once the DP seeds are solved
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=120)
     if proc.returncode == 0:
@@ -118,7 +118,7 @@ def test_ctrl_c_saves_the_checkpoint_reports_and_exits_130(tmp_path):
     assert proc.returncode == 130, stderr
     report = json.loads(stdout)
     assert report["status"] == "interrupted"
-    assert 25 <= report["generations"] < 2000
+    assert report["stopped_in"] in ("seeding", "ga", "final refinement") and report["generations"] < 2000
     assert not Path(str(ckpt) + ".tmp").exists()
     # The saved state resumes to the uninterrupted run's result, bit for bit.
     out = hevsim(*bo_args(ckpt, "--hot-start", "--resume", generations=2000))

@@ -27,17 +27,106 @@ def test_same_seed_same_result(problem):
 
 
 def test_checkpoint_and_resume_reproduce_the_uninterrupted_run(problem, tmp_path):
-    full = hevcpp.benchmark_optimize(problem, population=20, generations=12, seed=3, progress=False, seed_with_dp=False, refine=False)
+    for defaults in (True, False):  # the default workflow, and the GA alone
+        workflow = {} if defaults else {"seed_with_dp": False, "refine": False}
+        full = hevcpp.benchmark_optimize(problem, population=20, generations=12, seed=3, progress=False, **workflow)
+        path = tmp_path / f"bo-{defaults}.ckpt"
+        s = hevcpp.benchmark_settings(problem.dimension)  # what benchmark_optimize uses by default
+        s.population, s.generations, s.seed = 20, 12, 3
+        # Run the same settings with checkpoints and resume from the file written at the end.
+        first = hevcpp.benchmark_optimize(problem, settings=s, checkpoint=path, checkpoint_every=4, progress=False,
+                                          **workflow)
+        assert path.exists() and not path.with_name(path.name + ".tmp").exists()
+        resumed = hevcpp.benchmark_optimize(problem, settings=s, checkpoint=path, resume=True, progress=False,
+                                            **workflow)
+        np.testing.assert_array_equal(first.controls, full.controls)
+        np.testing.assert_array_equal(resumed.controls, full.controls)
+        assert [x.refined for x in resumed.run.seeds] == [x.refined for x in full.run.seeds]
+
+
+def _interrupted_and_resumed(problem, path, budget, **kw):
+    """Runs the workflow stopped every `budget` kernel runs (a stop that does not depend on the
+    clock) and resumed from its checkpoint until it ends; the last run and the phases it stopped in."""
+    r = hevcpp.benchmark_optimize(problem, checkpoint=path, checkpoint_every=3, max_evaluations=budget,
+                                  progress=False, **kw)
+    phases = []
+    while r.run.stopped_in:
+        assert r.ga.status == hevcpp._core.GaStatus.interrupted and r.run.checkpoint_written
+        phases.append(r.run.stopped_in)
+        r = hevcpp.benchmark_optimize(problem, checkpoint=path, checkpoint_every=3, resume=True,
+                                      max_evaluations=budget, progress=False, **kw)
+    return r, phases
+
+
+@pytest.fixture(scope="module")
+def small():
+    return hevcpp.parallel_problem("parallel-ci", "nedc", hot_start=True, hold_steps=16)
+
+
+def test_the_default_workflow_interrupted_while_seeding_or_in_the_ga_resumes_to_the_uninterrupted_result(small, tmp_path):
+    kw = dict(population=10, generations=6, seed=4)
+    full = hevcpp.benchmark_optimize(small, progress=False, **kw)
+    assert [x.origin for x in full.run.seeds] == ["rule", "dp-cold", "dp-quasi-static"]
+    # Kernel runs before the GA: one per seed, then the refinements (the DPs do not count).
+    seeding = full.run.refine_evaluations - full.run.final_refinement.evaluations + len(full.run.seeds)
+    # Stopped every 2000 runs: in each seed's race and in the leader's refinement; then once in the GA.
+    for name, budget in {"seeding": 2000, "ga": seeding + 15}.items():
+        r, phases = _interrupted_and_resumed(small, tmp_path / f"{name}.ckpt", budget, **kw)
+        if name == "ga":
+            assert phases == ["ga"]
+        else:
+            assert phases.count("seeding") >= 4
+        np.testing.assert_array_equal(r.controls, full.controls)
+        assert r.objective == full.objective
+        assert [(x.origin, x.objective, x.refined) for x in r.run.seeds] == \
+            [(x.origin, x.objective, x.refined) for x in full.run.seeds]
+        assert r.ga.evaluations == full.ga.evaluations
+        assert r.run.refine_evaluations == full.run.refine_evaluations
+        np.testing.assert_array_equal(r.convergence["best"], full.convergence["best"])
+
+
+def test_the_final_refinement_interrupted_resumes_to_the_uninterrupted_result(small, tmp_path):
+    # From a random population the GA's best is no refined seed, so the final refinement runs (with
+    # the DP seeds the GA rarely beats the refined leader in a few generations, and it is skipped).
+    kw = dict(population=10, generations=4, seed=3, seed_with_rule=False, seed_with_dp=False)
+    full = hevcpp.benchmark_optimize(small, progress=False, **kw)
+    assert full.run.final_refinement.sweeps > 3
+    for budget in (25, 1000):  # stopped in the GA, then every few sweeps; stopped in the refinement at once
+        r, phases = _interrupted_and_resumed(small, tmp_path / f"final-{budget}.ckpt", budget, **kw)
+        assert phases.count("final refinement") >= 2
+        np.testing.assert_array_equal(r.controls, full.controls)
+        assert r.run.final_refinement.sweeps == full.run.final_refinement.sweeps
+        assert r.run.final_refinement.evaluations == full.run.final_refinement.evaluations
+    # A finished run's checkpoint resumes to the same result at once.
+    again = hevcpp.benchmark_optimize(small, checkpoint=tmp_path / "final-1000.ckpt", resume=True, progress=False, **kw)
+    np.testing.assert_array_equal(again.controls, full.controls)
+    assert again.run.stopped_in == "" and again.run.refine_evaluations == full.run.refine_evaluations
+
+
+def test_a_checkpoint_of_other_workflow_settings_is_refused(small, tmp_path):
     path = tmp_path / "bo.ckpt"
-    s = hevcpp.benchmark_settings(problem.dimension)  # what benchmark_optimize uses by default
-    s.population, s.generations, s.seed = 20, 12, 3
-    # A stop through the time limit is not deterministic; run the same settings with checkpoints
-    # and resume from the file written at the end.
-    first = hevcpp.benchmark_optimize(problem, settings=s, checkpoint=path, checkpoint_every=4, progress=False, seed_with_dp=False, refine=False)
-    assert path.exists() and not (tmp_path / "bo.ckpt.tmp").exists()
-    resumed = hevcpp.benchmark_optimize(problem, settings=s, checkpoint=path, resume=True, progress=False, seed_with_dp=False, refine=False)
-    np.testing.assert_array_equal(first.controls, full.controls)
-    np.testing.assert_array_equal(resumed.controls, full.controls)
+    kw = dict(population=10, generations=2, seed=1)
+    r = hevcpp.benchmark_optimize(small, checkpoint=path, max_evaluations=300, progress=False, **kw)
+    assert r.run.stopped_in == "seeding" and path.exists()
+    with pytest.raises(hevcpp.InputError, match=r"bo\.ckpt: fingerprint\.workflow\.seed_with_dp: .*true.*false"):
+        hevcpp.benchmark_optimize(small, checkpoint=path, resume=True, seed_with_dp=False, progress=False, **kw)
+    with pytest.raises(hevcpp.InputError, match=r"fingerprint\.workflow\.refine"):
+        hevcpp.benchmark_optimize(small, checkpoint=path, resume=True, refine=False, progress=False, **kw)
+    with pytest.raises(hevcpp.InputError, match=r"fingerprint\.workflow\.seeds"):
+        hevcpp.benchmark_optimize(small, checkpoint=path, resume=True, seeds=small.rule_genes(), progress=False, **kw)
+    # Written before the GA's first generation: the GA alone cannot resume it.
+    s = hevcpp.benchmark_settings(small.dimension)
+    s.population, s.generations, s.seed = 10, 2, 1
+    with pytest.raises(hevcpp.InputError, match="bo.ckpt"):
+        hevcpp._core.run_ga(small, s, None, str(path))
+
+
+def test_stopped_without_a_checkpoint_says_nothing_was_saved(small):
+    r = hevcpp.benchmark_optimize(small, population=10, generations=2, max_evaluations=300, progress=False)
+    assert r.run.stopped_in == "seeding" and not r.run.checkpoint_written
+    assert r.ga.status == hevcpp._core.GaStatus.interrupted and r.ga.generations == 0
+    assert r.evaluation.objective == pytest.approx(r.objective)
+    assert r.objective <= small.evaluate(small.rule_genes()).objective
 
 
 def test_mismatched_checkpoint_is_rejected(problem, tmp_path):
@@ -58,33 +147,37 @@ def test_bad_settings_are_value_errors(problem):
         hevcpp.benchmark_optimize(problem, population=10, generations=0, progress=False)
 
 
-def test_ctrl_c_returns_the_best_so_far_and_leaves_a_checkpoint(tmp_path):
+def test_ctrl_c_returns_the_best_so_far_and_leaves_a_checkpoint_that_resumes_exactly(tmp_path):
     import signal
     import subprocess
     import sys
     import textwrap
     import time
 
+    path = tmp_path / "run.ckpt"
+    kw = dict(population=10, generations=3, seed=1)
     script = textwrap.dedent(f"""
         import hevcpp
         p = hevcpp.parallel_problem("parallel-ci", "nedc", hot_start=True, hold_steps=4)
-        s = hevcpp.GaSettings(); s.population = 50; s.generations = 10**7; s.stall_generations = 0
-        r = hevcpp.benchmark_optimize(p, settings=s, progress=False, checkpoint=r"{tmp_path / 'run.ckpt'}",
-                                      checkpoint_every=5)
-        print(r.ga.status.name, r.ga.generations, r.objective)
+        r = hevcpp.benchmark_optimize(p, progress=False, checkpoint=r"{path}", checkpoint_every=5, **{kw!r})
+        print(r.ga.status.name, r.run.stopped_in.replace(" ", "-") or "-", r.run.checkpoint_written, r.objective)
     """)
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
-    # The seeds (two DPs, their refinement) come first: signal once the GA has written a checkpoint.
+    # The first checkpoint is written once the DP seeds are solved: signal in their refinement.
     deadline = time.monotonic() + 120
-    while not (tmp_path / "run.ckpt").exists() and time.monotonic() < deadline and proc.poll() is None:
-        time.sleep(0.2)
+    while not path.exists() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.1)
     time.sleep(0.5)
     proc.send_signal(signal.SIGINT)
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode == 0
-    status, generations, objective = out.split()
-    assert status == "interrupted" and int(generations) > 0 and float(objective) > 0
-    assert (tmp_path / "run.ckpt").exists()
+    status, stopped_in, written, objective = out.split()
+    assert status == "interrupted" and stopped_in != "-" and written == "True" and float(objective) > 0
+    # Wherever the signal landed, the resumed run ends where the uninterrupted one does.
+    p = hevcpp.parallel_problem("parallel-ci", "nedc", hot_start=True, hold_steps=4)
+    resumed = hevcpp.benchmark_optimize(p, checkpoint=path, resume=True, progress=False, **kw)
+    full = hevcpp.benchmark_optimize(p, progress=False, **kw)
+    np.testing.assert_array_equal(resumed.controls, full.controls)
 
 
 def test_dp_beats_the_ga_alone_and_the_default_optimizer_reaches_dp():

@@ -364,7 +364,9 @@ void bind_workflows(py::module_& m) {
         .def_readonly("final_refinement", &BenchmarkResult::final_refinement)
         .def_readonly("refine_evaluations", &BenchmarkResult::refine_evaluations)
         .def_readonly("seed_seconds", &BenchmarkResult::seed_seconds)
-        .def_readonly("wall_seconds", &BenchmarkResult::wall_seconds);
+        .def_readonly("wall_seconds", &BenchmarkResult::wall_seconds)
+        .def_readonly("stopped_in", &BenchmarkResult::stopped_in)
+        .def_readonly("checkpoint_written", &BenchmarkResult::checkpoint_written);
     py::class_<BenchmarkSeed>(m, "BenchmarkSeed", "A first individual of the benchmark optimizer and its refinement.")
         .def_readonly("origin", &BenchmarkSeed::origin)
         .def_readonly("objective", &BenchmarkSeed::objective)
@@ -943,7 +945,7 @@ PYBIND11_MODULE(_core, m) {
         HEV_FIELD(population) HEV_FIELD(generations) HEV_FIELD(elite) HEV_FIELD(tournament_size)
         HEV_FIELD(crossover_rate) HEV_FIELD(blend_alpha) HEV_FIELD(mutation_rate) HEV_FIELD(mutation_scale_start)
         HEV_FIELD(mutation_scale_end) HEV_FIELD(stall_generations) HEV_FIELD(stall_tolerance) HEV_FIELD(seed)
-        HEV_FIELD(max_seconds) HEV_FIELD(checkpoint_every) HEV_FIELD(checkpoint_path)
+        HEV_FIELD(max_seconds) HEV_FIELD(max_evaluations) HEV_FIELD(checkpoint_every) HEV_FIELD(checkpoint_path)
         HEV_FIELD(selection) HEV_FIELD(crossover) HEV_FIELD(mutation_schedule)
 #undef HEV_FIELD
         .def_property("threads", [](const GaSettings& s) { return s.threads; },

@@ -704,3 +704,116 @@ TEST_CASE("refine_balanced rejects bad settings and sizes with InputError") {
     CHECK_THROWS_AS(refine_balanced(p.fitness(), lo, hi, box(3, 0.0), {}), InputError);
     CHECK_THROWS_AS(refine_balanced(p.fitness(), lo, box(p.dim - 1, 1.0), start, {}), InputError);
 }
+
+TEST_CASE("max_evaluations stops a call between generations, reproducibly, and resume continues it exactly") {
+    const int dim = 8;
+    GaSettings s = small(5);
+    const auto whole = GeneticAlgorithm(s, box(dim, -2), box(dim, 2)).run(sphere(dim));
+    const auto file = temp("ga-budget.ckpt");
+    s.checkpoint_path = file;
+    s.max_evaluations = 100;  // the first generation (40 rows) and two of 38 new rows each
+    const GeneticAlgorithm ga(s, box(dim, -2), box(dim, 2));
+    const auto first = ga.run(sphere(dim));
+    CHECK(first.status == GaStatus::interrupted);
+    CHECK(first.generations == 2);
+    CHECK(first.evaluations == 116);
+    GaResult r = first;
+    int calls = 1;
+    while (r.status == GaStatus::interrupted) r = ga.resume(file, sphere(dim)), ++calls;
+    CHECK(calls == 1 + (30 - 2 + 2) / 3);  // each resumed call breeds three generations (114 rows)
+    check_same(r, whole);
+    s.max_evaluations = -1;
+    CHECK_THROWS_WITH_AS(GeneticAlgorithm(s, box(dim, -2), box(dim, 2)), doctest::Contains("max_evaluations"),
+                         InputError);
+}
+
+TEST_CASE("a checkpoint carries the caller's note; one written before the first generation holds the note alone") {
+    const int dim = 5;
+    GaSettings s = small(3);
+    s.generations = 6;
+    const auto file = temp("ga-note.ckpt");
+    s.checkpoint_path = file;
+    s.checkpoint_note = std::string("workflow\0state", 14);
+    const GeneticAlgorithm ga(s, box(dim, -1), box(dim, 1));
+
+    ga.write(nullptr, "before the GA");
+    const auto before = ga.read(file);
+    CHECK_FALSE(before.started);
+    CHECK(before.note == "before the GA");
+    CHECK(before.state.history.empty());
+    CHECK_THROWS_WITH_AS(ga.resume(file, sphere(dim)), doctest::Contains("before the GA's first generation"), InputError);
+
+    const auto run = ga.run(sphere(dim));
+    const auto after = ga.read(file);
+    CHECK(after.started);
+    CHECK(after.note == s.checkpoint_note);
+    check_same(after.state, run);
+
+    // A result written back reads back whole, under another note.
+    ga.write(&run, "final phase");
+    const auto again = ga.read(file);
+    CHECK(again.note == "final phase");
+    check_same(again.state, run);
+    check_same(ga.resume(file, sphere(dim)), run);
+    GaResult cut = run;
+    cut.fitness.pop_back();
+    CHECK_THROWS_AS(ga.write(&cut, ""), InputError);
+
+    // The note is not compared: another note resumes; another fingerprint does not.
+    GaSettings other = s;
+    other.checkpoint_note = "other";
+    check_same(GeneticAlgorithm(other, box(dim, -1), box(dim, 1)).resume(file, sphere(dim)), run);
+    other.fingerprint.add("vehicle", "x");
+    CHECK_THROWS_WITH_AS(GeneticAlgorithm(other, box(dim, -1), box(dim, 1)).read(file),
+                         doctest::Contains("fingerprint.vehicle"), InputError);
+    GaSettings no_path = s;
+    no_path.checkpoint_path.clear();
+    CHECK_THROWS_WITH_AS(GeneticAlgorithm(no_path, box(dim, -1), box(dim, 1)).write(nullptr, ""),
+                         doctest::Contains("checkpoint_path"), InputError);
+}
+
+TEST_CASE("resume_refinement continues a stopped search to the uninterrupted search's point, bit for bit") {
+    const Allocation p;
+    const auto lo = box(p.dim, -1.0), hi = box(p.dim, 1.0);
+    std::vector<double> start(static_cast<std::size_t>(p.dim));
+    for (int j = 0; j < p.dim; ++j) start[static_cast<std::size_t>(j)] = 0.2 * std::sin(j);
+    RefineSettings s;
+    s.max_sweeps = 60;
+    const auto whole = refine_balanced(p.fitness(), lo, hi, start, s);
+    REQUIRE(whole.sweeps > 10);
+
+    // Stopped after every 7th sweep (the flag is read before each sweep), then continued.
+    std::atomic<bool> stop{false};
+    std::vector<int> seen;
+    const RefineProgress every_seventh = [&](const RefineResult& r) {
+        seen.push_back(r.sweeps);
+        if (r.sweeps % 7 == 0) stop = true;
+    };
+    auto r = refine_balanced(p.fitness(), lo, hi, start, s, &stop, {}, every_seventh);
+    int calls = 1;
+    while (r.stopped) {
+        CHECK(r.sweeps % 7 == 0);
+        stop = false;
+        r = resume_refinement(p.fitness(), lo, hi, r, s, &stop, {}, every_seventh);
+        ++calls;
+    }
+    CHECK(calls == 1 + whole.sweeps / 7);
+    CHECK(seen.size() == static_cast<std::size_t>(whole.sweeps));
+    CHECK(same_bits(r.best, whole.best));
+    CHECK(same_bits(r.value.objective, whole.value.objective));
+    CHECK(r.sweeps == whole.sweeps);
+    CHECK(r.accepted == whole.accepted);
+    CHECK(r.evaluations == whole.evaluations);
+    CHECK(same_bits(r.step, whole.step));
+    // A finished search continued stays where it is.
+    const auto done = resume_refinement(p.fitness(), lo, hi, whole, s);
+    CHECK(same_bits(done.best, whole.best));
+    CHECK(done.evaluations == whole.evaluations);
+    RefineResult no_step = whole;
+    no_step.step = 0;
+    CHECK_THROWS_WITH_AS(resume_refinement(p.fitness(), lo, hi, no_step, s), doctest::Contains("state.step"), InputError);
+    RefineResult short_state = whole;
+    short_state.best.pop_back();
+    CHECK_THROWS_WITH_AS(resume_refinement(p.fitness(), lo, hi, short_state, s), doctest::Contains("state.best"),
+                         InputError);
+}

@@ -41,7 +41,8 @@ def benchmark_optimize(problem, *, population: int = 200, generations: int = 500
                        seed_with_dp: bool = True, refine: bool = True,
                        checkpoint: str | PathLike | None = None,
                        checkpoint_every: int = 25, resume: bool = False, max_seconds: float | None = None,
-                       progress: bool = True, settings: _core.GaSettings | None = None) -> BenchmarkResult:
+                       max_evaluations: int | None = None, progress: bool = True,
+                       settings: _core.GaSettings | None = None) -> BenchmarkResult:
     """Minimizes J (Eq. 3.16) over the whole control vector of ``problem`` with the GA.
 
     ``seed_with_rule`` adds the default rule-based strategy as one individual of the first
@@ -53,18 +54,28 @@ def benchmark_optimize(problem, *, population: int = 200, generations: int = 500
     target) on every first individual before the GA and on the GA's best after it; both are on by
     default, as in ``hevsim optimize bo``. ``result.ga.best`` is the refined best,
     ``result.run.ga_best_objective`` the GA's own, ``result.run.seeds`` what each first individual
-    gave. With ``checkpoint`` the state is written every ``checkpoint_every`` generations
-    (atomically) and ``resume`` continues from it. The checkpoint records the problem (vehicle,
+    gave. With ``checkpoint`` the state is written every ``checkpoint_every`` generations or
+    refinement sweeps (atomically) and ``resume`` continues from it. The checkpoint records the problem (vehicle,
     cycle, options, objective, and a digest of the problem's response that shows changed vehicle
     data) and the GA settings; resuming another one raises :class:`InputError` naming the first
-    field that differs. Ctrl-C stops at the end of a generation and returns the best individual
-    so far (``result.ga.status`` is ``GaStatus.interrupted``), leaving a valid checkpoint.
+    field that differs (the workflow's own settings among them). The checkpoint records the
+    phase the workflow is in, with what it needs: the first individuals (the DPs' paths) and each
+    refinement's state while seeding, the GA's generation, the final refinement's sweep; a resumed
+    run (the same settings, ``seeds`` included) continues there and ends with the uninterrupted
+    run's result bit for bit. Ctrl-C stops at the end of a generation or a
+    refinement's sweep (in the DPs: once they are solved) and returns the best individual so far
+    (``result.ga.status`` is ``GaStatus.interrupted``, ``result.run.stopped_in`` the phase),
+    leaving a valid checkpoint if ``checkpoint`` was given (``result.run.checkpoint_written``).
+    ``max_evaluations`` stops the same way once the call has spent that many kernel runs: an
+    interruption at a point that does not depend on the clock.
     """
     s = settings or benchmark_settings(problem.dimension)
     if settings is None:
         s.population, s.generations, s.seed = population, generations, seed
     if max_seconds is not None:
         s.max_seconds = max_seconds
+    if max_evaluations is not None:
+        s.max_evaluations = max_evaluations
     if checkpoint is not None:
         s.checkpoint_path = str(checkpoint)
         s.checkpoint_every = checkpoint_every

@@ -52,11 +52,12 @@ std::vector<double> control_genes(const HybridProblem<Topology>& problem, const 
 
 /// How a caller watches and stops a workflow. Every member may be empty.
 struct WorkflowHooks {
-    /// Once set, the search ends after its current generation (NLopt: evaluation) with the best
-    /// so far; set before the search starts, the workflow computes and writes nothing.
+    /// Once set, the search ends after its current generation (NLopt: evaluation; the benchmark
+    /// optimizer's refinements: sweep, its DP seeds: once solved) with the best so far; set
+    /// before the search starts, the workflow computes and writes nothing.
     const std::atomic<bool>* stop = nullptr;
     std::function<void(const optim::GaGeneration&)> progress;  ///< after each GA generation
-    std::function<void()> poll;             ///< NLopt: every 2000 evaluations (e.g. to look at signals)
+    std::function<void()> poll;  ///< NLopt: every 2000 evaluations; refinements: every sweep (e.g. to look at signals)
     std::function<void()> search_finished;  ///< after the search, before the final runs
 };
 
@@ -69,7 +70,9 @@ optim::GaSettings benchmark_settings(int dimension);
 
 struct BenchmarkSettings {
     /// Population, budget, seed, threads and checkpoint path; `ga.fingerprint` holds the
-    /// caller's own fields, placed before the problem's.
+    /// caller's own fields, placed before the problem's (the workflow's settings follow).
+    /// `ga.max_evaluations` bounds the kernel runs of the whole call (DP seeds aside), and
+    /// `ga.checkpoint_every` applies to refinement sweeps as to generations.
     optim::GaSettings ga;
     /// Digests of the files the problem was read from (and named options such as the target),
     /// recorded in the checkpoint with the problem's fingerprint.
@@ -86,7 +89,12 @@ struct BenchmarkSettings {
     /// after it. `refine_settings.max_seconds` bounds each refinement.
     bool refine = true;
     optim::RefineSettings refine_settings;
-    std::filesystem::path resume;  ///< non-empty: continue from this checkpoint (no new seeds)
+    /// Non-empty: continue from this checkpoint, written by this workflow with the same problem
+    /// and settings. It records the phase it stopped in (seeding: the first individuals, the DPs'
+    /// paths among them, and each refinement's state; the GA's generation; the final refinement's
+    /// sweep), and the resumed run ends with the uninterrupted run's controls bit for bit
+    /// (wall-time limits aside).
+    std::filesystem::path resume;
 };
 
 /// One first individual before the GA: where it came from and what the refinement made of it.
@@ -104,11 +112,15 @@ struct BenchmarkResult {
     /// included (ga_best_objective keeps the GA's own).
     optim::GaResult ga;
     double ga_best_objective = 0;
-    std::vector<BenchmarkSeed> seeds;   ///< the first individuals (none when resumed)
+    std::vector<BenchmarkSeed> seeds;   ///< the first individuals (resumed: from the checkpoint)
     optim::RefineResult final_refinement;  ///< of the GA's best (sweeps = 0: not run)
     long long refine_evaluations = 0;   ///< kernel runs of every refinement
     double seed_seconds = 0;            ///< DPs and seed refinements
     double wall_seconds = 0;            ///< the whole workflow
+    /// Empty when the workflow ran to its end; else the phase it stopped in ("seeding", "ga",
+    /// "final refinement"), by Ctrl-C or ga.max_evaluations, with ga.status `interrupted`.
+    std::string stopped_in;
+    bool checkpoint_written = false;  ///< stopped with a checkpoint path: resume continues from there
     Evaluation evaluation;  ///< of the best controls
     Result result;          ///< the best controls simulated
     History history;

@@ -428,6 +428,13 @@ int optimize_bo(const Options& o, const Problem& problem) {
         std::fflush(stderr);
     }));
     if (!r.started) return report_interrupted_before_start();
+    if (!r.stopped_in.empty()) {
+        if (r.checkpoint_written)
+            std::fprintf(stderr, "hevsim: interrupted in the %s; %s written, continue with --resume\n",
+                         r.stopped_in.c_str(), o.checkpoint.c_str());
+        else
+            std::fprintf(stderr, "hevsim: interrupted in the %s; nothing saved (no --checkpoint)\n", r.stopped_in.c_str());
+    }
     if (!o.controls.empty()) write_controls(o.controls, r.history);
     if (o.json) {
         std::cout << to_json(r, problem.soc_start()).dump(2) << '\n';

@@ -87,6 +87,7 @@ nlohmann::json to_json(const hev::BenchmarkResult& r, double soc_start) {
     const auto& ev = r.evaluation;
     nlohmann::json j;
     j["status"] = hev::optim::to_string(r.ga.status);
+    if (!r.stopped_in.empty()) j["stopped_in"] = r.stopped_in;
     j["generations"] = r.ga.generations;
     j["evaluations"] = r.ga.evaluations;
     j["objective"] = r.ga.best_fitness;

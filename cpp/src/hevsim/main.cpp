@@ -134,7 +134,8 @@ void define_optimize(CLI::App& app, Options& o) {
         ->check(whole_number)
         ->type_name("K")
         ->capture_default_str();
-    cmd->add_option("--checkpoint", o.checkpoint, "write the optimizer's state every 25 generations and at the end")
+    cmd->add_option("--checkpoint", o.checkpoint,
+                    "write the optimizer's state every 25 generations or refinement sweeps, when stopped and at the end")
         ->type_name("FILE");
     cmd->add_flag("--resume", o.resume, "continue from --checkpoint");
     cmd->add_option("--controls", o.controls, "write the best control per step")->type_name("FILE.csv");
@@ -155,9 +156,11 @@ void define_optimize(CLI::App& app, Options& o) {
         "dp solves the quasi-static model (hot engine and gearbox held, the battery's RC pair at rest, no engine\n"
         "inertia), a parallel or series hybrid's global optimum; bo on the same model: add --quasi-static.\n"
         "dp --cold solves the full model over SOC x engine temperature (the other states follow a reference path).\n"
-        "Ctrl-C stops bo after the current generation, writes the checkpoint, reports the best so far\n"
-        "(\"status\": \"interrupted\") and exits with status 130. --resume refuses a checkpoint written\n"
-        "for another vehicle, component file, cycle, option, target or GA setting, naming what differs.");
+        "Ctrl-C stops bo after the current generation or refinement sweep (in the DP seeds: once they are\n"
+        "solved), writes the checkpoint, reports the best so far (\"status\": \"interrupted\", \"stopped_in\": the\n"
+        "phase) and exits with status 130. --resume continues in the phase it stopped in (seeding, GA, final\n"
+        "refinement) and ends with the uninterrupted run's result. It refuses a checkpoint written for another\n"
+        "vehicle, component file, cycle, option, target, GA or workflow setting, naming what differs.");
 }
 
 void define_calibrate(CLI::App& app, Options& o) {

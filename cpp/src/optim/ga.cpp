@@ -18,6 +18,7 @@
 #include <type_traits>
 
 #include "hev/errors.hpp"
+#include "hev/optim/bytes.hpp"
 
 namespace hev::optim {
 
@@ -197,6 +198,7 @@ void validate(const GaSettings& s) {
     require(std::isfinite(s.stall_tolerance) && s.stall_tolerance >= 0, "stall_tolerance",
             "must be finite and ≥ 0" + got(s.stall_tolerance));
     require(s.max_seconds > 0, "max_seconds", "must be > 0 (infinity: no limit)" + got(s.max_seconds));
+    require(s.max_evaluations >= 0, "max_evaluations", "must be ≥ 0 (0: no limit)" + goti(s.max_evaluations));
     // The same range as every entry point's thread count (hev::max_threads): far more threads
     // than that make the OpenMP runtime fail to start them.
     constexpr int max_threads = 1024;
@@ -211,7 +213,8 @@ void validate(const GaSettings& s) {
 
 constexpr char kMagic[8] = {'H', 'E', 'V', 'G', 'A', 'C', 'K', 'P'};
 constexpr std::uint64_t kEndian = 0x0102030405060708ULL;
-constexpr std::uint32_t kVersion = 2;  ///< 2: the fingerprint after the version
+constexpr std::uint32_t kVersion = 3;  ///< 2: the fingerprint after the version; 3: the note, and a flag for a
+                                        ///< checkpoint written before the first generation
 constexpr std::size_t kHeader = sizeof(kMagic) + 2 * sizeof(std::uint64_t);
 
 std::uint64_t fnv1a(const char* p, std::size_t n) {
@@ -223,69 +226,8 @@ std::uint64_t fnv1a(const char* p, std::size_t n) {
     return h;
 }
 
-class Writer {
-public:
-    template <class T>
-    void put(const T& v) {
-        static_assert(std::is_trivially_copyable_v<T>);
-        const auto* p = reinterpret_cast<const char*>(&v);
-        buf_.insert(buf_.end(), p, p + sizeof(T));
-    }
-    void put(const std::vector<double>& v) {
-        put(static_cast<std::uint64_t>(v.size()));
-        const auto* p = reinterpret_cast<const char*>(v.data());
-        buf_.insert(buf_.end(), p, p + v.size() * sizeof(double));
-    }
-    void put(const std::string& v) {
-        put(static_cast<std::uint64_t>(v.size()));
-        buf_ += v;
-    }
-    const std::string& bytes() const { return buf_; }
-
-private:
-    std::string buf_;
-};
-
-class Reader {
-public:
-    Reader(const std::string& file, const char* p, std::size_t n) : file_(file), p_(p), n_(n) {}
-    template <class T>
-    T get() {
-        static_assert(std::is_trivially_copyable_v<T>);
-        need(sizeof(T));
-        T v;
-        std::memcpy(&v, p_ + at_, sizeof(T));
-        at_ += sizeof(T);
-        return v;
-    }
-    std::vector<double> vec(std::size_t expected, const char* what) {
-        const auto n = get<std::uint64_t>();
-        if (n != expected)
-            throw InputError(file_, what, "holds " + std::to_string(n) + " values where the checkpoint expects " +
-                                              std::to_string(expected) + " (corrupt checkpoint)");
-        need(n * sizeof(double));
-        std::vector<double> v(n);
-        std::memcpy(v.data(), p_ + at_, n * sizeof(double));
-        at_ += n * sizeof(double);
-        return v;
-    }
-    std::string str(const char* what) {
-        const auto n = get<std::uint64_t>();
-        if (n > n_ - at_) throw InputError(file_, what, "ends early inside its payload (corrupt checkpoint)");
-        std::string v(p_ + at_, n);
-        at_ += n;
-        return v;
-    }
-    bool done() const { return at_ == n_; }
-
-private:
-    void need(std::size_t k) const {
-        if (k > n_ - at_) throw InputError(file_, "checkpoint", "ends early inside its payload (corrupt checkpoint)");
-    }
-    std::string file_;
-    const char* p_;
-    std::size_t n_, at_ = 0;
-};
+using Writer = ByteWriter;
+using Reader = ByteReader;
 
 void put_fingerprint(Writer& w, const Fingerprint& f) {
     w.put(static_cast<std::uint64_t>(f.fields.size()));
@@ -492,8 +434,62 @@ GaResult GeneticAlgorithm::run(const BatchFitness& fitness, std::span<const doub
 GaResult GeneticAlgorithm::resume(const std::filesystem::path& checkpoint, const BatchFitness& fitness,
                                   const GaHooks& hooks) const {
     if (!fitness) throw InputError("GA resume", "fitness", "no fitness callback given");
-    State st = read_checkpoint(checkpoint);
+    std::string note;
+    State st = read_checkpoint(checkpoint, note);
+    if (st.history.empty())
+        throw InputError(checkpoint.string(), "checkpoint",
+                         "was written before the GA's first generation (by a workflow's earlier phase); resume it "
+                         "with the workflow that wrote it");
     return evolve(st, fitness, hooks);
+}
+
+GaCheckpoint GeneticAlgorithm::read(const std::filesystem::path& checkpoint) const {
+    GaCheckpoint c;
+    State st = read_checkpoint(checkpoint, c.note);
+    c.started = !st.history.empty();
+    c.state = result_of(std::move(st), GaStatus::generations);
+    return c;
+}
+
+void GeneticAlgorithm::write(const GaResult* state, const std::string& note) const {
+    if (settings_.checkpoint_path.empty())
+        throw InputError("GA checkpoint", "checkpoint_path", "must be set to write a checkpoint");
+    State st;
+    if (state != nullptr) {
+        st.generation = state->generations;
+        st.evaluations = state->evaluations;
+        st.population = state->population;
+        st.fitness = state->fitness;
+        st.best = state->best;
+        st.best_fitness = state->best_fitness;
+        st.history = state->history;
+        st.wall = state->wall_seconds;
+        st.fitness_s = state->fitness_seconds;
+        st.operator_s = state->operator_seconds;
+        st.checkpoint_s = state->checkpoint_seconds;
+        const auto P = static_cast<std::size_t>(settings_.population);
+        if (st.history.empty() || st.population.size() != P * lower_.size() || st.fitness.size() != P ||
+            st.best.size() != lower_.size() || st.history.size() != static_cast<std::size_t>(st.generation) + 1)
+            throw InputError("GA checkpoint", "state", "is not a whole run of this GA (population, fitness, best or history)");
+    }
+    write_checkpoint(st, note);
+}
+
+GaResult GeneticAlgorithm::result_of(State&& st, GaStatus status) {
+    GaResult r;
+    r.status = status;
+    r.generations = st.generation;
+    r.evaluations = st.evaluations;
+    r.best = std::move(st.best);
+    r.best_fitness = st.best_fitness;
+    r.history = std::move(st.history);
+    r.population = std::move(st.population);
+    r.fitness = std::move(st.fitness);
+    r.fitness_seconds = st.fitness_s;
+    r.operator_seconds = st.operator_s;
+    r.checkpoint_seconds = st.checkpoint_s;
+    r.wall_seconds = st.wall;
+    return r;
 }
 
 GaResult GeneticAlgorithm::evolve(State& st, const BatchFitness& fitness, const GaHooks& hooks) const {
@@ -505,6 +501,7 @@ GaResult GeneticAlgorithm::evolve(State& st, const BatchFitness& fitness, const 
     const std::size_t n_off = P - E;
     const auto t0 = Clock::now();
     const double wall0 = st.wall;
+    const std::int64_t evaluations0 = st.evaluations;
     const auto wall = [&] { return wall0 + since(t0); };
 
     std::vector<double> range(d);
@@ -550,7 +547,7 @@ GaResult GeneticAlgorithm::evolve(State& st, const BatchFitness& fitness, const 
     const auto checkpoint = [&] {
         const auto tc = Clock::now();
         st.wall = wall();
-        write_checkpoint(st);
+        write_checkpoint(st, S.checkpoint_note);
         st.checkpoint_s += since(tc);
         last_checkpoint = st.generation;
     };
@@ -593,6 +590,10 @@ GaResult GeneticAlgorithm::evolve(State& st, const BatchFitness& fitness, const 
         }
         if (hooks.stop && hooks.stop->load()) {
             status = GaStatus::interrupted;
+            break;
+        }
+        if (S.max_evaluations > 0 && st.evaluations - evaluations0 >= S.max_evaluations) {
+            status = GaStatus::interrupted;  // a budget stop resumes as a Ctrl-C does
             break;
         }
         if (since(t0) >= S.max_seconds) {
@@ -730,32 +731,28 @@ GaResult GeneticAlgorithm::evolve(State& st, const BatchFitness& fitness, const 
 
     if (!S.checkpoint_path.empty() && last_checkpoint != st.generation) checkpoint();
 
-    GaResult r;
-    r.status = status;
-    r.generations = st.generation;
-    r.evaluations = st.evaluations;
-    r.best = st.best;
-    r.best_fitness = st.best_fitness;
-    r.history = std::move(st.history);
-    r.population = std::move(st.population);
-    r.fitness = std::move(st.fitness);
-    r.fitness_seconds = st.fitness_s;
-    r.operator_seconds = st.operator_s;
-    r.checkpoint_seconds = st.checkpoint_s;
-    r.wall_seconds = wall();
-    return r;
+    st.wall = wall();
+    return result_of(std::move(st), status);
 }
 
 // ---------------------------------------------------------------- checkpoints
 
-void GeneticAlgorithm::write_checkpoint(const State& st) const {
+void GeneticAlgorithm::write_checkpoint(const State& st, const std::string& note) const {
     Writer w;
     w.put(kVersion);
     put_fingerprint(w, settings_.fingerprint);
+    w.put(note);
     put_settings(w, settings_);
     w.put(static_cast<std::int32_t>(dimension()));
     w.put(lower_);
     w.put(upper_);
+    const bool started = !st.history.empty();
+    w.put(static_cast<std::uint8_t>(started));
+    if (started) put_state(w, st);
+    write_payload(w.bytes());
+}
+
+void GeneticAlgorithm::put_state(ByteWriter& w, const State& st) {
     w.put(static_cast<std::int32_t>(st.generation));
     w.put(st.evaluations);
     w.put(st.population);
@@ -776,7 +773,9 @@ void GeneticAlgorithm::write_checkpoint(const State& st) const {
     w.put(st.fitness_s);
     w.put(st.operator_s);
     w.put(st.checkpoint_s);
-    const std::string& payload = w.bytes();
+}
+
+void GeneticAlgorithm::write_payload(const std::string& payload) const {
     const std::uint64_t size = payload.size();
     const std::uint64_t sum = fnv1a(payload.data(), payload.size());
 
@@ -807,7 +806,7 @@ void GeneticAlgorithm::write_checkpoint(const State& st) const {
     }
 }
 
-GeneticAlgorithm::State GeneticAlgorithm::read_checkpoint(const std::filesystem::path& file) const {
+GeneticAlgorithm::State GeneticAlgorithm::read_checkpoint(const std::filesystem::path& file, std::string& note) const {
     const std::string f = file.string();
     std::ifstream in(file, std::ios::binary);
     if (!in) throw InputError(f, "checkpoint", "cannot open the file");
@@ -838,6 +837,7 @@ GeneticAlgorithm::State GeneticAlgorithm::read_checkpoint(const std::filesystem:
         throw InputError(f, "version", "is " + std::to_string(version) + ", this build reads " + std::to_string(kVersion) +
                                            " (start afresh)");
     check_fingerprint(r, settings_.fingerprint, f);
+    note = r.str("note");
     check_settings(r, settings_, f);
     const auto dim = r.get<std::int32_t>();
     if (dim != dimension())
@@ -857,6 +857,12 @@ GeneticAlgorithm::State GeneticAlgorithm::read_checkpoint(const std::filesystem:
     }
     const auto P = static_cast<std::size_t>(settings_.population);
     State st;
+    const auto started = r.get<std::uint8_t>();
+    if (started > 1) throw InputError(f, "started", "is neither 0 nor 1 (corrupt checkpoint)");
+    if (started == 0) {  // written before the first generation: the caller's note alone
+        if (!r.done()) throw InputError(f, "checkpoint", "has bytes after its last field (corrupt checkpoint)");
+        return st;
+    }
     st.generation = r.get<std::int32_t>();
     if (st.generation < 0 || st.generation > settings_.generations)
         throw InputError(f, "generation", "is " + std::to_string(st.generation) + ", outside 0.." +

@@ -46,6 +46,8 @@
 
 namespace hev::optim {
 
+class ByteWriter;  // hev/optim/bytes.hpp
+
 /// What a run optimizes, as named fields in a fixed order ("vehicle" → "parallel-ci",
 /// "hot_start" → "true", "vehicle.engine" → a content digest, ...). A checkpoint stores it, and
 /// resume refuses one written for a different problem, naming the first field that differs.
@@ -120,6 +122,10 @@ struct GaSettings {
     double stall_tolerance = 1e-6;                ///< T relative improvement over K counted as stall, ≥ 0
     std::uint64_t seed = 0;                       ///< T seed of every random stream
     double max_seconds = std::numeric_limits<double>::infinity();  ///< wall-time limit of one call, > 0
+    /// Fitness evaluations one call may make, ≥ 0 (0: no limit). Checked between generations
+    /// like `stop`, and ends the call as `stop` does (status `interrupted`, checkpoint written):
+    /// an interruption at a point that does not depend on the clock.
+    std::int64_t max_evaluations = 0;
     int checkpoint_every = 0;                     ///< write a checkpoint every K generations; 0: only at the end
     std::filesystem::path checkpoint_path;        ///< empty: no checkpoints; required if checkpoint_every > 0
     int threads = 0;                              ///< threads breeding offspring, 1..1024 (0: OpenMP
@@ -127,6 +133,9 @@ struct GaSettings {
     /// The problem this run optimizes (see Fingerprint); written into checkpoints and compared
     /// on resume before the trajectory settings. Empty: nothing is checked beyond the settings.
     Fingerprint fingerprint;
+    /// Bytes the caller stores in every checkpoint this GA writes (a workflow's own state, such
+    /// as what it did before the GA); not compared on resume, returned by GeneticAlgorithm::read.
+    std::string checkpoint_note;
 };
 
 /// Batch fitness to minimize: `population` holds n × dimension genes row-major, `fitness` n slots.
@@ -175,6 +184,15 @@ struct GaResult {
     }
 };
 
+/// A checkpoint as read back: the caller's note and, once the run has started, its state.
+struct GaCheckpoint {
+    bool started = false;  ///< false: written before the first generation; `state` is empty
+    std::string note;      ///< GaSettings::checkpoint_note (or write's) as it was written
+    /// The saved run: generation, evaluations, population, fitness, best, history and clocks.
+    /// A checkpoint does not say why a call ended, so `status` is `generations`.
+    GaResult state;
+};
+
 /// \brief Box-bounded real-valued GA; owns its settings, bounds and seed.
 ///
 /// Checkpoints (binary, native byte order) hold the fingerprint, the trajectory settings, the bounds, the
@@ -200,6 +218,14 @@ public:
     GaResult resume(const std::filesystem::path& checkpoint, const BatchFitness& fitness,
                     const GaHooks& hooks = {}) const;
 
+    /// Reads `checkpoint` with every check resume makes (file, fingerprint, trajectory settings,
+    /// dimension, bounds) without continuing it. resume() refuses a checkpoint that has not started.
+    GaCheckpoint read(const std::filesystem::path& checkpoint) const;
+    /// Writes a checkpoint to settings().checkpoint_path (atomically, as the run does) holding
+    /// `note` and `state`, the result of a call of run or resume (nullptr: before the first
+    /// generation, the note alone). Throws InputError for no path or a state of another shape.
+    void write(const GaResult* state, const std::string& note) const;
+
     const GaSettings& settings() const { return settings_; }
     int dimension() const { return static_cast<int>(lower_.size()); }
     const std::vector<double>& lower() const { return lower_; }
@@ -211,8 +237,11 @@ public:
 private:
     struct State;  ///< the resumable state: generation, population, fitness, best, history, clocks
     GaResult evolve(State& state, const BatchFitness& fitness, const GaHooks& hooks) const;
-    void write_checkpoint(const State& state) const;
-    State read_checkpoint(const std::filesystem::path& file) const;
+    void write_checkpoint(const State& state, const std::string& note) const;
+    void write_payload(const std::string& payload) const;
+    static void put_state(ByteWriter& w, const State& state);
+    State read_checkpoint(const std::filesystem::path& file, std::string& note) const;
+    static GaResult result_of(State&& state, GaStatus status);
 
     GaSettings settings_;
     std::vector<double> lower_, upper_;

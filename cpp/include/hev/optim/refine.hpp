@@ -89,7 +89,13 @@ struct RefineResult {
     long long evaluations = 0; ///< fitness rows
     double wall_seconds = 0;
     bool stopped = false;      ///< ended by `stop` or the time limit rather than by convergence
+    /// The move s the next sweep would try: with `best`, `value` and `sweeps` all the search's
+    /// state, so that resume_refinement continues a stopped search exactly.
+    double step = 0;
 };
+
+/// Called after every sweep with the search so far (e.g. to save it).
+using RefineProgress = std::function<void(const RefineResult&)>;
 
 namespace detail {
 
@@ -139,27 +145,42 @@ inline std::size_t cheapest_move(const SweepMoves& m, std::size_t d, double rest
 
 }  // namespace detail
 
+namespace detail {
+
+inline void check_box(const std::vector<double>& lower, const std::vector<double>& upper, std::size_t genes,
+                      const char* what) {
+    const std::size_t d = lower.size();
+    if (upper.size() != d) throw InputError("refine_balanced", "upper", "must have as many values as lower");
+    if (genes != d)
+        throw InputError("refine_balanced", what, "must hold " + std::to_string(d) + " genes (got " +
+                                                      std::to_string(genes) + ")");
+    for (std::size_t j = 0; j < d; ++j)
+        if (!(lower[j] <= upper[j])) throw InputError("refine_balanced", "lower", "must not exceed upper");
+}
+
+}  // namespace detail
+
+/// Continues a search from `state`, what refine_balanced (or this) returned, as if it had never
+/// stopped: the same settings and fitness give, sweep for sweep, the path of the search that
+/// was not stopped. `after_sweep` sees the state after each sweep. Throws InputError for bad
+/// settings or bounds, or a state of the wrong length or with no step.
+inline RefineResult resume_refinement(const BudgetedFitness& fitness, const std::vector<double>& lower,
+                                      const std::vector<double>& upper, RefineResult state,
+                                      const RefineSettings& settings, const std::atomic<bool>* stop = nullptr,
+                                      const std::function<void()>& poll = {}, const RefineProgress& after_sweep = {});
+
 /// Refines `start` (clamped into the bounds) by the balanced coordinate search above. Throws
 /// InputError for bad settings, bounds of different lengths, lower > upper or a start of the
 /// wrong length; whatever `fitness` throws propagates.
 inline RefineResult refine_balanced(const BudgetedFitness& fitness, const std::vector<double>& lower,
                                     const std::vector<double>& upper, std::vector<double> start,
                                     const RefineSettings& settings, const std::atomic<bool>* stop = nullptr,
-                                    const std::function<void()>& poll = {}) {
-    using Clock = std::chrono::steady_clock;
-    const auto t0 = Clock::now();
+                                    const std::function<void()>& poll = {}, const RefineProgress& after_sweep = {}) {
+    const auto t0 = std::chrono::steady_clock::now();
     settings.validate();
-    const std::size_t d = lower.size();
-    if (upper.size() != d) throw InputError("refine_balanced", "upper", "must have as many values as lower");
-    if (start.size() != d)
-        throw InputError("refine_balanced", "start", "must hold " + std::to_string(d) + " genes (got " +
-                                                         std::to_string(start.size()) + ")");
-    for (std::size_t j = 0; j < d; ++j) {
-        if (!(lower[j] <= upper[j])) throw InputError("refine_balanced", "lower", "must not exceed upper");
-        start[j] = std::clamp(start[j], lower[j], upper[j]);
-    }
+    detail::check_box(lower, upper, start.size(), "start");
+    for (std::size_t j = 0; j < start.size(); ++j) start[j] = std::clamp(start[j], lower[j], upper[j]);
     RefineResult r;
-    const auto seconds = [&] { return std::chrono::duration<double>(Clock::now() - t0).count(); };
     std::vector<BudgetedValue> one(1);
     fitness(start, one);
     r.evaluations = 1;
@@ -167,6 +188,26 @@ inline RefineResult refine_balanced(const BudgetedFitness& fitness, const std::v
     r.value = one[0];
     r.value.objective = detail::objective_or_inf(r.value.objective);
     r.start_objective = r.value.objective;
+    r.step = settings.step_start;
+    r.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (lower.empty()) return r;
+    return resume_refinement(fitness, lower, upper, std::move(r), settings, stop, poll, after_sweep);
+}
+
+inline RefineResult resume_refinement(const BudgetedFitness& fitness, const std::vector<double>& lower,
+                                      const std::vector<double>& upper, RefineResult state,
+                                      const RefineSettings& settings, const std::atomic<bool>* stop,
+                                      const std::function<void()>& poll, const RefineProgress& after_sweep) {
+    using Clock = std::chrono::steady_clock;
+    const auto t0 = Clock::now();
+    settings.validate();
+    const std::size_t d = lower.size();
+    detail::check_box(lower, upper, state.best.size(), "state.best");
+    if (!(state.step > 0)) throw InputError("refine_balanced", "state.step", "must be > 0 (a state the search returned)");
+    RefineResult r = std::move(state);
+    r.stopped = false;
+    const double wall0 = r.wall_seconds;
+    const auto seconds = [&] { return wall0 + std::chrono::duration<double>(Clock::now() - t0).count(); };
     if (d == 0) return r;
 
     std::vector<double> range(d);
@@ -186,7 +227,7 @@ inline RefineResult refine_balanced(const BudgetedFitness& fitness, const std::v
     std::vector<char> in_set;
     std::vector<BudgetedValue> trial_values;
 
-    double step = settings.step_start;
+    double& step = r.step;
     const auto out_of_time = [&] {
         if (poll) poll();
         return (stop != nullptr && stop->load()) || seconds() >= settings.max_seconds;
@@ -298,6 +339,10 @@ inline RefineResult refine_balanced(const BudgetedFitness& fitness, const std::v
             }
         }
         if (!improved) step *= 0.5;
+        if (after_sweep) {
+            r.wall_seconds = seconds();
+            after_sweep(r);
+        }
     }
     r.wall_seconds = seconds();
     return r;
