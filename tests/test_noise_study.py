@@ -11,7 +11,7 @@ from hevcpp import plots, studies
 
 matplotlib.use("Agg")
 
-TINY = dict(population=6, generations=1, c6_grid=(0.0, 300.0))
+TINY = dict(population=6, generations=1, c6_scan=(30.0, 300.0), c6_bisections=1)
 
 
 def test_conventional_history_records_delta_cn_where_the_engine_fires():
@@ -74,21 +74,53 @@ def test_noise_study_rows_and_files(tab43):
     bas = rows[0]
     assert bas["thesis_fuel_reduction_pct"] == 5.17
     assert bas["fuel_diff_pts"] == pytest.approx(bas["fuel_reduction_pct"] - 5.17)
-    assert bas["c6"] in (0.0, 300.0)
-    assert bas["final_soc"] == pytest.approx(0.6, abs=0.005)
+    # The c6 chosen is one of the runs tried, and it is the smallest that meets the target, if any does.
+    runs = dict(bas["c6_runs"])
+    assert bas["c6"] in runs and runs[bas["c6"]] == pytest.approx(bas["dcn_peak_db"])
+    met = [c6 for c6, peak in bas["c6_runs"] if peak <= 4.0]
+    assert bas["c6"] == (min(met) if met else bas["c6"])
+    assert bas["note"].startswith("target met" if met else "target not reached")
+    assert bas["final_soc"] == pytest.approx(0.6, abs=0.001)
     # The BAS car burns less than the conventional one and Stop&Start alone saves some.
     assert bas["fuel_reduction_pct"] > 0 and rows[1]["fuel_reduction_pct"] > 0
     md = out.with_suffix(".md").read_text()
     assert "a=3, v_limit=50" in md and "ΔCN peak" in md and "None" not in md and "history" not in md
     header = out.with_suffix(".csv").read_text().splitlines()[0].split(",")
-    assert "dcn_peak_db" in header and "history" not in header
+    assert "dcn_peak_db" in header and "note" in header and "history" not in header and "c6_runs" not in header
 
 
-def test_noise_weight_lowers_the_low_gear_peak():
-    quiet = studies.noise_study(cases=((3.0, 70.0),), noise_weight=1000.0, **TINY)[0]
-    loud = studies.noise_study(cases=((3.0, 70.0),), noise_weight=0.0, **TINY)[0]
-    assert loud["c6"] == 0.0 and quiet["c6"] == 300.0
-    assert quiet["dcn_peak_db"] < loud["dcn_peak_db"] - 1.0
+def test_a_target_met_without_the_term_keeps_c6_zero_and_a_lower_one_needs_it():
+    loose = studies.noise_study(cases=((3.0, 70.0),), cn_target_db=9.0, **TINY)[0]
+    assert loose["c6"] == 0.0 and loose["dcn_peak_db"] <= 9.0 and loose["note"] == "target met"
+    strict = studies.noise_study(cases=((3.0, 70.0),), cn_target_db=5.0, **TINY)[0]
+    assert strict["c6"] > 0.0 and strict["dcn_peak_db"] <= 5.0
+    assert strict["dcn_peak_db"] < loose["dcn_peak_db"] - 1.0
+
+
+def _stepped(peaks):
+    """A fake run: the peak of the first threshold of ``peaks`` (c6, peak), sorted, at or above c6."""
+    def run(c6):
+        peak = [p for c, p in peaks if c <= c6][-1]
+        return peak, ("result", c6)
+    return run
+
+
+def test_calibrate_noise_weight_bisects_to_the_smallest_c6_meeting_the_target():
+    run = _stepped([(0.0, 8.0), (5.0, 6.0), (37.0, 3.9), (500.0, 7.0)])
+    r = studies.calibrate_noise_weight(run, 4.0, scan=(1.0, 10.0, 100.0, 1000.0), bisections=10)
+    assert r["reached"] and r["peak_db"] == 3.9 and r["result"] == ("result", r["c6"])
+    assert 37.0 <= r["c6"] < 37.0 * 10 ** (1 / 1024) * 1.01  # the bracket [10, 100] bisected to the step
+    assert r["monotone"]  # 8, 8, 6, 6, 3.9: falls up to the first value that meets the target
+    assert [c for c, _ in r["tried"][:4]] == [0.0, 1.0, 10.0, 100.0] and len(r["tried"]) == 4 + 10
+
+
+def test_calibrate_noise_weight_keeps_zero_and_falls_back_to_the_quietest():
+    assert studies.calibrate_noise_weight(_stepped([(0.0, 3.0)]), 4.0)["c6"] == 0.0
+    r = studies.calibrate_noise_weight(_stepped([(0.0, 8.0), (5.0, 4.5), (50.0, 6.0), (40.0, 7.0)][:3]), 4.0,
+                                       scan=(1.0, 10.0, 100.0), bisections=3)
+    assert not r["reached"] and r["c6"] == 10.0 and r["peak_db"] == 4.5
+    assert not r["monotone"]  # 8, 8, 4.5, 6: rises again
+    assert len(r["tried"]) == 4  # no bisection without a value that meets the target
 
 
 def test_fig445_draws_one_labelled_line_per_case(tab43):
@@ -112,7 +144,7 @@ def test_hevsim_table_noise_writes_the_table(tmp_path, monkeypatch, capsys):
 
     out = tmp_path / "t"
     monkeypatch.setattr(sys, "argv", ["hevsim", "table", "noise", "--out", str(out), "--population", "4",
-                                      "--generations", "1", "--plot", str(tmp_path / "f.png")])
+                                      "--generations", "1", "--cn-target-db", "9", "--plot", str(tmp_path / "f.png")])
     with pytest.raises(SystemExit) as stop:
         _cli.main()
     assert stop.value.code == 0
@@ -124,8 +156,12 @@ def test_fig446_sweep_rows_and_plot(tmp_path):
     rows = studies.noise_sweep(tmp_path / "s", cases=((3.0, 70.0),), population=6, generations=1,
                                c6_grid=(0.0, 30.0, 3000.0))
     assert [r["c6"] for r in rows] == [0.0, 30.0, 3000.0]
-    # A heavy noise weight quiets the low gears (at a price in NOx: the engine is pushed up its map).
-    assert rows[-1]["dcn_peak_db"] < rows[0]["dcn_peak_db"] - 1.0
+    # A noise weight quiets the low gears (at a price in NOx: the engine is pushed up its map)...
+    assert rows[1]["dcn_peak_db"] < rows[0]["dcn_peak_db"] - 1.0
+    # ...but c6 is Eq. 4.9's threshold too: c6/b = 3, 4.8 dB over the target at standstill, lies
+    # above every step's weighted noise, so the term is off and the run is the one without it.
+    assert rows[-1]["dcn_peak_db"] == rows[0]["dcn_peak_db"]
+    assert rows[-1]["fuel_reduction_pct"] == rows[0]["fuel_reduction_pct"]
     assert all(abs(r["final_soc"] - 0.6) < 0.005 for r in rows)
     assert (tmp_path / "s.csv").exists()
     fig = plots.noise_calibration_sweep(rows)

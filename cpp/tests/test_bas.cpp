@@ -338,7 +338,7 @@ TEST_CASE("TLM's noise term by hand (Eq. 4.9-4.11): threshold, speed weight, v_l
     t.soc = SocCost::around(0.6);
     const double old_loss = TlmBas(t).loss(p, now, c);
     t.c6 = 1.7, t.cn_target_db = 2.0, t.cn_b_w = 800, t.cn_a = 3, t.cn_v_limit_kmh = 50;
-    const double p_star = 800 * std::pow(10.0, 0.1 * (5.0 - 2.0));
+    const double p_star = 800 * std::pow(10.0, 0.1 * (5.0 - 2.0));  // b·P*_CN [W]
     const double expect = std::pow(1 - v / (50 / 3.6), 3) * p_star;
     CHECK(TlmBas(t).noise_loss(p, now, c) == Approx(expect).epsilon(1e-12));
     CHECK(TlmBas(t).loss(p, now, c) - old_loss == Approx(1.7 * expect).epsilon(1e-9));
@@ -346,9 +346,18 @@ TEST_CASE("TLM's noise term by hand (Eq. 4.9-4.11): threshold, speed weight, v_l
     CHECK(TlmBas(t).noise_loss(p, now, c) == Approx((1 - v / (50 / 3.6)) * p_star).epsilon(1e-12));
     t.cn_v_limit_kmh = 0.9 * v * 3.6;  // at or above v_limit: no term
     CHECK(TlmBas(t).noise_loss(p, now, c) == 0.0);
-    t.cn_v_limit_kmh = 50;
-    t.c6 = 1.01 * p_star * 800;  // P*_CN below the threshold c6/b
+    t.cn_v_limit_kmh = 50, t.cn_a = 3;
+    // Eq. 4.9: the number (1 − v/v_limit)^a·10^(0.1·(ΔCN − ΔCN_target)), before b, against c6/b.
+    const double number = expect / 800;
+    t.c6 = 1.01 * number * 800;  // just above it: off
     CHECK(TlmBas(t).noise_loss(p, now, c) == 0.0);
+    t.c6 = 0.99 * number * 800;  // just below it: on, and c6 does not change P_CN itself
+    CHECK(TlmBas(t).noise_loss(p, now, c) == Approx(expect).epsilon(1e-12));
+    t.c6 = 800;  // c6 = b: the target at v = 0; this candidate is 3 dB over it but weighted below 1
+    CHECK((number < 1.0) == (TlmBas(t).noise_loss(p, now, c) == 0.0));
+    c.dcn_db = 1.9;  // below the target: off wherever c6 >= b
+    CHECK(TlmBas(t).noise_loss(p, now, c) == 0.0);
+    c.dcn_db = 5.0;
     t.c6 = 1.7;
     c.fuel = 0;  // the engine does not fire: no noise
     CHECK(TlmBas(t).noise_loss(p, now, c) == 0.0);

@@ -174,8 +174,15 @@ THESIS_TAB43 = {
     "Stop&Start": (2.77, 2.31, 7.6),
     "baseline": (None, None, 7.6),
 }
-# c6 values tried by the noise stage (0 first: the fuel and NOx calibration itself).
+# c6 values of the Fig. 4.46 sweep (0 first: the fuel and NOx calibration itself).
 NOISE_C6_GRID = (0.0, *(10.0 ** (k / 8.0) for k in range(-8, 29)))
+# The noise stage's scan for the target (8 per decade, 0.1 to 3162 with b = 1 kW: from a term too
+# weak to move a choice to one whose threshold c6/b lies above the baseline's loudest step), then
+# bisection between the last value that misses the target and the first that meets it. The peak
+# falls with c6 in steps of the candidates' grid and rises again as the threshold lifts (docs/models.md):
+# a coarser scan steps over the narrow c6 ranges where it dips below the target.
+NOISE_C6_SCAN = NOISE_C6_GRID[1:]
+NOISE_C6_BISECTIONS = 6  # the bracket's ratio 10^(1/8) shrinks to 10^(1/512), about 0.5 %
 
 
 def first_ece_noise_peak(history, window_s: float = FIRST_ECE_S, max_gear: int | None = None) -> float:
@@ -240,17 +247,69 @@ def _fuel_nox_calibration(problem, population: int, generations: int, seed: int)
     return calibration, _core.steer_soc(problem, calibration.params(ga.best), calibration).params
 
 
+def _noise_run(problem, calibration, fuel_nox, a, v_limit, cn_target_db, cn_b_w, c6):
+    """The fuel + NOx calibration ``fuel_nox`` with the noise term (c6, a, v_limit, target, b),
+    re-shot for the final SOC, and its run: (c6, params, History, Evaluation)."""
+    params = _copy_params(calibration, fuel_nox)
+    for name, value in (("c6", c6), ("cn_a", a), ("cn_v_limit_kmh", v_limit), ("cn_target_db", cn_target_db),
+                        ("cn_b_w", cn_b_w)):
+        params[name] = value
+    params = _core.steer_soc(problem, params, calibration).params
+    _, history, evaluation = _core.simulate_strategy(problem, params)
+    return c6, params, history, evaluation
+
+
 def _noise_runs(problem, calibration, fuel_nox, a, v_limit, cn_target_db, cn_b_w, c6_grid):
-    """For each c6 of ``c6_grid``: the fuel + NOx calibration ``fuel_nox`` with the noise term
-    (a, v_limit, target, b), re-shot for the final SOC, and its run: (c6, params, History, Evaluation)."""
+    """:func:`_noise_run` for each c6 of ``c6_grid``."""
     for c6 in c6_grid:
-        params = _copy_params(calibration, fuel_nox)
-        for name, value in (("c6", c6), ("cn_a", a), ("cn_v_limit_kmh", v_limit), ("cn_target_db", cn_target_db),
-                            ("cn_b_w", cn_b_w)):
-            params[name] = value
-        params = _core.steer_soc(problem, params, calibration).params
-        _, history, evaluation = _core.simulate_strategy(problem, params)
-        yield c6, params, history, evaluation
+        yield _noise_run(problem, calibration, fuel_nox, a, v_limit, cn_target_db, cn_b_w, c6)
+
+
+def calibrate_noise_weight(run, target_db: float, scan=NOISE_C6_SCAN, bisections: int = NOISE_C6_BISECTIONS):
+    """The smallest noise weight c6 whose run's ΔCN peak (``run(c6)`` returns (peak [dB], result))
+    is at or below ``target_db``: c6 = 0 when the run without the term already is; else the first
+    of ``scan`` (increasing) that meets the target, then ``bisections`` geometric bisections
+    between it and the value before it (the lower end of the scan, or 0 when ``scan[0]`` meets it,
+    bisected from ``scan[0]/10``). The least c6 is the least fuel and NOx given up, since the
+    term only moves choices away from what the fuel + NOx calibration prefers.
+
+    Returns a dict: ``c6``, ``peak_db``, ``result`` (of the chosen run), ``reached`` (False: no
+    value met the target, and the run of the lowest peak is kept, the smaller c6 on a tie),
+    ``monotone`` (the peak does not rise with c6 over the scan up to the chosen bracket, so that
+    the bisection finds the least c6) and ``tried``: every (c6, peak) run, in order."""
+    tried = []
+
+    def probe(c6):
+        peak, result = run(c6)
+        tried.append((c6, peak))
+        return peak, result
+
+    peak0, result0 = probe(0.0)
+    if peak0 <= target_db:
+        return {"c6": 0.0, "peak_db": peak0, "result": result0, "reached": True, "monotone": True, "tried": tried}
+    below, hit = 0.0, None
+    for c6 in scan:
+        peak, result = probe(c6)
+        if peak <= target_db:
+            hit = (c6, peak, result)
+            break
+        below = c6
+    scanned = [p for _, p in tried]
+    monotone = all(later <= earlier + 1e-9 for earlier, later in zip(scanned, scanned[1:]))
+    if hit is None:  # not reachable: the quietest run seen
+        c6, peak = min(tried, key=lambda cp: (cp[1], cp[0]))
+        _, result = run(c6)
+        return {"c6": c6, "peak_db": peak, "result": result, "reached": False, "monotone": monotone, "tried": tried}
+    lo = below if below > 0 else hit[0] / 10.0
+    for _ in range(bisections):
+        mid = (lo * hit[0]) ** 0.5
+        peak, result = probe(mid)
+        if peak <= target_db:
+            hit = (mid, peak, result)
+        else:
+            lo = mid
+    c6, peak, result = hit
+    return {"c6": c6, "peak_db": peak, "result": result, "reached": True, "monotone": monotone, "tried": tried}
 
 
 def _noise_problem(vehicle, baseline, cyc, nox_weight):
@@ -267,21 +326,23 @@ def _noise_problem(vehicle, baseline, cyc, nox_weight):
 
 def noise_study(out: str | Path | None = None, *, vehicle: str = "bas-ci", baseline: str = "conventional-ci",
                 stop_start: str = "conventional-ci-ss", cycle: str = "nedc", cases=NOISE_CASES,
-                nox_weight: float = 3.0, noise_weight: float = 20.0, cn_target_db: float = 4.0,
-                cn_b_w: float = 1000.0, population: int = 40, generations: int = 60, seed: int = 1,
-                c6_grid=NOISE_C6_GRID) -> list[dict]:
+                nox_weight: float = 3.0, cn_target_db: float = 4.0, cn_b_w: float = 1000.0, population: int = 40,
+                generations: int = 60, seed: int = 1, c6_scan=NOISE_C6_SCAN,
+                c6_bisections: int = NOISE_C6_BISECTIONS) -> list[dict]:
     """Thesis Tab. 4.3: TLM TOT with the combustion-noise term on the BAS car over ``cycle``
     (cold start) for each (a, v_limit) of ``cases``, beside the conventional car with Stop&Start
     and without (the baseline): fuel and NOx reduction [%] against the baseline and the first
     ECE's ΔCN peak [dB], with the thesis' values and our difference to them.
 
-    The objective weighs each target by its share of the baseline: 1 % of the baseline's fuel
-    costs 1, 1 % of its NOx ``nox_weight``, 1 % of the baseline's local noise dose
-    (:func:`local_noise_dose`, the case's a, v_limit and target) ``noise_weight``. Calibration in
-    two stages: c1…c5, Q_NOx and the SOC knots by the GA (``population`` × ``generations``)
-    under fuel + NOx (c6 = 0; one calibration for all cases, since the noise term is off); then,
-    per case, c6 over ``c6_grid`` under fuel + NOx + noise, each value re-shot for the final SOC
-    (steer_soc). The study's inputs a, v_limit, b (``cn_b_w``) and ΔCN_target stay fixed.
+    Calibration in two stages: c1…c5, Q_NOx and the SOC knots by the GA (``population`` ×
+    ``generations``) under fuel + NOx, 1 % of the baseline's fuel costing 1 and 1 % of its NOx
+    ``nox_weight`` (c6 = 0; one calibration for all cases, since the noise term is off); then,
+    per case, c6 as the thesis defines the term (a noise "as close as possible to the target"):
+    the smallest c6 whose ΔCN peak (first ECE, gears 1–2) is at or below ΔCN_target
+    (``cn_target_db``, also the term's own target), by :func:`calibrate_noise_weight` over
+    ``c6_scan`` and ``c6_bisections``, each value re-shot for the final SOC (steer_soc). Where no
+    c6 reaches the target the quietest run is kept and the row's ``note`` says so. The study's
+    inputs a, v_limit, b (``cn_b_w``) and ΔCN_target stay fixed.
 
     Each row also carries its run's ``history`` (for :func:`hevcpp.plots.combustion_noise_history`,
     Fig. 4.45); the CSV and Markdown written with ``out`` leave it out.
@@ -304,27 +365,28 @@ def noise_study(out: str | Path | None = None, *, vehicle: str = "bas-ci", basel
         r["fuel_diff_pts"] = None if fuel_pct is None else r["fuel_reduction_pct"] - fuel_pct
         r["nox_diff_pts"] = None if nox_pct is None else r["nox_reduction_pct"] - nox_pct
         r["dcn_peak_diff_db"] = r["dcn_peak_db"] - peak_thesis
-        r.update({"final_soc": None, "c6": None}, **extra)
+        r.update({"final_soc": None, "c6": None, "note": None}, **extra)
         r["history"] = history
         return r
 
     rows = []
     for a, v_limit in cases:
-        dose0 = local_noise_dose(reference.history, a, v_limit, cn_target_db, cyc.dt)
-        best = None
-        for c6, params, history, evaluation in _noise_runs(problem, calibration, fuel_nox, a, v_limit, cn_target_db,
-                                                           cn_b_w, c6_grid):
-            dose = local_noise_dose(history, a, v_limit, cn_target_db, cyc.dt)
-            j = evaluation.objective + noise_weight * fuel0 * dose / dose0
-            if best is None or j < best[0]:
-                best = (j, c6, history, evaluation)
-        _, c6, history, evaluation = best
-        rows.append(row(f"a={a:g}, v_limit={v_limit:g}", evaluation, history, final_soc=evaluation.final_soc, c6=c6))
+        def run(c6):
+            _, _, history, evaluation = _noise_run(problem, calibration, fuel_nox, a, v_limit, cn_target_db, cn_b_w, c6)
+            return first_ece_noise_peak(history, max_gear=2), (history, evaluation)
+
+        chosen = calibrate_noise_weight(run, cn_target_db, c6_scan, c6_bisections)
+        history, evaluation = chosen["result"]
+        note = "target met" if chosen["reached"] else f"target not reached (quietest run of {len(chosen['tried'])})"
+        if not chosen["monotone"]:
+            note += "; the peak is not monotone in c6 over the scan"
+        rows.append(row(f"a={a:g}, v_limit={v_limit:g}", evaluation, history, final_soc=evaluation.final_soc,
+                        c6=chosen["c6"], note=note, c6_runs=chosen["tried"]))
     ss = simulate(stop_start, cyc)
     rows.append(row("Stop&Start", ss.totals, ss.history))
     rows.append(row("baseline", reference.totals, reference.history))
     if out is not None:
-        table = [{k: "–" if v is None else v for k, v in r.items() if k != "history"} for r in rows]
+        table = [{k: "–" if v is None else v for k, v in r.items() if k not in ("history", "c6_runs")} for r in rows]
         _write_table(table, Path(out),
                      [("case", "case", ""), ("fuel_reduction_pct", "fuel red. [%]", ".2f"),
                       ("thesis_fuel_reduction_pct", "thesis [%]", ".2f"), ("fuel_diff_pts", "diff [pts]", "+.2f"),
@@ -332,18 +394,19 @@ def noise_study(out: str | Path | None = None, *, vehicle: str = "bas-ci", basel
                       ("nox_diff_pts", "diff [pts]", "+.2f"), ("dcn_peak_db", "ΔCN peak, 1st ECE, gears 1-2 [dB]", ".2f"),
                       ("thesis_dcn_peak_db", "thesis [dB]", ".1f"), ("dcn_peak_diff_db", "diff [dB]", "+.2f"),
                       ("dcn_max_db", "ΔCN max, 1st ECE [dB]", ".2f"),
-                      ("c6", "c6", ".3g")])
+                      ("c6", "c6", ".4g"), ("final_soc", "final SOC", ".4f"), ("note", "c6 calibration", "")])
         note = (f"\nThesis Tab. 4.3: {vehicle}, TLM TOT with the combustion-noise term, {cyc.name}, cold start; "
                 f"reductions against {baseline} (the conventional car without Stop&Start), Stop&Start is "
                 f"{stop_start}. ΔCN peak: the highest ΔCN [dB above the noise map's reference] in the first "
                 f"{FIRST_ECE_S:g} s (the first ECE) in gears 1-2, where the thesis optimizes it; ΔCN max: over "
-                f"the whole first ECE. Objective: 1 % of the baseline's fuel costs 1, 1 % of its NOx "
-                f"{nox_weight:g}, 1 % of its local noise dose {noise_weight:g}; ΔCN_target {cn_target_db:g} dB, "
-                f"b {cn_b_w:g} W; c1-c5, Q_NOx and the SOC knots by the GA ({population} x {generations}, "
-                f"seed {seed}) under fuel + NOx, then c6 per case over {len(c6_grid)} values "
-                f"(hevcpp.studies.noise_study).\n\n"
+                f"the whole first ECE. ΔCN_target {cn_target_db:g} dB, b {cn_b_w:g} W. c1-c5, Q_NOx and the SOC "
+                f"knots by the GA ({population} x {generations}, seed {seed}) under fuel + NOx (1 % of the "
+                f"baseline's fuel costs 1, 1 % of its NOx {nox_weight:g}); then per case the smallest c6 whose "
+                f"ΔCN peak is at or below ΔCN_target: a scan of {len(c6_scan)} values "
+                f"({c6_scan[0]:g} to {c6_scan[-1]:g}) and {c6_bisections} bisections, each run re-shot for the "
+                f"final SOC (hevcpp.studies.noise_study).\n\n"
                 f"Regenerate: `hevsim table noise --out {Path(out).with_suffix('')}` "
-                f"(options --nox-weight, --noise-weight, --cn-target-db, --population, --generations, --seed; "
+                f"(options --nox-weight, --cn-target-db, --population, --generations, --seed; "
                 f"--plot FILE draws Fig. 4.45).\n")
         md = Path(out).with_suffix(".md")
         md.write_text(md.read_text() + note)
@@ -365,11 +428,10 @@ def noise_table_main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=1, help="GA seed (default 1)")
     p.add_argument("--nox-weight", type=float, default=3.0,
                    help="what 1 %% of the baseline's NOx costs, in %% of its fuel (default 3)")
-    p.add_argument("--noise-weight", type=float, default=20.0,
-                   help="what 1 %% of the baseline's local noise dose costs, in %% of its fuel (default 20)")
-    p.add_argument("--cn-target-db", type=float, default=4.0, help="ΔCN_target of Eq. 4.10 [dB] (default 4)")
+    p.add_argument("--cn-target-db", type=float, default=4.0,
+                   help="ΔCN_target of Eq. 4.10 [dB], and the peak c6 is calibrated to reach (default 4)")
     args = p.parse_args(argv)
-    rows = noise_study(args.out, nox_weight=args.nox_weight, noise_weight=args.noise_weight,
+    rows = noise_study(args.out, nox_weight=args.nox_weight,
                        cn_target_db=args.cn_target_db, population=args.population, generations=args.generations,
                        seed=args.seed)
     if args.out is not None:

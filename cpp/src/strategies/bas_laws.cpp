@@ -28,9 +28,12 @@ double TlmBas::noise_loss(const BasProblem& problem, const BasNow& now, const Ba
     const double v_limit = p_.cn_v_limit_kmh / 3.6;
     const double v = problem.demand()[static_cast<std::size_t>(now.k)].v;
     if (v >= v_limit) return 0.0;
-    const double p_star = p_.cn_b_w * std::pow(10.0, 0.1 * (c.dcn_db - p_.cn_target_db));  // Eq. 4.10
-    if (p_star < p_.c6 / p_.cn_b_w) return 0.0;                                           // below the threshold
-    return std::pow(1.0 - v / v_limit, p_.cn_a) * p_star;                                  // Eq. 4.11
+    // Eq. 4.10-4.11 as the thesis writes them, a pure number: 1 at the target and v = 0.
+    const double p_cn = std::pow(1.0 - v / v_limit, p_.cn_a) * std::pow(10.0, 0.1 * (c.dcn_db - p_.cn_target_db));
+    // Eq. 4.9 thresholds that number, before b scales it to watts: c6/b = 1 switches the term
+    // off below the target at v = 0 (see docs/models.md, BAS).
+    if (p_cn < p_.c6 / p_.cn_b_w) return 0.0;
+    return p_.cn_b_w * p_cn;
 }
 
 double TlmBas::loss(const BasProblem& problem, const BasNow& now, const BasCandidate& c) const {

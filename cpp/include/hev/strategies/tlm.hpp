@@ -62,8 +62,9 @@ struct TlmParams {
     double c5 = 0.0;            ///< NOx losses
     double q_nox = 220e6;       ///< Q_NOx [J/kg]
     /// The BAS's combustion-noise term c6·P_CN,l (Eq. 4.9–4.11; read by TlmBas only):
-    /// P*_CN = b·10^(0.1·(ΔCN − ΔCN_target)) where the engine fires, 0 where P*_CN < c6/b;
-    /// P_CN = (1 − v/v_limit)^a·P*_CN below v_limit, 0 above. The target is a ΔCN, in dB above
+    /// P_CN = b·(1 − v/v_limit)^a·10^(0.1·(ΔCN − ΔCN_target)) where the engine fires below
+    /// v_limit, 0 above it and 0 where the number before b, (1 − v/v_limit)^a·10^(…), is below
+    /// c6/b (Eq. 4.9's threshold, b's value taken in W). The target is a ΔCN, in dB above
     /// the noise map's reference level (idle speed, zero torque), as the history's ΔCN.
     double c6 = 0.0;            ///< noise term weight (0: the TLM without it)
     double cn_target_db = 0.0;  ///< ΔCN_target [dB]
