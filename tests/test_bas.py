@@ -137,3 +137,19 @@ def test_a_noise_map_of_the_wrong_shape_names_the_engine_file(tmp_path):
     path = mutated(tmp_path, "noise.json", lambda d: None, lambda e: e["combustion_noise_db"].pop())
     with pytest.raises(hevcpp.InputError, match=r"engine_noise\.json: combustion_noise_db: must have"):
         hevcpp.load_vehicle(str(path))
+
+
+def test_tlm_rec_is_steered_onto_its_soc_target_on_the_nedc():
+    # The BAS's engine turns anyway and its recoverable loss is nearly flat in its load, so TLM-REC
+    # steers its SOC only through the SOC cost; the last braking from 120 km/h returns about 0.1 of
+    # the small pack's SOC, more than the band's edges may move: the knots are shot together.
+    problem = hevcpp.hybrid_problem("bas-ci", "nedc")
+    params = hevcpp.StrategyParams.defaults(hevcpp.StrategyKind.tlm_rec, problem)
+    calibration = hevcpp.Calibration(problem, params)
+    assert abs(hevcpp._core.evaluate_strategy(problem, params).final_soc - 0.6) > 0.1  # the defaults end far above
+    shot = hevcpp._core.steer_soc(problem, params, calibration)
+    assert shot.converged and abs(shot.evaluation.final_soc - 0.6) <= 1e-3
+    bounds = dict(zip(calibration.names, zip(*calibration.bounds())))
+    assert shot.params["soc_high"] < bounds["soc_high"][0]  # below what its own shot may reach
+    knots = [shot.params[k] for k in ("soc_bottom", "soc_low", "soc_high", "soc_top")]
+    assert knots == sorted(knots) and knots[3] - knots[0] == pytest.approx(params["soc_top"] - params["soc_bottom"])

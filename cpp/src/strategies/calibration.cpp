@@ -153,9 +153,12 @@ void Calibration::evaluate_batch(std::span<const double> population, std::span<E
 }
 
 namespace {
+/// Sets the shot quantity x on a parameter set (one parameter, or several moved together).
+using Setter = std::function<void(StrategyParams&, double)>;
+
 template <class Problem>
-ShootResult shoot(const Problem& problem, StrategyParams params, const std::string& name, double lower, double upper,
-                  double tolerance, int max_runs) {
+ShootResult shoot(const Problem& problem, StrategyParams params, const Setter& set, double x0, double lower,
+                  double upper, double tolerance, int max_runs) {
     if (!(lower < upper)) throw InputError("shoot_soc", "lower, upper", "must satisfy lower < upper");
     ShootResult r;
     const double target = problem.soc_target();
@@ -167,19 +170,18 @@ ShootResult shoot(const Problem& problem, StrategyParams params, const std::stri
         return r;
     }
     auto run = [&](double x, Evaluation& ev) {
-        params.set(name, x);
+        set(params, x);
         ev = evaluate_strategy(problem, params);
         ++r.runs;
         return ev.final_soc - target;
     };
     auto keep = [&](double x, const Evaluation& ev) {
-        params.set(name, x);
+        set(params, x);
         r.params = params;
         r.evaluation = ev;
         r.converged = std::abs(ev.final_soc - target) <= tolerance;
     };
     Evaluation ea, eb, ex;
-    const double x0 = params.get(name);
     run(x0, ex);
     keep(x0, ex);
     if (r.converged) return r;  // already there
@@ -203,6 +205,32 @@ ShootResult shoot(const Problem& problem, StrategyParams params, const std::stri
         fb = fx;
     }
     return r;
+}
+
+template <class Problem>
+ShootResult shoot(const Problem& problem, StrategyParams params, const std::string& name, double lower, double upper,
+                  double tolerance, int max_runs) {
+    const double x0 = params.get(name);
+    return shoot(problem, std::move(params), [&name](StrategyParams& p, double x) { p.set(name, x); }, x0, lower,
+                 upper, tolerance, max_runs);
+}
+
+constexpr const char* soc_knots[] = {"soc_bottom", "soc_low", "soc_high", "soc_top"};
+
+/// TLM's last resort: the SOC cost's four knots moved together by one offset, the band's shape
+/// kept. Where the engine's loss barely prices the battery's energy (BAS TLM-REC: the engine
+/// turns anyway and its recoverable loss is nearly flat in its load) and a cycle's last braking
+/// returns more SOC than the band's edges may move (the BAS's small pack on the NEDC: +0.1), only
+/// a band wholly below the target ends the run on it. Offsets keep the knots within (0, 1).
+template <class Problem>
+ShootResult shoot_knots(const Problem& problem, const StrategyParams& from, double tolerance, int max_runs) {
+    double knot[4];
+    for (int i = 0; i < 4; ++i) knot[i] = from.get(soc_knots[i]);
+    const auto set = [knot](StrategyParams& p, double offset) {
+        for (int i = 0; i < 4; ++i) p.set(soc_knots[i], knot[i] + offset);
+    };
+    const double lower = std::max(-0.25, 0.01 - knot[0]), upper = std::min(0.25, 0.99 - knot[3]);
+    return shoot(problem, from, set, 0.0, lower, upper, tolerance, max_runs);
 }
 }  // namespace
 
@@ -237,6 +265,12 @@ ShootResult steer_soc(const HybridProblem<Topology>& problem, StrategyParams par
         if (!have || std::abs(r.evaluation.final_soc - target) < std::abs(best.evaluation.final_soc - target)) best = r;
         have = true;
         if (best.converged) break;
+    }
+    if (is_tlm(params.kind) && !problem.car().plug_in && !(have && best.converged)) {
+        auto r = shoot_knots(problem, have ? best.params : params, tolerance, 40);
+        runs += r.runs;
+        if (!have || std::abs(r.evaluation.final_soc - target) < std::abs(best.evaluation.final_soc - target)) best = r;
+        have = true;
     }
     if (!have) {
         best.params = params;

@@ -84,7 +84,10 @@ ShootResult shoot_soc(const HybridProblem<Topology>& problem, StrategyParams par
 
 /// The end of a calibration: shoot_soc on the SOC-steering parameter within its `bounds`
 /// (a calibration's parameters); for TLM, where that leaves the final SOC off the target, then
-/// on the SOC cost's band edges soc_high and soc_low (within theirs). The best run is kept.
+/// on the SOC cost's band edges soc_high and soc_low (within theirs), and, not plug-in, last on
+/// the four SOC knots moved together by one offset (within ±0.25, the knots inside (0, 1)): the
+/// band wholly below the target where a cycle's last braking returns more than its edges may
+/// move. The best run is kept.
 template <class Topology>
 ShootResult steer_soc(const HybridProblem<Topology>& problem, StrategyParams params,
                       const std::vector<Calibration::Parameter>& bounds, double tolerance = 1e-3);
