@@ -24,19 +24,23 @@ GeneratorInverse::GeneratorInverse(const Table2D& efficiency) {
     const Axis& ta = efficiency.y();
     const int ns = sa.size(), ny = ta.size();
     const std::vector<double>& eta = efficiency.values();
-    torque_ = ta.points();
+    Nodes n;
+    std::vector<double>& torque = n.torque;
+    std::vector<double>& coef = n.coef;
+    std::vector<std::uint16_t>& cell = n.cell;
+    torque = ta.points();
     last_cell_ = 0;  // the last cell that starts below zero torque
-    while (last_cell_ + 1 < ny - 1 && torque_[static_cast<std::size_t>(last_cell_) + 1] < 0) ++last_cell_;
+    while (last_cell_ + 1 < ny - 1 && torque[static_cast<std::size_t>(last_cell_) + 1] < 0) ++last_cell_;
     cells_ = last_cell_ + 1;
     auto at = [&](int i, int j) { return eta[static_cast<std::size_t>(i) * ny + j]; };
-    auto q = [&](int i, int j) { return torque_[static_cast<std::size_t>(j)] * at(i, j); };  // T·ε at a node [N·m]
-    coef_.resize(static_cast<std::size_t>(ns) * cells_ * 2);
+    auto q = [&](int i, int j) { return torque[static_cast<std::size_t>(j)] * at(i, j); };  // T·ε at a node [N·m]
+    coef.resize(static_cast<std::size_t>(ns) * cells_ * 2);
     for (int i = 0; i < ns; ++i)
         for (int j = 0; j < cells_; ++j) {
-            const double t0 = torque_[static_cast<std::size_t>(j)], t1 = torque_[static_cast<std::size_t>(j) + 1];
+            const double t0 = torque[static_cast<std::size_t>(j)], t1 = torque[static_cast<std::size_t>(j) + 1];
             const double beta = (at(i, j + 1) - at(i, j)) / (t1 - t0);
-            coef_[(static_cast<std::size_t>(i) * cells_ + j) * 2] = at(i, j) - beta * t0;
-            coef_[(static_cast<std::size_t>(i) * cells_ + j) * 2 + 1] = beta;
+            coef[(static_cast<std::size_t>(i) * cells_ + j) * 2] = at(i, j) - beta * t0;
+            coef[(static_cast<std::size_t>(i) * cells_ + j) * 2 + 1] = beta;
         }
     q_lo_ = 0;
     double width = std::numeric_limits<double>::infinity();
@@ -47,14 +51,18 @@ GeneratorInverse::GeneratorInverse(const Table2D& efficiency) {
     const double bin = std::max(0.5 * width, -q_lo_ / 4096.0);
     inv_bin_ = 1.0 / bin;
     bins_ = static_cast<int>(std::ceil(-q_lo_ * inv_bin_)) + 1;
-    cell_.assign(static_cast<std::size_t>(ns - 1) * bins_, 0);
+    cell.assign(static_cast<std::size_t>(ns - 1) * bins_, 0);
     for (int i = 0; i + 1 < ns; ++i)
         for (int b = 0; b < bins_; ++b) {
             const double qb = q_lo_ + (b + 0.5) * bin;
             int j = 0;
             while (j < last_cell_ && 0.5 * (q(i, j + 1) + q(i + 1, j + 1)) <= qb) ++j;
-            cell_[static_cast<std::size_t>(i) * bins_ + b] = static_cast<std::uint16_t>(j);
+            cell[static_cast<std::size_t>(i) * bins_ + b] = static_cast<std::uint16_t>(j);
         }
+    nodes_ = std::make_shared<const Nodes>(std::move(n));
+    coef_ = nodes_->coef.data();
+    torque_ = nodes_->torque.data();
+    cell_ = nodes_->cell.data();
 }
 
 [[gnu::always_inline]] inline double GeneratorInverse::torque(AxisPos gp, double p_el, double inv_w) const noexcept {
@@ -62,7 +70,7 @@ GeneratorInverse::GeneratorInverse(const Table2D& efficiency) {
     const double bf = (q - q_lo_) * inv_bin_;
     const int b = static_cast<int>(bf > 0.0 ? (bf < bins_ - 1 ? bf : bins_ - 1.0) : 0.0);  // NaN: bin 0
     int j = cell_[static_cast<std::size_t>(gp.i) * bins_ + b];  // gp.i is a cell: at most the last one
-    const double* c0 = coef_.data() + static_cast<std::ptrdiff_t>(gp.i) * cells_ * 2;
+    const double* c0 = coef_ + static_cast<std::ptrdiff_t>(gp.i) * cells_ * 2;
     const std::ptrdiff_t next = static_cast<std::ptrdiff_t>(cells_) * 2;
     auto solve = [&](int jj) {  // ε = α + β·T over cell jj: β·T² + α·T − q = 0, the root near q/α
         const double* c = c0 + jj * 2;
@@ -71,7 +79,7 @@ GeneratorInverse::GeneratorInverse(const Table2D& efficiency) {
         const double disc = alpha * alpha + 4.0 * beta * q;
         return 2.0 * q / (alpha + std::sqrt(disc > 0.0 ? disc : 0.0));
     };
-    const double* t = torque_.data();
+    const double* t = torque_;
     double tq = solve(j);
     if (!(tq >= t[j] && tq <= t[j + 1])) [[unlikely]] {  // the table's guess is one cell off (rare)
         j = tq < t[j] ? (j > 0 ? j - 1 : j) : (j < last_cell_ ? j + 1 : j);
@@ -172,7 +180,7 @@ struct SeriesTopology::Lookups {
     int oop_na = 0, oop_nt = 0;
     Table2DSet<2> fuel_nox;
     Table2D generator_efficiency;
-    const detail::GeneratorInverse* generator_inverse = nullptr;
+    detail::GeneratorInverse generator_inverse;  // a copy: its tables one load away
 };
 
 /// One step's engine–generator pair and bus, as apply() leaves them.
@@ -454,7 +462,7 @@ void SeriesTopology::build() {
     l->oop_nt = maps.oop_nt;
     l->fuel_nox = maps.fuel_nox;
     l->generator_efficiency = maps.generator_efficiency;
-    l->generator_inverse = &maps.generator_inverse;
+    l->generator_inverse = maps.generator_inverse;
     lookups_ = std::move(l);
 }
 
@@ -549,7 +557,7 @@ auto SeriesTopology::make_rule(const SeriesRule& rule) const -> RuleControl {
         bool curtailed = false;
         double p2e = 0;
         if (p2m < p2e_floor) [[unlikely]] {
-            const double t2 = l.generator_inverse->torque(pw, p2e_floor, inv_w);
+            const double t2 = l.generator_inverse.torque(pw, p2e_floor, inv_w);
             if (p2m * inv_w < t2) {
                 curtailed = true;
                 const double t_cut = hi(a.p_rot * inv_w - t2, t_overrun);

@@ -108,9 +108,16 @@ public:
     double torque(AxisPos speed, double p_el, double inv_w) const noexcept;
 
 private:
-    std::vector<double> coef_;           ///< α, β per speed node and generating cell
-    std::vector<double> torque_;         ///< the map's torque nodes
-    std::vector<std::uint16_t> cell_;    ///< first-guess cell [speed cell][bin of P_el/ω]
+    // The tables, shared by copies (immutable), and read through the pointers held here: a
+    // kernel holding a copy reaches them in one load, as from arrays of its own.
+    struct Nodes {
+        std::vector<double> coef, torque;
+        std::vector<std::uint16_t> cell;
+    };
+    std::shared_ptr<const Nodes> nodes_;
+    const double* coef_ = nullptr;         ///< α, β per speed node and generating cell
+    const double* torque_ = nullptr;       ///< the map's torque nodes
+    const std::uint16_t* cell_ = nullptr;  ///< first-guess cell [speed cell][bin of P_el/ω]
     int cells_ = 0, bins_ = 0, last_cell_ = 0;
     double q_lo_ = 0, inv_bin_ = 0;
 };
