@@ -53,6 +53,16 @@ def test_nlopt_calibration_and_ecms_shooting(problem):
         hevcpp.calibrate(problem, "tlst", method="simplex", progress=False)
 
 
+@pytest.mark.parametrize("vehicle", ["parallel-ci", "parallel-si", "series-ci", "series-si", "bas-ci"])
+def test_ecms_shot_meets_the_soc_target_with_a_cold_engine(vehicle):
+    # Cold NEDC: with s held constant the final SOC jumps over the target (an engine decision
+    # flipping over many steps through the engine's temperature); ECMS's SOC feedback on s makes
+    # it move in small steps, so the shot meets the target.
+    problem = hevcpp.hybrid_problem(vehicle, "nedc")
+    e = hevcpp.calibrate(problem, "ecms", progress=False)
+    assert e.soc_converged and abs(e.evaluation.final_soc - problem.soc_target) <= 1e-3
+
+
 def test_parameters_are_named_and_checked(problem):
     p = hevcpp.strategy_params(problem, "tlm-rec")
     assert "soc_low" in p.names() and p["c1"] == 1.0

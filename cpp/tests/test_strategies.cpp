@@ -170,6 +170,51 @@ TEST_CASE("ECMS: a higher equivalence factor saves the battery, and shooting mee
     CHECK(std::abs(shot.evaluation.final_soc - p.soc_target()) <= 1e-3);
 }
 
+TEST_CASE("ECMS with a cold engine: a constant s jumps over the target, the SOC feedback makes the shot meet it") {
+    const ParallelProblem p(car(), nedc(), options(false));
+    auto params = StrategyParams::defaults(StrategyKind::ecms, p);
+    const auto final_soc = [&](double s, double feedback) {
+        params.set("s", s);
+        params.ecms.soc_feedback = feedback;
+        return evaluate_strategy(p, params).final_soc;
+    };
+    // s held constant: one engine-on decision flips within 1e-8 of s, the engine's temperature
+    // follows and the flip repeats over tens of steps, so the final SOC jumps by 0.1.
+    const double jump_at = 2.9380954735;
+    CHECK(final_soc(jump_at + 1e-8, 0) - final_soc(jump_at - 1e-8, 0) > 0.05);
+    const double g = EcmsParams{}.soc_feedback;
+    CHECK(g > 0);
+    // Near the target the feedback's final SOC moves with s in steps far smaller than the jump.
+    const auto widest_step = [&](double feedback, double from, double to) {
+        double last = final_soc(from, feedback), widest = 0;
+        for (int i = 1; i <= 40; ++i) {
+            const double soc = final_soc(from + (to - from) * i / 40, feedback);
+            widest = std::max(widest, std::abs(soc - last));
+            last = soc;
+        }
+        return widest;
+    };
+    CHECK(widest_step(0, 2.8, 3.1) > 0.05);   // around the constant s's jump: 0.15
+    CHECK(widest_step(g, 2.1, 2.4) < 0.005);  // around the shot's s (2.24): 0.0026
+    params.ecms.soc_feedback = g;
+    const auto shot = shoot_soc(p, params, 0.5, 5.0);
+    CHECK(shot.converged);
+    CHECK(std::abs(shot.evaluation.final_soc - p.soc_target()) <= 1e-3);
+    CHECK(adaptive_ecms_defaults().soc_feedback == 0);  // A-ECMS's PI law steers alone
+}
+
+TEST_CASE("ECMS's factor: s·(1 + g·(SOC_target − SOC)), and A-ECMS's PI law beside it") {
+    EcmsParams e;
+    e.s = 2.0;
+    e.soc_feedback = 3.0;
+    EquivalenceFactor f(e, 0.6, 1500, 1e6);
+    CHECK(f.at(0, 0.55, 0, 1) == Approx(2.0 * (1 + 3.0 * 0.05)));
+    CHECK(f.at(1, 0.62, 10, 1) == Approx(2.0 * (1 - 3.0 * 0.02)));  // no kinetic credit in ECMS's own term
+    EcmsParams a = adaptive_ecms_defaults();
+    EquivalenceFactor pi(a, 0.6, 0, 1e6);  // no kinetic term: SOC* = target
+    CHECK(pi.at(0, 0.58, 0, 1) == Approx(a.s + a.kp * 0.02));
+}
+
 TEST_CASE("every strategy closes the energy audit and sustains the charge roughly") {
     for (const bool hot : {true, false}) {
         const ParallelProblem p(car(), nedc(), options(hot));

@@ -5,9 +5,20 @@
 //   ṁ_eq = w_1·ṁ_fuel + w_2·ṁ_NOx + s·P_chem/Q_HV
 //
 // wins, with w_1, w_2 the objective's weights (Eq. 3.16) and P_chem = V_oc·i the battery's
-// chemical power (charging: negative, a credit). ECMS holds s constant, found by shooting on
-// the final SOC (calibration.hpp). A-ECMS needs no knowledge of the cycle: s follows the SOC
-// error with a PI law,
+// chemical power (charging: negative, a credit). ECMS's factor is s with a weak feedback on the
+// SOC error,
+//
+//   s(t) = s·(1 + g·(SOC_target − SOC)),   g = EcmsParams::soc_feedback = 3,
+//
+// s found by shooting on the final SOC (calibration.hpp). With s held constant the final SOC is
+// not continuous in s in the full model: with a cold engine one on/off decision that flips at
+// some s changes the engine's temperature, which changes the cost of running it at the next
+// steps, so the same flip repeats over tens of steps (parallel-ci, cold NEDC: the final SOC jumps
+// from 0.537 to 0.636 within 1e-8 of s = 2.938), and no s meets the target. The feedback pays
+// for what such a flip did to the SOC later in the cycle, so that the final SOC moves little
+// with each flip and the shot meets its target (within 0.001 on the cold NEDC of the parallel,
+// series and BAS hybrids). A-ECMS needs no knowledge of the cycle: s follows the SOC error with a
+// PI law,
 //
 //   s(t) = s0 + kp·(SOC* − SOC) + ki·∫(SOC* − SOC) dt,
 //   SOC* = SOC_target − ε_reg,br·½·M·v²/E_batt   (the braking energy still to come, Eq. 3.28)
@@ -26,6 +37,10 @@ struct EcmsParams {
     int candidates = 51;
     double not_supplied_cost = 1.0;  ///< [g-equivalent/s per W short], as the objective's ΔE_req
     double regen_credit = 0.6;       ///< ε_reg,br of SOC* (A-ECMS)
+    /// g of ECMS's feedback s·(1 + g·(SOC_target − SOC)) [1/unit SOC]: +3 % on s for 1 % SOC
+    /// short. Not a calibrated parameter (the shot moves s alone); A-ECMS: 0, its PI law steers;
+    /// plug-ins: 0, their SOC is meant to leave the target while they deplete.
+    double soc_feedback = 3.0;
 };
 
 /// Defaults of A-ECMS (the same for every cycle).
@@ -41,7 +56,7 @@ public:
     double at(int k, double soc, double v, double dt);
 
 private:
-    double s_, kp_, ki_, soc_target_, kinetic_soc_, integral_ = 0;
+    double s_, kp_, ki_, feedback_, soc_target_, kinetic_soc_, integral_ = 0;
     int last_k_ = -1;
 };
 
