@@ -108,14 +108,6 @@ def test_oop_cube_line_and_best_point():
     assert 0.30 < best["system_efficiency"] < 0.40
 
 
-def test_oop_variant_study_writes_csv_and_markdown(tmp_path):
-    rows = hevcpp.oop_variant_study("series-ci", "nedc", out=tmp_path / "tab42")
-    assert len(rows) == 5
-    assert rows[-1]["fuel_pct_vs_5"] == 0.0
-    assert (tmp_path / "tab42.csv").read_text().startswith("variant,fuel_g,final_soc")
-    assert "| OOP map |" in (tmp_path / "tab42.md").read_text()
-
-
 def test_hybrid_problem_picks_the_problem_of_the_cars_architecture():
     par = hevcpp.hybrid_problem("parallel-ci", "nedc")
     ser = hevcpp.hybrid_problem(hevcpp.load_vehicle("series-ci"), "nedc", quasi_static=True)

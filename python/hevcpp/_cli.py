@@ -3,7 +3,8 @@
 It imports nothing but os, sys and signal (not numpy, not the compiled core), so that a call
 costs the interpreter's start and one exec. The exceptions are `hevsim study ...` (the study
 runner is Python, hevcpp.study), `hevsim table noise` (thesis Tab. 4.3 calibrates and plots in
-Python, hevcpp.studies) and `hevsim import fastsim ...` (hevcpp.io reads FASTSim's YAML): they run
+Python, hevcpp.studies), `hevsim table oop` (thesis Tab. 4.2, the benchmark optimizer per OOP
+cube, hevcpp.studies) and `hevsim import fastsim ...` (hevcpp.io reads FASTSim's YAML): they run
 here instead of the C++ program.
 """
 import os
@@ -23,6 +24,11 @@ def main() -> None:
         from .studies import noise_table_main
 
         sys.exit(noise_table_main(sys.argv[3:]))
+    if sys.argv[1:3] == ["table", "oop"]:
+        # Thesis Tab. 4.2 runs the benchmark optimizer per OOP cube: see hevcpp.studies.oop_variant_study.
+        from .studies import oop_table_main
+
+        sys.exit(oop_table_main(sys.argv[3:]))
     if sys.argv[1:3] == ["import", "fastsim"]:
         # The FASTSim import reads YAML in Python (PyYAML): see hevcpp.io.
         from .io import main as import_main

@@ -16,33 +16,132 @@ VARIANT_LABELS = {
     _core.OopVariant.system_transient: "5. engine+generator, transient: OOP(ω, dω/dt, θ)",
 }
 
+# Thesis Tab. 4.2: series CI, not plug-in, NEDC, CO2 reduction [%] against the conventional car
+# without Stop&Start (139.7 g/km), by the OOP cube the benchmark optimizer drove.
+THESIS_TAB42_PCT = {
+    _core.OopVariant.engine_hot_stationary: -7.7,
+    _core.OopVariant.engine_stationary: -10.5,
+    _core.OopVariant.system_hot_stationary: -9.4,
+    _core.OopVariant.system_stationary: -13.8,
+    _core.OopVariant.system_transient: -14.4,
+}
 
-def oop_variant_study(vehicle: str = "series-ci", cycle: str = "nedc", *, hot_start: bool = False,
-                      out: str | Path | None = None) -> list[dict]:
-    """Thesis Tab. 4.2: fuel of a series hybrid with each of the five OOP map variants.
+# A row is charge-balanced when its final SOC lies this close to the problem's SOC target.
+CHARGE_BALANCE_TOLERANCE = 1e-3
 
-    Every variant drives the same default rule-based strategy; fuel is relative to variant 5
-    (the full system, transient, warm-up map). With ``out``, writes ``out``.csv and ``out``.md.
+
+def oop_variant_study(vehicle: str = "series-ci", cycle: str = "nedc", *, baseline: str = "conventional-ci",
+                      hot_start: bool = False, seconds: float = 20.0, population: int = 200, seed: int = 0,
+                      max_evaluations: int | None = None, out: str | Path | None = None) -> list[dict]:
+    """Thesis Tab. 4.2: a series hybrid's well-to-wheel CO2 with each of the five OOP cube variants,
+    against ``baseline`` (the conventional car without Stop&Start) over ``cycle``.
+
+    As in the thesis, the cube is the series problem's map from the controlled engine speed (with
+    dω/dt and θ_ICE) to the engine–generator operating point, and each variant is optimized in the
+    full model (cold start unless ``hot_start``) by the benchmark optimizer: the problem whose cube
+    is the variant, seeded with the cold and the quasi-static DP's paths and refined to the SOC
+    target (:func:`hevcpp.benchmark_optimize`), the GA given ``seconds`` (``population``, ``seed``;
+    ``max_evaluations`` stops it at a clock-free point). The same optimizer drives every variant, so
+    the differences are the cubes'. Each row gives CO2 [g/km], its reduction against the baseline
+    and the thesis' value beside it, the final SOC and whether it is within
+    ``CHARGE_BALANCE_TOLERANCE`` of the target. With ``out``, writes ``out``.csv and ``out``.md.
     """
+    from .optimize import benchmark_optimize
+    from .simulation import simulate
+
     car = load_vehicle(vehicle)
     if not isinstance(car, _core.SeriesCar):
-        raise ValueError(f"{vehicle}: architecture: the OOP study needs a series hybrid")
+        raise _core.InputError(f"{vehicle}: architecture: the OOP-cube study needs a series hybrid "
+                               f"(got {type(car).__name__})")
     cyc = load_cycle(cycle)
-    options = _core.HybridOptions()
-    options.sim = _core.SimOptions(hot_start=hot_start)
+    co2_base = simulate(baseline, cyc, hot_start=hot_start, history=False).totals.co2_wtw_g_per_km
     rows = []
     for variant, label in VARIANT_LABELS.items():
         cube = _core.OopCube.generate(car.engine, car.generator,
                                       _core.oop_variant(variant, car.oop_options(_core.OopTarget.fuel)))
-        ev = _core.SeriesProblem(car, cyc, options, cube).evaluate_rule()
-        rows.append({"variant": label, "fuel_g": ev.fuel_kg * 1e3, "final_soc": ev.final_soc})
-    reference = rows[-1]["fuel_g"]
-    for r in rows:
-        r["fuel_pct_vs_5"] = 100.0 * (r["fuel_g"] / reference - 1.0)
+        problem = series_problem(car, cyc, hot_start=hot_start, oop=cube)
+        t0 = time.perf_counter()
+        bo = benchmark_optimize(problem, population=population, seed=seed, max_seconds=seconds,
+                                max_evaluations=max_evaluations, progress=False)
+        rows.append(_oop_row(label, bo, co2_base, problem.soc_target, THESIS_TAB42_PCT[variant],
+                             time.perf_counter() - t0))
     if out is not None:
-        _write_table(rows, Path(out), [("variant", "OOP map", ""), ("fuel_g", "fuel [g]", ".1f"),
-                                       ("fuel_pct_vs_5", "vs 5 [%]", "+.2f"), ("final_soc", "final SOC", ".3f")])
+        start = "hot" if hot_start else "cold"
+        note = (f"Thesis Tab. 4.2: {vehicle}, {cyc.name}, {start} start, fuel target; CO2 well-to-wheel, reductions "
+                f"against {baseline} ({co2_base:.1f} g/km; thesis 139.7). Each OOP cube variant drives the series "
+                f"problem optimized by the benchmark optimizer (cold and quasi-static DP seeds, SOC-balanced "
+                f"refinement, GA {seconds:g} s, population {population}, seed {seed}); charge-balanced: final SOC "
+                f"within {CHARGE_BALANCE_TOLERANCE:g} of the target {problem.soc_target:g}.")
+        _write_table(rows, Path(out), [("variant", "OOP cube", ""), ("co2_g_per_km", "CO2 [g/km]", ".1f"),
+                                       ("reduction_pct", "reduction [%]", "+.2f"),
+                                       ("thesis_pct", "thesis [%]", "+.1f"), ("diff_pts", "diff [pts]", "+.2f"),
+                                       ("fuel_g", "fuel [g]", ".1f"), ("final_soc", "final SOC", ".4f"),
+                                       ("charge_balanced", "charge-balanced", ""), ("note", "note", "")])
+        note += " " + _oop_floors(rows)
+        md = Path(out).with_suffix(".md")
+        md.write_text(md.read_text() + "\n" + note + "\n\nRegenerate: `hevsim table oop --out docs/tab42` "
+                      "(options --seconds, --population, --seed, --hot-start, --vehicle, --cycle).\n")
     return rows
+
+
+def _oop_row(label: str, bo, co2_base: float, soc_target: float, thesis_pct: float, seconds: float) -> dict:
+    """One Tab. 4.2 row from the benchmark optimizer's result on a variant's problem."""
+    totals = bo.result.totals
+    reduction = 100.0 * (totals.co2_wtw_g_per_km / co2_base - 1.0)
+    balanced = abs(bo.evaluation.final_soc - soc_target) <= CHARGE_BALANCE_TOLERANCE
+    return {"variant": label, "co2_g_per_km": totals.co2_wtw_g_per_km, "reduction_pct": reduction,
+            "thesis_pct": thesis_pct, "diff_pts": reduction - thesis_pct, "fuel_g": bo.evaluation.fuel_kg * 1e3,
+            "final_soc": bo.evaluation.final_soc,
+            "charge_balanced": "yes" if balanced else f"no (target {soc_target:g})",
+            "not_supplied_share": bo.evaluation.not_supplied_share, "note": _oop_note(bo.evaluation),
+            "wall_s": seconds}
+
+
+def _oop_note(evaluation) -> str:
+    """Says when the data could not drive the case: demand the powertrain left unsupplied."""
+    share = evaluation.not_supplied_share
+    return f"energy not supplied {100.0 * share:.3g} %" if share > 0 else ""
+
+
+def _oop_floors(rows: list[dict]) -> str:
+    """What the table reaches of the thesis' shape: the variants ranked by their reduction as the
+    thesis ranks them, and the spread between the best and the worst variant."""
+    def ranking(key):
+        return [r["variant"].split(".")[0] for r in sorted(rows, key=lambda r: -r[key])]
+
+    ours, thesis = ranking("reduction_pct"), ranking("thesis_pct")
+    spread = max(r["reduction_pct"] for r in rows) - min(r["reduction_pct"] for r in rows)
+    thesis_spread = max(r["thesis_pct"] for r in rows) - min(r["thesis_pct"] for r in rows)
+    same = "the thesis' order" if ours == thesis else f"not the thesis' order ({' < '.join(thesis)})"
+    return (f"Variants from the smallest to the largest reduction: {' < '.join(ours)}, {same}; spread "
+            f"{spread:.2f} points (thesis {thesis_spread:.1f}).")
+
+
+def oop_table_main(argv: list[str] | None = None) -> int:
+    """``hevsim table oop``: thesis Tab. 4.2 (:func:`oop_variant_study`) printed as Markdown, and
+    written as CSV and Markdown with ``--out``."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog="hevsim table oop",
+                                description="Thesis Tab. 4.2: series-ci's CO2 by OOP-cube variant, each optimized "
+                                            "by the benchmark optimizer, NEDC cold, against conventional-ci.")
+    p.add_argument("--out", default=None, help="writes OUT.csv and OUT.md (e.g. docs/tab42)")
+    p.add_argument("--vehicle", default="series-ci", help="a series hybrid (default series-ci)")
+    p.add_argument("--cycle", default="nedc", help="cycle (default nedc)")
+    p.add_argument("--hot-start", action="store_true", help="start warm (default: cold, as the thesis)")
+    p.add_argument("--seconds", type=float, default=20.0, help="GA time per variant after the seeds (default 20)")
+    p.add_argument("--population", type=int, default=200, help="GA population (default 200)")
+    p.add_argument("--seed", type=int, default=0, help="GA seed (default 0)")
+    args = p.parse_args(argv)
+    rows = oop_variant_study(args.vehicle, args.cycle, hot_start=args.hot_start, seconds=args.seconds,
+                             population=args.population, seed=args.seed, out=args.out)
+    if args.out is not None:
+        print(Path(args.out).with_suffix(".md").read_text(), end="")
+    else:
+        for r in rows:
+            print(f"{r['variant']:52s} CO2 {r['co2_g_per_km']:6.1f} g/km  {r['reduction_pct']:+6.2f} % "
+                  f"(thesis {r['thesis_pct']:+.1f} %)  SOC {r['final_soc']:.4f}")
+    return 0
 
 
 COMPARISON_VEHICLES = ("parallel-ci", "parallel-si", "series-ci", "series-si")
