@@ -1,6 +1,6 @@
 """One-shot speed: what a single simulation costs beside the kernel it runs.
 
-    python benchmarks/oneshot.py [--repeats N] [--cycle udds] [--vehicles conventional-si,parallel-si,series-si]
+    python benchmarks/oneshot.py [--repeats N] [--cycle udds] [--vehicles conventional-si,parallel-si,series-si] (any preset: bas-ci too)
 
 Prints one JSON object keyed `vehicle/cycle`, every figure the fastest of `--repeats` runs in
 five blocks spread in time (a shared machine slows whole stretches of time; the minimum is the
@@ -55,6 +55,8 @@ def make_problem(car, cycle):
         return _core.ConventionalProblem(car, cycle, _core.SimOptions())
     if isinstance(car, _core.ParallelCar):
         return _core.ParallelProblem(car, cycle, _core.HybridOptions())
+    if isinstance(car, _core.BasCar):
+        return _core.BasProblem(car, cycle, _core.HybridOptions())
     return _core.SeriesProblem(car, cycle, _core.HybridOptions())
 
 
