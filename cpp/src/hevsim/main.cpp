@@ -104,10 +104,11 @@ void define_run(CLI::App& app, Options& o) {
 }
 
 void define_table(CLI::App& app, Options& o) {
-    // `hevsim table noise` (thesis Tab. 4.3) calibrates and plots in Python: the hevsim launcher
-    // routes it to hevcpp.studies before this program starts.
+    // `hevsim table noise` (thesis Tab. 4.3) and `hevsim table oop` (Tab. 4.2) optimize and plot in
+    // Python: the hevsim launcher routes them to hevcpp.studies before this program starts.
     auto* cmd = app.add_subcommand("table", "Simulates every vehicle preset over cycles and prints a table "
-                                            "(`hevsim table noise`: thesis Tab. 4.3, BAS combustion noise).");
+                                            "(`hevsim table noise`: thesis Tab. 4.3, BAS combustion noise; "
+                                            "`hevsim table oop`: Tab. 4.2, the series car's OOP-cube variants).");
     cmd->add_option("--cycle", o.cycles, "cycle to run (repeatable; default: nedc)")->type_name("NAME|FILE");
     cmd->add_flag("--hot-start", o.hot_start,
                   "start warm (default: cold) -- the table always shows the cold-start penalty too");
