@@ -51,3 +51,35 @@ def test_strategy_genes_are_engine_speeds(problem):
     assert np.all(genes >= lo) and np.all(genes <= hi)
     # the speeds the law applied replay its run exactly
     assert problem.evaluate(genes).fuel_kg == hevcpp.run_strategy(problem, "ecms")[2].fuel_kg
+
+
+def nox_problem(vehicle):
+    objective = hevcpp.Objective()
+    objective.fuel_weight, objective.nox_weight = 0.0, 1.0
+    return hevcpp.hybrid_problem(vehicle, "nedc", objective=objective)
+
+
+@pytest.mark.parametrize("name", ["tlm-rec", "tlst", "ecms"])
+def test_nox_target_strategies_cut_nox_on_series_ci_and_end_on_the_target(name):
+    # Cold NEDC against the conventional CI car. TLM-REC: Q_NOx calibrated in its price
+    # ε_NOx&EM2,max·Q_NOx (3.25b; fixed, it emitted twice the conventional car's NOx). TLST: each
+    # candidate shot to the SOC target and the generator free to run through braking (+14 % before).
+    # ECMS: s up to 8·s0 (the target lies near 3.3·s0; it ended at SOC 0.45).
+    problem = nox_problem("series-ci")
+    # the default GA budget (TLM some 3 s, TLST 1.5 s): a tiny one leaves them above the conventional car
+    run = hevcpp.calibrate(problem, name, progress=False)
+    conventional = hevcpp.simulate("conventional-ci", "nedc", history=False).totals.nox_kg
+    assert run.soc_converged and abs(run.evaluation.final_soc - problem.soc_target) <= 1e-3
+    assert run.evaluation.nox_kg < conventional
+    if name == "tlm-rec":
+        assert "q_nox" in hevcpp.Calibration(problem, run.params).names
+
+
+def test_a_shot_that_cannot_meet_the_target_says_so():
+    # bounds that leave the target out of reach: the nearest run comes back, flagged
+    problem = nox_problem("series-ci")
+    params = hevcpp.strategy_params(problem, "ecms")
+    s0 = params["s"]
+    shot = hevcpp._core.shoot_soc(problem, params, 0.2 * s0, 0.5 * s0)
+    assert not shot.converged
+    assert abs(shot.evaluation.final_soc - problem.soc_target) > 1e-3

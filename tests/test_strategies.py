@@ -174,3 +174,18 @@ def test_calibration_values_are_parameters_not_controls(problem):
     assert cal.params([3e9])["q_nox"] == 3e9
     with pytest.raises(hevcpp.InputError, match=r"calibration: x\[0\]: must be finite"):
         cal.params([float("nan")])
+
+
+@pytest.mark.parametrize("vehicle", ["parallel-ci", "bas-ci"])
+@pytest.mark.parametrize("name", ["tlm-rec", "tlst"])
+def test_rec_and_tlst_calibrated_for_nox_cut_nox_and_end_on_the_target(vehicle, name):
+    # TLM-REC's Q_NOx is calibrated (3.22b's ε_NOx,max·Q_NOx); TLST's candidates are each shot
+    # to the SOC target, so that the search ranks them by their NOx (J's SOC term outweighs it).
+    objective = hevcpp.Objective()
+    objective.fuel_weight, objective.nox_weight = 0.0, 1.0
+    problem = hevcpp.hybrid_problem(vehicle, "nedc", objective=objective)
+    budget = {} if name.startswith("tlm") else {"population": 12, "generations": 6}  # TLM: the default GA
+    run = hevcpp.calibrate(problem, name, progress=False, **budget)
+    conventional = hevcpp.simulate("conventional-ci", "nedc", history=False).totals.nox_kg
+    assert run.soc_converged and abs(run.evaluation.final_soc - problem.soc_target) <= 1e-3
+    assert run.evaluation.nox_kg < 0.95 * conventional

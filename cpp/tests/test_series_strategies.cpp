@@ -108,6 +108,9 @@ TEST_CASE("TLM loss terms by hand (Eq. 3.17b, 3.20, 3.23-3.25)") {
         const double expect = 1.3 * (line.best_efficiency * q * 1e-3 - out) + 0.7 * l_th + 1.1 * l_batt + 0.9 * l_soc +
                               0.4 * (line.best_power_per_nox * 2e-5 - out);
         CHECK(TlmSeries(t).loss(p, now, c) == Approx(expect).epsilon(1e-12));
+        // Q_NOx scales REC's price of NOx too (3.25b: ε_NOx&EM2,max stated in Q_NOx,ref)
+        t.q_nox = 0.5 * q_nox_reference;
+        CHECK(TlmSeries(t).loss(p, now, c) == Approx(expect - 0.4 * 0.5 * line.best_power_per_nox * 2e-5).epsilon(1e-12));
         // the whole map's best system point (thesis: ≈ 34.8 % near 2050 rpm, 36 kW)
         CHECK(line.best_efficiency == Approx(p.oop().best_point().system_efficiency).epsilon(1e-12));
         CHECK(line.best_efficiency > 0.30);

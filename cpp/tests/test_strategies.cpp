@@ -85,6 +85,9 @@ TEST_CASE("TLM loss terms by hand (Eq. 3.17a-3.22)") {
         const double expect = 1.3 * (best.best_efficiency * q * 1e-3 - 15000) + 0.7 * l_th + 1.1 * l_el + 0.9 * l_soc +
                               0.4 * (best.best_power_per_nox * 2e-5 - 15000);
         CHECK(TlmParallel(t).loss(p, now, c) == Approx(expect).epsilon(1e-12));
+        // Q_NOx scales REC's price of NOx too (3.22b: ε_NOx,max stated in Q_NOx,ref)
+        t.q_nox = 2 * q_nox_reference;
+        CHECK(TlmParallel(t).loss(p, now, c) == Approx(expect + 0.4 * best.best_power_per_nox * 2e-5).epsilon(1e-12));
         CHECK(best.best_efficiency > 0.3);
         CHECK(best.best_efficiency < 0.45);
     }

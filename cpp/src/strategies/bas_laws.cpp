@@ -42,7 +42,7 @@ double TlmBas::loss(const BasProblem& problem, const BasNow& now, const BasCandi
     const bool total = p_.basis == LossBasis::total;
     const auto& best = problem.best_points(now.k);
     const double l_ice = (total ? e.lhv_j_per_kg : best.best_efficiency * e.lhv_j_per_kg) * c.fuel - c.p_ice;  // Eq. 3.18a/b
-    const double l_nox = (total ? p_.q_nox : best.best_power_per_nox) * c.nox - c.p_ice;                       // Eq. 3.22a/b
+    const double l_nox = (total ? p_.q_nox : recoverable_nox_price(best.best_power_per_nox, p_.q_nox)) * c.nox - c.p_ice;  // Eq. 3.22a/b
     const double th = std::clamp(now.engine_temperature, w.cold_temperature_k, w.warm_temperature_k);
     const double cold = (w.warm_temperature_k - th) / (w.warm_temperature_k - w.cold_temperature_k);
     const double l_thermal = cold * cold * c.p_batt;                                                           // Eq. 3.20

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <utility>
+#include <vector>
 
 #include "hev/errors.hpp"
 #include "hev/powertrains/hybrid.hpp"
@@ -34,6 +36,20 @@ Calibration::Calibration(const HybridProblem<Topology>& problem, StrategyParams 
     // A law of the other architecture would throw inside the optimizers' parallel loops: refuse here.
     (void)make_law(base_, problem);
     init();
+    // TLST on the NOx target: each candidate's SOC parameter shot before it is judged. J's SOC
+    // term (w_3 = 5000 per unit SOC) outweighs a whole cycle's NOx at a miss of 0.001, so a search
+    // on J alone ranks runs by their final SOC, not by their NOx; TLST's runs are cheap enough to
+    // shoot each (some 20 runs), so the search compares runs that all end on the target.
+    const auto& obj = problem.options().objective;
+    const auto steer = soc_parameter(base_.kind, base_.architecture);
+    const auto f = std::find_if(free_.begin(), free_.end(), [&](const Parameter& p) { return p.name == steer; });
+    if (base_.kind == StrategyKind::tlst && obj.nox_weight > 0 && obj.fuel_weight == 0 && !plug_in_ &&
+        f != free_.end() && f->lower < f->upper) {
+        const double lower = f->lower, upper = f->upper;
+        shot_ = [&problem, lower, upper](const StrategyParams& p) {
+            return shoot_soc(problem, p, lower, upper).evaluation;
+        };
+    }
 }
 
 void Calibration::init() {
@@ -70,17 +86,22 @@ std::vector<Calibration::Parameter> Calibration::default_parameters(StrategyKind
             f[0].lower = 0.0;
             f.push_back({"c5", 0.0, series ? 20.0 : 5.0});
             if (series) f[1].upper = 20.0;
-            // TOT: Q_NOx (Eq. 3.22a/3.25a) is what a unit of battery energy is worth in NOx, as
-            // ECMS's s is; the default, the best point's P/ṁ_NOx, makes engine-off always as cheap
-            // as the best point, so the battery drains and the SOC term then charges at high load.
-            if (kind == StrategyKind::tlm_tot) f.push_back({"q_nox", 0.3 * d.tlm.q_nox, 1.5 * d.tlm.q_nox});
+            // Q_NOx (TOT: Eq. 3.22a/3.25a; REC: 3.22b/3.25b, the factor of ε_NOx,max) is what a unit
+            // of battery energy is worth in NOx, as ECMS's s is; the default, the best point's
+            // P/ṁ_NOx, makes engine-off always as cheap as the best point, so the battery drains and
+            // the SOC term then charges at high load.
+            f.push_back({"q_nox", 0.3 * d.tlm.q_nox, 1.5 * d.tlm.q_nox});
         }
         // BAS, an objective that prices the noise dose: the noise term's weight is calibrated
         // too (its shape, a, v_limit, b and the target, are the study's inputs).
         if (architecture_of(problem.car()) == Architecture::bas && obj.noise_weight > 0) f.push_back({"c6", 0.0, 5.0});
     } else if (kind == StrategyKind::tlst && series) {
-        // c3 (the pull towards the best point, Eq. 3.30a/b) matters for either target.
-        f = {{"c1", 0.0, 40000.0}, {"c2", 0.0, 2.0e6}, {"c3", 0.0, 1.0}};
+        // c3 (the pull towards the best point, Eq. 3.30a/b) matters for either target. NOx target:
+        // c1 from -40 kW, so that the generator may keep running at the minimum-BSNOx point through
+        // braking and standstill. That point's power lies below NEDC's mean demand, so with c1 >= 0
+        // only a strong SOC term (c2) meets the SOC target, and it drives the engine off that point
+        // (series-ci cold NEDC: NOx +14 % against the conventional car, c1 -> 0).
+        f = {{"c1", nox ? -40000.0 : 0.0, 40000.0}, {"c2", 0.0, 2.0e6}, {"c3", 0.0, 1.0}};
     } else if (kind == StrategyKind::tlst && architecture_of(problem.car()) == Architecture::bas) {
         f = {{"c2", 0.0, 1.0e6}};  // c1 (electric-only) does not apply
         if (nox) f.push_back({"c3", 0.0, 1.0});
@@ -88,8 +109,10 @@ std::vector<Calibration::Parameter> Calibration::default_parameters(StrategyKind
         f = {{"c1", 0.0, 30000.0}, {"c2", 0.0, 1.0e6}};
         if (nox) f.push_back({"c3", 0.0, 1.0});
     } else if (series) {
-        // around the series defaults' exchange rate s0 (strategy.cpp): [s0/3, 2·s0], the gains to 4× and 20×
-        f = {{"s", d.ecms.s / 3.0, 2.0 * d.ecms.s}};
+        // around the series defaults' exchange rate s0 (strategy.cpp): [s0/3, 2·s0], the gains to 4× and 20×.
+        // NOx target: to 8·s0, as the best point's exchange rate undervalues the battery there
+        // (series-ci cold NEDC: the SOC target lies near 3.3·s0, 2·s0 ends at SOC 0.45).
+        f = {{"s", d.ecms.s / 3.0, (nox ? 8.0 : 2.0) * d.ecms.s}};
         if (kind == StrategyKind::aecms) f.insert(f.end(), {{"kp", 0.0, 4.0 * d.ecms.kp}, {"ki", 0.0, 20.0 * d.ecms.ki}});
     } else {
         f = {{"s", 0.4 * d.ecms.s, 2.0 * d.ecms.s}};  // fuel target: 1–5
@@ -138,7 +161,7 @@ Evaluation Calibration::evaluate(std::span<const double> x) const {
         ev.objective = std::numeric_limits<double>::infinity();
         return ev;
     }
-    ev = run_(p);
+    ev = shot_ ? shot_(p) : run_(p);
     const double miss =
         plug_in_ && ev.final_soc >= soc_target_ ? 0.0 : std::abs(ev.final_soc - soc_target_) - window_;
     if (miss > 0) ev.objective += window_penalty * miss;
@@ -155,6 +178,14 @@ void Calibration::evaluate_batch(std::span<const double> population, std::span<E
 namespace {
 /// Sets the shot quantity x on a parameter set (one parameter, or several moved together).
 using Setter = std::function<void(StrategyParams&, double)>;
+
+/// The scan's grid over [lower, upper] and the runs each bracket's bisection may take: 16 cells
+/// find a sign change the bounds' own runs miss (a final SOC that goes up and down with the
+/// parameter), 30 halvings narrow a bracket to 1e-9 of its width, so a bracket that does not
+/// converge holds a jump of the final SOC over the target, not a slow approach.
+constexpr int scan_cells = 16;
+constexpr int bisection_runs = 30;
+constexpr int scan_brackets = 4;  ///< brackets bisected, those with the smallest miss first
 
 template <class Problem>
 ShootResult shoot(const Problem& problem, StrategyParams params, const Setter& set, double x0, double lower,
@@ -181,30 +212,68 @@ ShootResult shoot(const Problem& problem, StrategyParams params, const Setter& s
         r.evaluation = ev;
         r.converged = std::abs(ev.final_soc - target) <= tolerance;
     };
-    Evaluation ea, eb, ex;
+    // one run at x, kept where it is the nearest to the target yet
+    auto try_at = [&](double x) {
+        Evaluation ev;
+        const double f = run(x, ev);
+        if (std::abs(f) < std::abs(r.evaluation.final_soc - target)) keep(x, ev);
+        return f;
+    };
+    Evaluation ex;
     run(x0, ex);
     keep(x0, ex);
     if (r.converged) return r;  // already there
-    double a = lower, b = upper, fa = run(a, ea), fb = run(b, eb);
-    if (std::abs(fa) < std::abs(r.evaluation.final_soc - target)) keep(a, ea);
-    if (std::abs(fb) < std::abs(r.evaluation.final_soc - target)) keep(b, eb);
-    if (r.converged || fa * fb > 0) return r;  // met at a bound, or not bracketed: the best seen
+    double a = lower, b = upper, fa = try_at(a), fb = try_at(b);
+    const double f_lower = fa, f_upper = fb;
+    if (r.converged) return r;  // met at a bound
     // Illinois regula falsi: robust on a monotone but stepped response.
-    while (r.runs < max_runs) {
-        const double x = b - fb * (b - a) / (fb - fa);
-        const double fx = run(x, ex);
-        if (std::abs(fx) < std::abs(r.evaluation.final_soc - target)) keep(x, ex);
-        if (r.converged) break;
-        if (fx * fb < 0) {
-            a = b;
-            fa = fb;
-        } else {
-            fa *= 0.5;
+    if (fa * fb < 0) {
+        const int limit = r.runs + max_runs;
+        while (r.runs < limit) {
+            const double x = b - fb * (b - a) / (fb - fa);
+            const double fx = try_at(x);
+            if (r.converged) return r;
+            if (fx * fb < 0) {
+                a = b;
+                fa = fb;
+            } else {
+                fa *= 0.5;
+            }
+            b = x;
+            fb = fx;
         }
-        b = x;
-        fb = fx;
     }
-    return r;
+    // Not bracketed by the bounds, or the regula falsi stalled: scan the range for every sign
+    // change of the final SOC's miss and bisect those brackets.
+    std::vector<std::pair<double, double>> grid;  // (x, final SOC − target)
+    grid.emplace_back(lower, f_lower);
+    for (int i = 1; i < scan_cells; ++i) {
+        const double x = lower + (upper - lower) * i / scan_cells;
+        grid.emplace_back(x, try_at(x));
+        if (r.converged) return r;
+    }
+    grid.emplace_back(upper, f_upper);
+    std::vector<std::size_t> brackets;
+    for (std::size_t i = 0; i + 1 < grid.size(); ++i)
+        if (grid[i].second * grid[i + 1].second < 0) brackets.push_back(i);
+    const auto miss = [&](std::size_t i) { return std::min(std::abs(grid[i].second), std::abs(grid[i + 1].second)); };
+    std::sort(brackets.begin(), brackets.end(), [&](std::size_t i, std::size_t j) { return miss(i) < miss(j); });
+    if (brackets.size() > static_cast<std::size_t>(scan_brackets)) brackets.resize(scan_brackets);
+    for (const std::size_t i : brackets) {
+        double lo = grid[i].first, hi = grid[i + 1].first, f_lo = grid[i].second;
+        for (int n = 0; n < bisection_runs; ++n) {
+            const double x = 0.5 * (lo + hi);
+            const double fx = try_at(x);
+            if (r.converged) return r;
+            if (fx * f_lo < 0) {
+                hi = x;
+            } else {
+                lo = x;
+                f_lo = fx;
+            }
+        }
+    }
+    return r;  // no value meets the tolerance: the nearest run, converged false
 }
 
 template <class Problem>

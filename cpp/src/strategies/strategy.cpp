@@ -102,9 +102,10 @@ void tune_gearbox_side_defaults(StrategyParams& p, const Problem& problem) {
         // TLM-TOT, Eq. 3.22a: Q_NOx from the engine's highest P_ICE/ṁ_NOx at the cycle's speeds, so
         // that the NOx loss is zero at the minimum-BSNOx point and positive elsewhere, as the fuel
         // loss is at the best fuel point (220 MJ/kg would make it a reward for any engine power).
+        // TLM-REC keeps Q_NOx,ref: its price ε_NOx,max(ω)·Q_NOx is then the best P/ṁ_NOx at ω (3.22b).
         double best = 0;
         for (int k = 0; k < problem.steps(); ++k) best = std::max(best, problem.best_points(k).best_power_per_nox);
-        if (best > 0) p.tlm.q_nox = best;
+        if (best > 0 && p.kind != StrategyKind::tlm_rec) p.tlm.q_nox = best;
     }
 }
 
@@ -147,7 +148,8 @@ void tune_defaults(StrategyParams& p, const SeriesProblem& problem) {
     // TLM, NOx target: Q_NOx of Eq. 3.25a from the pair's best P_EM2,el/ṁ_NOx, so that the NOx
     // loss is about zero at the best NOx point and positive elsewhere, as the fuel loss is at the
     // best fuel point (the thesis' 220 MJ/kg leaves Q_NOx·ṁ_NOx far below P_EM2,el on these maps).
-    if (nox && line.best_power_per_nox > 0) p.tlm.q_nox = line.best_power_per_nox;
+    // TLM-REC keeps Q_NOx,ref: its price ε_NOx&EM2,max·Q_NOx is then that same P_EM2,el/ṁ_NOx (3.25b).
+    if (nox && line.best_power_per_nox > 0 && kind != StrategyKind::tlm_rec) p.tlm.q_nox = line.best_power_per_nox;
 }
 }  // namespace
 

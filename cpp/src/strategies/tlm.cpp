@@ -51,7 +51,7 @@ double TlmParallel::loss(const ParallelProblem& problem, const ParallelNow& now,
     if (c.engine_on) {
         const auto& best = problem.best_points(now.k);
         l_ice = (total ? q_hv : best.best_efficiency * q_hv) * c.fuel - c.p_ice;           // Eq. 3.18a/b
-        l_nox = (total ? p_.q_nox : best.best_power_per_nox) * c.nox - c.p_ice;            // Eq. 3.22a/b
+        l_nox = (total ? p_.q_nox : recoverable_nox_price(best.best_power_per_nox, p_.q_nox)) * c.nox - c.p_ice;  // Eq. 3.22a/b
     }
     const double th = std::clamp(now.engine_temperature, w.cold_temperature_k, w.warm_temperature_k);
     const double cold = (w.warm_temperature_k - th) / (w.warm_temperature_k - w.cold_temperature_k);
@@ -80,7 +80,7 @@ double TlmSeries::loss(const SeriesProblem& problem, const SeriesNow& now, const
     if (c.engine_on) {
         const double out = c.p_gen + c.p_inertia;  // to the bus, and stored in the shaft (not lost)
         l_ice = (total ? e.lhv_j_per_kg : line.best_efficiency * e.lhv_j_per_kg) * c.fuel - out;  // Eq. 3.23a/b
-        l_nox = (total ? p_.q_nox : line.best_power_per_nox) * c.nox - out;                        // Eq. 3.25a/b
+        l_nox = (total ? p_.q_nox : recoverable_nox_price(line.best_power_per_nox, p_.q_nox)) * c.nox - out;  // Eq. 3.25a/b
     }
     const double th = std::clamp(now.engine_temperature, w.cold_temperature_k, w.warm_temperature_k);
     const double cold = (w.warm_temperature_k - th) / (w.warm_temperature_k - w.cold_temperature_k);

@@ -28,10 +28,10 @@ public:
     template <class Topology>
     Calibration(const HybridProblem<Topology>& problem, StrategyParams base, std::vector<Parameter> free,
                 double soc_window = 0.005);
-    /// Free parameters and bounds per strategy. Series: TLST frees c1 ∈ [0, 40 kW],
+    /// Free parameters and bounds per strategy. Series: TLST frees c1 ∈ [0, 40 kW] (NOx target: from −40 kW),
     /// c2 ∈ [0, 2·10⁶ W], c3 ∈ [0, 1] for either target; ECMS s ∈ [s0/3, 2·s0] around the
-    /// defaults' exchange rate s0 (A-ECMS kp to 4·kp0, ki to 20·ki0). TLM, NOx target: c1 from 0,
-    /// c5 (series: c4 and c5 up to 20), and TLM-TOT's Q_NOx within [0.3, 1.5] of its default.
+    /// defaults' exchange rate s0 (NOx target: to 8·s0; A-ECMS kp to 4·kp0, ki to 20·ki0). TLM, NOx
+    /// target: c1 from 0, c5 (series: c4 and c5 up to 20), and Q_NOx within [0.3, 1.5] of its default.
     template <class Topology>
     static std::vector<Parameter> default_parameters(StrategyKind kind, const HybridProblem<Topology>& problem);
 
@@ -42,7 +42,9 @@ public:
     const StrategyParams& base() const { return base_; }
 
     StrategyParams params(std::span<const double> x) const;
-    /// J of the run plus the window penalty in `objective`; no state kept, thread-safe.
+    /// J of the run plus the window penalty in `objective`; no state kept, thread-safe. TLST on the
+    /// NOx target (not plug-in): the run of x with its SOC parameter shot within its bounds first
+    /// (shoot_soc), as J's SOC term would otherwise outweigh the NOx.
     Evaluation evaluate(std::span<const double> x) const;
     void evaluate_batch(std::span<const double> population, std::span<Evaluation> out, int threads = 0) const;
     /// The current vector of `params` (the free parameters' values).
@@ -52,6 +54,8 @@ private:
     void init();
     /// One strategy run on the problem (evaluate_strategy of its topology); thread-safe.
     std::function<Evaluation(const StrategyParams&)> run_;
+    /// TLST, NOx target: the run with its SOC parameter shot first (empty: run_ alone).
+    std::function<Evaluation(const StrategyParams&)> shot_;
     double soc_target_;
     bool plug_in_;
     StrategyParams base_;
@@ -74,9 +78,12 @@ struct ShootResult {
 };
 /// Adjusts soc_parameter(kind, architecture) within [lower, upper] until the final SOC meets the problem's
 /// target within `tolerance`: the given value first, then regula falsi (Illinois) on the
-/// bracket [lower, upper]; at most `max_runs` runs. The final SOC of a constant-factor strategy
-/// can jump with the parameter (steps of a repetitive cycle switch together), so the best run
-/// seen is returned with `converged` false when no value meets the tolerance.
+/// bracket [lower, upper] (at most `max_runs` runs); where the bounds do not bracket the target
+/// or the regula falsi stalls, a scan of 16 cells over the range (the final SOC may go up and
+/// down with the parameter) and bisection of up to 4 of its sign changes, the smallest miss
+/// first (30 runs each). The final SOC of a constant-factor strategy can jump with the parameter
+/// (steps of a repetitive cycle switch together), so the best run seen is returned with
+/// `converged` false when no value meets the tolerance.
 /// Plug-in problems with cs_start_soc set: returns params unchanged (their final SOC is free).
 template <class Topology>
 ShootResult shoot_soc(const HybridProblem<Topology>& problem, StrategyParams params, double lower, double upper,

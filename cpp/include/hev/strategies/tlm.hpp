@@ -9,7 +9,8 @@
 //   P_EM&Batt,l  the machine's loss |P_el − P_EM| plus the battery's V_oc·i − V·i (3.19; the
 //             battery term carries the auxiliaries' current too, the same for every candidate)
 //   P_SOC,l   C_SOC(SOC)·|P_batt − P_shift(SOC)| (SocCost: the SPEC's form of the missing 3.21)
-//   P_NOx,l   TOT: Q_NOx·ṁ_NOx − P_ICE (3.22a);  REC: ε_NOx,max(ω)·Q_NOx·ṁ_NOx − P_ICE (3.22b)
+//   P_NOx,l   TOT: Q_NOx·ṁ_NOx − P_ICE (3.22a);  REC: ε_NOx,max(ω)·Q_NOx·ṁ_NOx − P_ICE (3.22b),
+//             ε_NOx,max(ω) the best P_ICE/(Q_NOx,ref·ṁ_NOx) at ω (recoverable_nox_price)
 //
 // with engine-off candidates free of engine and NOx losses. Candidates: `candidates` machine
 // powers spread evenly over the step's bounds, plus electric-only (always). Power the
@@ -22,8 +23,8 @@
 //             line's ε_ICE&EM2,max·Q_HV·ṁ_fuel − … (3.23b; the best P_EM2,el/(Q_HV·ṁ) of the
 //             OOP cube's line, i.e. best_point().system_efficiency for a fuel cube)
 //   P_Batt,l  |P_chem − P_batt| (3.24)
-//   P_NOx&EM2,l  TOT: Q_NOx·ṁ_NOx − P_EM2,el − inertia power (3.25a); REC: the line's best
-//             P_EM2,el/ṁ_NOx in place of Q_NOx (3.25b)
+//   P_NOx&EM2,l  TOT: Q_NOx·ṁ_NOx − P_EM2,el − inertia power (3.25a); REC: ε_NOx&EM2,max·Q_NOx·ṁ_NOx
+//             − … (3.25b), ε_NOx&EM2,max the line's best P_EM2,el/(Q_NOx,ref·ṁ_NOx)
 //   P_T,l, P_SOC,l as above, with P_batt the bus's battery power
 //
 // The inertia power is what the kernel charges, the shaft's energy change over the step: it is
@@ -53,6 +54,18 @@ struct SocCost {
 
 enum class LossBasis { total, recoverable };  ///< TOT (Eq. 3.18a) or REC (Eq. 3.18b)
 
+/// Q_NOx,ref: the NOx heating value in which the map's NOx efficiency ε_NOx = P/(Q_NOx·ṁ_NOx) is
+/// stated, the thesis' 220 MJ/kg (TlmParams' default Q_NOx).
+inline constexpr double q_nox_reference = 220e6;
+
+/// REC's price of NOx, ε_NOx,max·Q_NOx [J/kg] (Eq. 3.22b/3.25b): the best P/ṁ_NOx scaled by the
+/// calibrated Q_NOx over Q_NOx,ref. ε_NOx,max is a property of the map (stated in Q_NOx,ref);
+/// with Q_NOx one constant in both factors it would cancel, and REC could not price the battery's
+/// energy in NOx as TOT does. At Q_NOx = Q_NOx,ref the price is the best P/ṁ_NOx itself.
+inline double recoverable_nox_price(double best_power_per_nox, double q_nox) {
+    return best_power_per_nox * (q_nox / q_nox_reference);
+}
+
 struct TlmParams {
     LossBasis basis = LossBasis::total;
     double c1 = 1.0;            ///< engine losses
@@ -60,7 +73,7 @@ struct TlmParams {
     double c3 = 1.0;            ///< machine and battery losses
     double c4 = 1.0;            ///< SOC term
     double c5 = 0.0;            ///< NOx losses
-    double q_nox = 220e6;       ///< Q_NOx [J/kg]
+    double q_nox = q_nox_reference;  ///< Q_NOx [J/kg]
     /// The BAS's combustion-noise term c6·P_CN,l (Eq. 4.9–4.11; read by TlmBas only):
     /// P_CN = b·(1 − v/v_limit)^a·10^(0.1·(ΔCN − ΔCN_target)) where the engine fires below
     /// v_limit, 0 above it and 0 where the number before b, (1 − v/v_limit)^a·10^(…), is below
