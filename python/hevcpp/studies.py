@@ -135,13 +135,18 @@ def oop_table_main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     rows = oop_variant_study(args.vehicle, args.cycle, hot_start=args.hot_start, seconds=args.seconds,
                              population=args.population, seed=args.seed, out=args.out)
-    if args.out is not None:
-        print(Path(args.out).with_suffix(".md").read_text(), end="")
+    _print_rows(args.out, rows, lambda r: f"{r['variant']:52s} CO2 {r['co2_g_per_km']:6.1f} g/km  "
+                f"{r['reduction_pct']:+6.2f} % (thesis {r['thesis_pct']:+.1f} %)  SOC {r['final_soc']:.4f}")
+    return 0
+
+
+def _print_rows(out, rows: list[dict], line) -> None:
+    """A table command's output: the Markdown it wrote to ``out``, else one ``line(row)`` per row."""
+    if out is not None:
+        print(Path(out).with_suffix(".md").read_text(), end="")
     else:
         for r in rows:
-            print(f"{r['variant']:52s} CO2 {r['co2_g_per_km']:6.1f} g/km  {r['reduction_pct']:+6.2f} % "
-                  f"(thesis {r['thesis_pct']:+.1f} %)  SOC {r['final_soc']:.4f}")
-    return 0
+            print(line(r))
 
 
 COMPARISON_VEHICLES = ("parallel-ci", "parallel-si", "series-ci", "series-si")
@@ -533,12 +538,8 @@ def noise_table_main(argv: list[str] | None = None) -> int:
     rows = noise_study(args.out, nox_weight=args.nox_weight,
                        cn_target_db=args.cn_target_db, population=args.population, generations=args.generations,
                        seed=args.seed)
-    if args.out is not None:
-        print(Path(args.out).with_suffix(".md").read_text(), end="")
-    else:
-        for r in rows:
-            print(f"{r['case']:18s} fuel {r['fuel_reduction_pct']:6.2f} %  NOx {r['nox_reduction_pct']:6.2f} %  "
-                  f"ΔCN peak {r['dcn_peak_db']:5.2f} dB")
+    _print_rows(args.out, rows, lambda r: f"{r['case']:18s} fuel {r['fuel_reduction_pct']:6.2f} %  "
+                f"NOx {r['nox_reduction_pct']:6.2f} %  ΔCN peak {r['dcn_peak_db']:5.2f} dB")
     if args.plot is not None:
         from .plots import combustion_noise_history
 
